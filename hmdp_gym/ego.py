@@ -1,0 +1,177 @@
+"""The ego vehicle: highway-env's kinematic bicycle model and the mode references it tracks.
+
+Road coordinates: ``x`` along the road [m], ``lat`` lateral offset from the right (original) lane
+centre towards the left (target) lane [m], ``heading`` [rad] (positive turns towards the left
+lane), ``speed`` [m/s]. The state vector is ``[x, lat, heading, speed]``, shape ``(4,)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hmdp_gym.hmdp import Mode, mode_acceleration
+
+LENGTH = 5.0  # vehicle length [m]; highway-env's model steers about half of it
+MIN_SPEED = 0.0  # the ego never reverses [m/s]
+MAX_SPEED = 45.0  # [m/s]
+
+
+def bicycle_step(state: np.ndarray, steering: float, acceleration: float, dt: float) -> np.ndarray:
+    """One Euler step of highway-env's ``Vehicle.step`` (slip angle at the centre of gravity).
+
+    :param state: ``[x, lat, heading, speed]``
+    :param steering: front wheel angle [rad]
+    :param acceleration: [m/s²]
+    :param dt: [s]
+    :return: the next state, shape ``(4,)``
+    """
+    x, lat, heading, speed = state
+    beta = np.arctan(0.5 * np.tan(steering))
+    x = x + speed * np.cos(heading + beta) * dt
+    lat = lat + speed * np.sin(heading + beta) * dt
+    heading = heading + speed * np.sin(beta) / (LENGTH / 2) * dt
+    speed = min(max(speed + acceleration * dt, MIN_SPEED), MAX_SPEED)
+    return np.array([x, lat, heading, speed])
+
+
+def quintic(s: np.ndarray | float) -> np.ndarray | float:
+    """Normalised lane-change shape of paper eq. (yupdate): 10s³ - 15s⁴ + 6s⁵ on s in [0, 1]."""
+    s = np.clip(s, 0.0, 1.0)
+    return s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
+
+
+def quintic_rate(s: np.ndarray | float) -> np.ndarray | float:
+    """d quintic / ds: 30s² - 60s³ + 30s⁴ (zero outside [0, 1])."""
+    inside = (np.asarray(s) >= 0.0) & (np.asarray(s) <= 1.0)
+    return np.where(inside, 30.0 * s**2 * (1.0 - s) ** 2, 0.0)
+
+
+def manoeuvre_duration(start_lat: float, target_lat: float, lane_width: float, t_qlc: float) -> float:
+    """Duration of a QLC or Return from ``start_lat`` [s]: t_qlc scaled by the distance left."""
+    return t_qlc * abs(target_lat - start_lat) / lane_width
+
+
+def advance_longitudinal(x, v, a, dt):
+    """Exact double integrator with a standstill stop: (x, v) after ``dt`` at acceleration ``a``.
+
+    Works elementwise on arrays. Speeds never drop below zero: a braking vehicle stops and stays.
+    """
+    x = np.asarray(x, dtype=float)
+    v = np.asarray(v, dtype=float)
+    a = np.broadcast_to(np.asarray(a, dtype=float), np.broadcast(x, v).shape)
+    stops = (a < 0.0) & (v + a * dt < 0.0)
+    t_move = np.where(stops, np.divide(v, -a, out=np.zeros_like(v), where=a < 0.0), dt)
+    x_next = x + v * t_move + 0.5 * a * t_move**2
+    v_next = np.where(stops, 0.0, v + a * dt)
+    return x_next, v_next
+
+
+def longitudinal_step(x, v, acc, dt):
+    """One low-level step of the ideal longitudinal execution: (x, v, applied acceleration).
+
+    The mode's acceleration is applied exactly (double integrator), limited so the speed stays
+    in [0, MAX_SPEED]. Elementwise on arrays; the planner's abstract ego model and the env's
+    ``low_level="ideal"`` both call it, so the two agree to the last bit.
+    """
+    v = np.asarray(v, dtype=float)
+    acc = np.asarray(acc, dtype=float)
+    acc = np.where(acc > 0.0, np.minimum(acc, (MAX_SPEED - v) / dt), acc)
+    x_next, v_next = advance_longitudinal(x, v, acc, dt)
+    return x_next, v_next, (v_next - v) / dt
+
+
+@dataclass
+class LateralManoeuvre:
+    """A quintic path from ``start_lat`` to ``target_lat`` begun at ``start_time`` [m, m, s]."""
+
+    start_lat: float
+    target_lat: float
+    start_time: float
+    duration: float
+
+    def lat(self, t: float | np.ndarray) -> float | np.ndarray:
+        """Reference lateral position at absolute time t [m]."""
+        if self.duration <= 0.0:
+            return np.full_like(np.asarray(t, dtype=float), self.target_lat)
+        s = (np.asarray(t, dtype=float) - self.start_time) / self.duration
+        return self.start_lat + (self.target_lat - self.start_lat) * quintic(s)
+
+    def lat_rate(self, t: float | np.ndarray) -> float | np.ndarray:
+        """Reference lateral speed at absolute time t [m/s]."""
+        if self.duration <= 0.0:
+            return np.zeros_like(np.asarray(t, dtype=float))
+        s = (np.asarray(t, dtype=float) - self.start_time) / self.duration
+        return (self.target_lat - self.start_lat) * quintic_rate(s) / self.duration
+
+    def complete(self, t: float) -> bool:
+        # A small tolerance absorbs the rounding of t accumulated over low-level steps.
+        return t - self.start_time >= self.duration - 1e-9
+
+
+class ModeReference:
+    """The low level's reference for the current mode: lateral path and longitudinal acceleration.
+
+    Tracks which lane centre the reference holds (``lane``: 0 right, 1 left) and the lateral
+    manoeuvre in progress, if any. ``start`` is called when the mode changes.
+    """
+
+    def __init__(self, lane_width: float, t_qlc: float, de: float, ac: float) -> None:
+        self.lane_width = lane_width
+        self.t_qlc = t_qlc
+        self.de = de
+        self.ac = ac
+        self.reset()
+
+    def reset(self) -> None:
+        self.mode = Mode.CRUISE
+        self.lane = 0
+        self.manoeuvre: LateralManoeuvre | None = None
+
+    def start(self, mode: Mode, t: float) -> None:
+        """Switch to ``mode`` at time t; QLC and Return start a quintic from the current reference."""
+        self._settle(t)
+        lat_now = float(self.lat(t))
+        if mode == Mode.QLC and mode != self.mode:
+            self._begin(lat_now, self.lane_width, t)
+        elif mode == Mode.RETURN and mode != self.mode:
+            self._begin(lat_now, 0.0, t)
+        self.mode = Mode(mode)
+
+    def _begin(self, start_lat: float, target_lat: float, t: float) -> None:
+        duration = manoeuvre_duration(start_lat, target_lat, self.lane_width, self.t_qlc)
+        self.manoeuvre = LateralManoeuvre(start_lat, target_lat, t, duration)
+
+    def _settle(self, t: float) -> None:
+        """Once a manoeuvre is complete, the reference holds its target lane centre."""
+        if self.manoeuvre is not None and self.manoeuvre.complete(t):
+            self.lane = 1 if self.manoeuvre.target_lat > 0.5 * self.lane_width else 0
+            if self.mode not in (Mode.QLC, Mode.RETURN):
+                self.manoeuvre = None
+
+    def update(self, t: float) -> None:
+        self._settle(t)
+
+    def lat(self, t: float | np.ndarray) -> float | np.ndarray:
+        if self.manoeuvre is not None:
+            return self.manoeuvre.lat(t)
+        return np.full_like(np.asarray(t, dtype=float), self.lane * self.lane_width)
+
+    def lat_rate(self, t: float | np.ndarray) -> float | np.ndarray:
+        if self.manoeuvre is not None:
+            return self.manoeuvre.lat_rate(t)
+        return np.zeros_like(np.asarray(t, dtype=float))
+
+    @property
+    def acceleration(self) -> float:
+        return mode_acceleration(self.mode, self.de, self.ac)
+
+    def lateral_complete(self, t: float) -> bool:
+        """Whether the QLC or Return in progress has reached its end (the Recover guard)."""
+        return self.manoeuvre is not None and self.manoeuvre.complete(t)
+
+    def at_target(self, t: float) -> bool:
+        """The reference is settled on the target lane centre, no manoeuvre pending."""
+        self._settle(t)
+        return self.lane == 1 and (self.manoeuvre is None or self.manoeuvre.target_lat > 0)

@@ -1,0 +1,517 @@
+"""``hmdp-lane-change-v0``: the paper's lane change with its five high-level modes as actions.
+
+One env step is one high-level decision (T_h = 0.4 s at the default 2.5 Hz policy frequency): the
+agent requests a mode, the HMDP transition function decides whether the request is allowed (the
+mode is kept otherwise, ``info["invalid_action"]``), and the low-level controller executes the
+mode for 4 simulation steps of T_l = 0.1 s. See DESIGN §3 and the README for every config key.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from highway_env.envs.common.abstract import AbstractEnv
+
+from hmdp_gym import hmdp, observation, scenarios
+from hmdp_gym.ego import MAX_SPEED, ModeReference, bicycle_step, longitudinal_step
+from hmdp_gym.hmdp import Mode
+from hmdp_gym.metrics import EpisodeMetrics, _lanes_overlapped
+from hmdp_gym.mpc import MPC_DEFAULTS, MPCController, validate_config
+from hmdp_gym.roles import role_gaps
+from hmdp_gym.scenario import LANES, Scenario, load_scenario_file, parse_scenario
+from hmdp_gym.traffic import Traffic
+
+LENGTH = 5.0  # vehicle length [m]
+SCENARIO_KINDS = ("paper", "random", "nominal")
+LOW_LEVELS = ("mpc", "ideal")
+RENDER_KEYS = (
+    "screen_width", "screen_height", "centering_position", "scaling", "show_trajectories",
+    "render_agent", "offscreen_rendering", "manual_control", "real_time_rendering",
+)
+
+
+class LaneChangeEnv(AbstractEnv):
+    """Two-lane road, an obstacle ahead, a lane change to make among moving traffic.
+
+    Action space: ``Discrete(5)``, the mode requested next (0 Cruise, 1 Braking, 2 QLC,
+    3 Acceleration, 4 Return). Observation: see :mod:`hmdp_gym.observation`.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
+
+    @classmethod
+    def default_config(cls) -> dict:
+        return {
+            "scenario": "random",  # "paper" | "random" | "nominal" | path to JSON | schema dict
+            "traffic_settings": None,  # random scenarios: None (all 18), a name or a list of names
+            "duration": None,  # episode length [s]; None takes the scenario's
+            "low_level": "mpc",  # "mpc" (the paper's MPC path planner) | "ideal" (exact reference)
+            "simulation_frequency": 10,  # low-level rate 1 / T_l [Hz]
+            "policy_frequency": 2.5,  # decision rate 1 / T_h [Hz]
+            "lane_width": 3.8,  # [m]
+            "vehicle_width": 2.5,  # [m]
+            "t_qlc": 2.4,  # duration of a full lane change [s]
+            "de": hmdp.DE,  # Braking acceleration [m/s²]
+            "ac": hmdp.AC,  # Acceleration acceleration [m/s²]
+            "d_safe": 15.0,  # safety distance, bumper to bumper [m] (read by planners)
+            "costs": dict(hmdp.DEFAULT_COSTS),  # J per mode; c0 is Cruise before the goal
+            "collision_reward": -100.0,  # added to the reward on collision
+            "terminate_on_goal": True,  # end the episode when the goal state is reached
+            "vehicles_count": 8,  # K nearest vehicles in the observation
+            "perception_distance": 200.0,  # vehicles farther than this are not observed [m]
+            "record_low_level": False,  # add info["low_level"]: every T_l step of the decision period
+            "mpc": dict(MPC_DEFAULTS),  # low-level MPC settings, see hmdp_gym.mpc
+            "screen_width": 900,  # [px]
+            "screen_height": 150,  # [px]
+            "centering_position": [0.3, 0.5],
+            "scaling": 5.0,  # [px/m]
+            "show_trajectories": False,
+            "render_agent": True,
+            "offscreen_rendering": None,
+            "manual_control": False,
+            "real_time_rendering": False,
+        }
+
+    def __init__(self, config: dict | None = None, render_mode: str | None = None) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode: expected one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self._scenario_fixed: Scenario | None = None
+        self.scenario: Scenario | None = None
+        self.traffic_setting: str | None = None
+        self._render_road_ready = False
+        super().__init__(config, render_mode)
+
+    # ----------------------------------------------------------------- configuration
+    def configure(self, config: dict | None) -> None:
+        """Merge ``config`` into the current one; every key and value is checked first."""
+        if config:
+            if not isinstance(config, dict):
+                raise ValueError(f"config: expected a dict, got {type(config).__name__}")
+            merged = copy.deepcopy(self.config)
+            for key, value in config.items():
+                if key not in merged:
+                    raise ValueError(f"config.{key}: unknown config key, expected one of {sorted(merged)}")
+                if key in ("costs", "mpc") and isinstance(value, dict):
+                    merged[key] = {**merged[key], **value}
+                else:
+                    merged[key] = value
+            frequency = config.get("simulation_frequency")
+            mpc_dt_given = isinstance(config.get("mpc"), dict) and "dt" in config["mpc"]
+            if frequency is not None and not mpc_dt_given and isinstance(merged["mpc"], dict):
+                # The MPC plans on the simulation step T_l: follow a new simulation_frequency.
+                if isinstance(frequency, (int, float)) and not isinstance(frequency, bool) and frequency > 0:
+                    merged["mpc"] = {**merged["mpc"], "dt": 1.0 / frequency}
+            self._validate(merged)
+            self.config = merged
+        else:
+            self._validate(self.config)
+        if self.config["offscreen_rendering"] is None:
+            self.config["offscreen_rendering"] = self.render_mode != "human"
+
+    def _validate(self, config: dict) -> None:
+        def number(key: str, positive: bool = False, nonnegative: bool = False) -> float:
+            value = config[key]
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value) or math.isinf(value):
+                raise ValueError(f"config.{key}: expected a finite number, got {value!r}")
+            if positive and value <= 0:
+                raise ValueError(f"config.{key}: must be > 0, got {value!r}")
+            if nonnegative and value < 0:
+                raise ValueError(f"config.{key}: must be >= 0, got {value!r}")
+            return float(value)
+
+        for key in ("simulation_frequency", "policy_frequency", "lane_width", "vehicle_width", "t_qlc", "perception_distance"):
+            number(key, positive=True)
+        number("d_safe", nonnegative=True)
+        number("collision_reward")
+        if number("de") >= 0:
+            raise ValueError(f"config.de: Braking must decelerate (< 0), got {config['de']!r}")
+        if number("ac") <= 0:
+            raise ValueError(f"config.ac: Acceleration must accelerate (> 0), got {config['ac']!r}")
+        if config["duration"] is not None:
+            number("duration", positive=True)
+        ratio = config["simulation_frequency"] / config["policy_frequency"]
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError(
+                f"config.policy_frequency: simulation_frequency / policy_frequency must be a whole number, got {ratio!r}"
+            )
+        if config["vehicle_width"] >= config["lane_width"]:
+            raise ValueError(f"config.vehicle_width: must be narrower than the lane ({config['lane_width']} m), got {config['vehicle_width']!r}")
+        if config["low_level"] not in LOW_LEVELS:
+            raise ValueError(f"config.low_level: expected one of {list(LOW_LEVELS)}, got {config['low_level']!r}")
+        k = config["vehicles_count"]
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+            raise ValueError(f"config.vehicles_count: expected an integer >= 1, got {k!r}")
+        config["vehicles_count"] = int(k)
+        for key in ("terminate_on_goal", "record_low_level"):
+            if not isinstance(config[key], bool):
+                raise ValueError(f"config.{key}: expected true or false, got {config[key]!r}")
+        config["costs"] = hmdp.validate_costs(config["costs"]) if isinstance(config["costs"], dict) else _bad("costs", config["costs"])
+        if not isinstance(config["mpc"], dict):
+            _bad("mpc", config["mpc"])
+        config["mpc"] = validate_config(config["mpc"])
+        if abs(config["mpc"]["dt"] * config["simulation_frequency"] - 1.0) > 1e-9:
+            raise ValueError(
+                f"config.mpc.dt: the MPC plans on the simulation step 1 / simulation_frequency = "
+                f"{1.0 / config['simulation_frequency']!r} s, got {config['mpc']['dt']!r}"
+            )
+        scenarios.validate_settings(config["traffic_settings"], "config.traffic_settings")
+        _validate_render_config(config)
+        self._scenario_fixed = self._parse_scenario_config(config["scenario"])
+
+    @staticmethod
+    def _parse_scenario_config(value: Any) -> Scenario | None:
+        if isinstance(value, dict):
+            return parse_scenario(value, path="config.scenario")
+        if isinstance(value, Path):
+            return load_scenario_file(value)
+        if isinstance(value, str):
+            if value == "paper":
+                return parse_scenario(scenarios.paper_scenario(), name="paper")
+            if value in SCENARIO_KINDS:
+                return None
+            if value.endswith(".json") or Path(value).exists():
+                return load_scenario_file(value)
+        raise ValueError(
+            f"config.scenario: unknown scenario {value!r}; expected one of {list(SCENARIO_KINDS)}, "
+            "a path to a JSON file or a scenario dict"
+        )
+
+    def define_spaces(self) -> None:
+        size = observation.observation_size(self.config["vehicles_count"])
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float64)
+        self.action_space = spaces.Discrete(hmdp.N_MODES)
+
+    # ----------------------------------------------------------------- properties
+    @property
+    def dt(self) -> float:
+        """Low-level step T_l [s]."""
+        return 1.0 / self.config["simulation_frequency"]
+
+    @property
+    def decision_period(self) -> float:
+        """High-level step T_h [s]."""
+        return 1.0 / self.config["policy_frequency"]
+
+    @property
+    def episode_duration(self) -> float:
+        return float(self.config["duration"] or self.scenario.duration)
+
+    # ----------------------------------------------------------------- episode
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        gym.Env.reset(self, seed=seed)
+        if options and "config" in options:
+            self.configure(options["config"])
+        self.define_spaces()
+        self.scenario = self._draw_scenario()
+        self.time = 0.0
+        self.steps = 0
+        self.done = False
+        cfg = self.config
+        self.reference = ModeReference(cfg["lane_width"], cfg["t_qlc"], cfg["de"], cfg["ac"])
+        self.mode = Mode.CRUISE
+        self.ego_state = np.array([self.scenario.ego_x, 0.0, 0.0, self.scenario.ego_speed])
+        self.ego_acceleration = 0.0
+        self.ref_speed = self.scenario.ego_speed
+        self.traffic = Traffic(self.scenario)
+        self._lane_lat = (self.traffic.lane * cfg["lane_width"]).tolist()  # lanes never change [m]
+        self._others_table: np.ndarray | None = None
+        self.crashed = False
+        self._last_hit: int | None = None
+        self.goal_reached = False
+        self.controller = self._controller() if cfg["low_level"] == "mpc" else None
+        self.metrics = EpisodeMetrics(cfg["lane_width"], LENGTH, cfg["vehicle_width"], self.dt)
+        self._render_road_ready = False
+        obs = self._observe()
+        info = self._info(hmdp_action=None, invalid=False)
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def _controller(self) -> MPCController:
+        """The MPC controller, set up once per config and reset (warm start cleared) per episode."""
+        cached = getattr(self, "_mpc_cache", None)
+        if cached is None or cached[0] != self.config["mpc"]:
+            cached = (dict(self.config["mpc"]), MPCController(self.config["mpc"]))
+            self._mpc_cache = cached
+        cached[1].reset()
+        return cached[1]
+
+    def _draw_scenario(self) -> Scenario:
+        if self._scenario_fixed is not None:
+            self.traffic_setting = None
+            return self._scenario_fixed
+        kind = self.config["scenario"]
+        if kind == "nominal":
+            self.traffic_setting = None
+            return parse_scenario(scenarios.nominal_scenario(self.np_random), name="nominal")
+        settings = scenarios.validate_settings(self.config["traffic_settings"])
+        self.traffic_setting = settings[int(self.np_random.integers(len(settings)))]
+        data = scenarios.random_scenario(self.np_random, self.traffic_setting)
+        return parse_scenario(data, name=self.traffic_setting)
+
+    def action_masks(self) -> np.ndarray:
+        """Boolean mask of the modes f allows next (sb3-contrib's MaskablePPO convention)."""
+        return hmdp.allowed_modes(
+            self.mode,
+            lateral_complete=self.reference.lateral_complete(self.time),
+            at_target=self.reference.at_target(self.time),
+        )
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
+        if self.scenario is None:
+            raise RuntimeError("call reset() before step()")
+        requested = _as_mode(action)
+        mask = self.action_masks()
+        invalid = not mask[requested]
+        previous = self.mode
+        if not invalid and requested != self.mode:
+            self.reference.start(requested, self.time)
+            self.ref_speed = float(self.ego_state[3])
+            self.mode = requested
+        hmdp_action = hmdp.action_for(previous, self.mode)
+        frames = int(round(self.config["simulation_frequency"] / self.config["policy_frequency"]))
+        self._trace: list[dict] = []
+        for _ in range(frames):
+            self._low_level_step()
+            if self.crashed:
+                break
+        self.steps += 1
+        at_target = self.reference.at_target(self.time)
+        at_goal = hmdp.is_goal(self.mode, at_target)
+        cost = hmdp.mode_cost(self.mode, at_goal, self.config["costs"])
+        self.metrics.update_decision(cost, hmdp_action == hmdp.Action.ABANDON)
+        if at_goal and not self.crashed:
+            self.goal_reached = True
+            self.metrics.record_goal(self.time)
+        reward = -cost + (self.config["collision_reward"] if self.crashed else 0.0)
+        terminated = self.crashed or (self.goal_reached and self.config["terminate_on_goal"])
+        truncated = not terminated and self.time >= self.episode_duration - 1e-9
+        obs = self._observe()
+        info = self._info(hmdp_action=hmdp_action, invalid=invalid)
+        if self.config["record_low_level"]:
+            info["low_level"] = self._trace
+        if terminated or truncated:
+            info["metrics"] = self.metrics.summary()
+        if self.render_mode == "human":
+            self.render()
+        return obs, float(reward), bool(terminated), bool(truncated), info
+
+    # ----------------------------------------------------------------- low level
+    def _low_level_step(self) -> None:
+        dt = self.dt
+        t1 = self.time + dt
+        # Simultaneous update, as highway-env's Road.act() then Road.step(): the traffic reacts to
+        # the ego's state at t (position, speed and the lanes its body overlaps), not to its next one.
+        ego_x, ego_lat, ego_speed = float(self.ego_state[0]), float(self.ego_state[1]), float(self.ego_state[3])
+        overlapped = _lanes_overlapped(ego_lat, self.config["lane_width"], self.config["vehicle_width"])
+        if self.controller is None:
+            self._ideal_step(t1)
+        else:
+            self._mpc_step(t1)
+        self.traffic.step(dt, ego=(ego_x, ego_speed, overlapped))
+        self._others_table = None
+        self.traffic.mark_same_lane_collisions()
+        self.time = t1
+        self.reference.update(t1)
+        self.metrics.update_low_level(t1, self.ego_state, self.ego_acceleration, self._others(), self.traffic.lane)
+        if self.config["record_low_level"]:
+            self._trace.append(self._low_level_record())
+        hit = self._collisions()
+        if hit is not None:
+            self.crashed = True
+            self._last_hit = hit
+            self.metrics.record_collision(self._at_fault(hit))
+
+    def _ideal_step(self, t1: float) -> None:
+        x1, v1, acc = longitudinal_step(self.ego_state[0], self.ego_state[3], self.reference.acceleration, self.dt)
+        self.ego_acceleration = float(acc)
+        lat = float(self.reference.lat(t1))
+        heading = math.atan2(float(self.reference.lat_rate(t1)), max(float(v1), 1e-6))
+        self.ego_state = np.array([float(x1), lat, heading, float(v1)])
+
+    def _mpc_step(self, t1: float) -> None:
+        horizon = self.controller.horizon
+        steps = np.arange(horizon + 1)
+        times = t1 + self.dt * steps[:-1]
+        acc = self.reference.acceleration
+        ref_speed = np.clip(self.ref_speed + acc * self.dt * steps[1:], 0.0, MAX_SPEED)
+        steering, acceleration = self.controller.control(
+            self.ego_state,
+            np.asarray(self.reference.lat(times), dtype=float),
+            np.asarray(self.reference.lat_rate(times), dtype=float),
+            ref_speed,
+            self._others(),
+        )
+        previous_speed = self.ego_state[3]
+        self.ego_state = bicycle_step(self.ego_state, steering, acceleration, self.dt)
+        self.ego_acceleration = (self.ego_state[3] - previous_speed) / self.dt
+        self.ref_speed = float(ref_speed[0])
+
+    def _collisions(self) -> int | None:
+        """Index of a vehicle whose body intersects the ego's, or None (oriented rectangles)."""
+        if self.traffic.n == 0:
+            return None
+        width = self.config["vehicle_width"]
+        reach = LENGTH + width  # no intersection beyond this centre distance on either axis [m]
+        ego_x, ego_lat, heading = float(self.ego_state[0]), float(self.ego_state[1]), float(self.ego_state[2])
+        for i, (x, lat) in enumerate(zip(self.traffic.x.tolist(), self._lane_lat, strict=True)):
+            dx, dy = x - ego_x, lat - ego_lat
+            if abs(dx) < reach and abs(dy) < reach and _rectangles_intersect(dx, dy, heading, LENGTH, width):
+                return i
+        return None
+
+    def _others(self) -> np.ndarray:
+        """Surrounding vehicles now, rows ``[x, lat, speed, sensed acceleration]``, shape ``(n, 4)``.
+
+        Built once per low-level step and shared by the MPC, the metrics and the observation.
+        """
+        table = self._others_table
+        if table is None:
+            traffic = self.traffic
+            table = np.empty((traffic.n, 4))
+            table[:, 0] = traffic.x
+            table[:, 1] = self._lane_lat
+            table[:, 2] = traffic.speed
+            table[:, 3] = traffic.sensed_acceleration
+            self._others_table = table
+        return table
+
+    def _at_fault(self, index: int) -> bool:
+        """The ego is not at fault when rear-ended while its body lies wholly in the hitter's lane."""
+        lane_w, width = self.config["lane_width"], self.config["vehicle_width"]
+        behind = self.traffic.x[index] < self.ego_state[0]
+        offset = abs(self.ego_state[1] - self.traffic.lane[index] * lane_w)
+        inside = offset <= 0.5 * (lane_w - width) + 1e-6
+        return not (behind and inside)
+
+    def _low_level_record(self) -> dict:
+        """One T_l step for plots: time [s], ego state and every vehicle's x [m] and speed [m/s]."""
+        x, lat, heading, speed = (float(v) for v in self.ego_state)
+        return {
+            "time": round(self.time, 10),
+            "ego": {"x": x, "y": lat, "heading": heading, "speed": speed, "acceleration": float(self.ego_acceleration)},
+            "vehicles": {
+                name: {"x": float(self.traffic.x[i]), "speed": float(self.traffic.speed[i]), "lane": LANES[int(self.traffic.lane[i])]}
+                for i, name in enumerate(self.traffic.names)
+            },
+        }
+
+    # ----------------------------------------------------------------- observation / info
+    def _manoeuvre_features(self) -> tuple[float, float, float]:
+        m = self.reference.manoeuvre
+        if m is None or self.mode not in (Mode.QLC, Mode.RETURN):
+            return (0.0, 0.0, 0.0)
+        return (min(self.time - m.start_time, m.duration), m.duration, m.start_lat)
+
+    def _observe(self) -> np.ndarray:
+        others = self._others()
+        return observation.encode(
+            self.ego_state,
+            self.mode,
+            self._manoeuvre_features(),
+            self.reference.lane,
+            self.ego_acceleration,
+            others,
+            self.config["vehicles_count"],
+            self.config["perception_distance"],
+        )
+
+    def _info(self, hmdp_action: hmdp.Action | None, invalid: bool) -> dict:
+        lane_w = self.config["lane_width"]
+        gaps = role_gaps(self.traffic.x - self.ego_state[0], self.traffic.lane, LENGTH)
+        return {
+            "mode": self.mode.label,
+            "hmdp_action": None if hmdp_action is None else hmdp_action.label,
+            "invalid_action": invalid,
+            "action_mask": self.action_masks(),
+            "crashed": self.crashed,
+            "success": self.goal_reached and not self.crashed,
+            "time": round(self.time, 10),
+            "ego": {
+                "x": float(self.ego_state[0]),
+                "y": float(self.ego_state[1]),
+                "speed": float(self.ego_state[3]),
+                "lane": LANES[int(self.ego_state[1] > 0.5 * lane_w)],
+            },
+            "gaps": gaps,
+            "scenario": self.scenario.name,
+            "traffic_setting": self.traffic_setting,
+        }
+
+    def _reward(self, action: int) -> float:  # AbstractEnv's hook; the reward is computed in step
+        raise NotImplementedError
+
+    def _is_terminated(self) -> bool:
+        return self.crashed or (self.goal_reached and self.config["terminate_on_goal"])
+
+    def _is_truncated(self) -> bool:
+        return self.time >= self.episode_duration - 1e-9
+
+    # ----------------------------------------------------------------- rendering
+    def render(self) -> np.ndarray | None:
+        """Draw the road through highway-env's viewer, with the mode and time on the frame."""
+        if self.render_mode is None:
+            gym.logger.warn('render() called without a render_mode; use render_mode="rgb_array" or "human"')
+            return None
+        from hmdp_gym.rendering import draw_frame
+
+        return draw_frame(self)
+
+
+def _validate_render_config(config: dict) -> None:
+    """Check the highway-env viewer keys; the error names ``config.<key>``."""
+    for key in ("screen_width", "screen_height"):
+        value = config[key]
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise ValueError(f"config.{key}: expected an integer number of pixels >= 1, got {value!r}")
+    scaling = config["scaling"]
+    if isinstance(scaling, bool) or not isinstance(scaling, (int, float)) or not math.isfinite(scaling) or scaling <= 0:
+        raise ValueError(f"config.scaling: expected a finite number of pixels per metre > 0, got {scaling!r}")
+    centering = config["centering_position"]
+    if (
+        not isinstance(centering, (list, tuple))
+        or len(centering) != 2
+        or any(isinstance(c, bool) or not isinstance(c, (int, float)) or not math.isfinite(c) for c in centering)
+    ):
+        raise ValueError(f"config.centering_position: expected two finite numbers, got {centering!r}")
+    for key in ("show_trajectories", "render_agent", "manual_control", "real_time_rendering"):
+        if not isinstance(config[key], bool):
+            raise ValueError(f"config.{key}: expected true or false, got {config[key]!r}")
+    if config["offscreen_rendering"] is not None and not isinstance(config["offscreen_rendering"], bool):
+        raise ValueError(f"config.offscreen_rendering: expected null, true or false, got {config['offscreen_rendering']!r}")
+
+
+def _bad(key: str, value: Any) -> None:
+    raise ValueError(f"config.{key}: expected a dict, got {value!r}")
+
+
+def _as_mode(action: Any) -> Mode:
+    """Check an action against ``Discrete(5)``; raise ValueError outside it."""
+    if isinstance(action, np.ndarray) and action.shape in ((), (1,)):
+        action = action.reshape(()).item()
+    if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)):
+        raise ValueError(f"action: expected an integer mode in 0..{hmdp.N_MODES - 1}, got {action!r}")
+    if not 0 <= int(action) < hmdp.N_MODES:
+        raise ValueError(f"action: expected an integer mode in 0..{hmdp.N_MODES - 1}, got {action!r}")
+    return Mode(int(action))
+
+
+def _rectangles_intersect(dx: float, dy: float, heading: float, length: float, width: float) -> bool:
+    """Separating-axis test: ego rectangle at the origin rotated by ``heading``, other axis-aligned."""
+    c, s = math.cos(heading), math.sin(heading)
+    axes = ((1.0, 0.0), (0.0, 1.0), (c, s), (-s, c))
+    half_l, half_w = 0.5 * length, 0.5 * width
+    ego_corners = [(c * a - s * b, s * a + c * b) for a, b in ((half_l, half_w), (half_l, -half_w), (-half_l, half_w), (-half_l, -half_w))]
+    other_corners = [(dx + a, dy + b) for a, b in ((half_l, half_w), (half_l, -half_w), (-half_l, half_w), (-half_l, -half_w))]
+    for ax, ay in axes:
+        p1 = [ax * x + ay * y for x, y in ego_corners]
+        p2 = [ax * x + ay * y for x, y in other_corners]
+        if max(p1) <= min(p2) or max(p2) <= min(p1):
+            return False
+    return True

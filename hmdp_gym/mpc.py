@@ -1,0 +1,489 @@
+"""The low-level path planner: linear time-varying MPC on the kinematic bicycle model (OSQP).
+
+The paper's low level is an MPC with a quadratic reference-tracking cost and elliptic safety
+constraints with respect to the surrounding vehicles, on the kinematic bicycle model, with a
+horizon of N_l = 3 steps of T_l = 0.1 s.
+
+Each call of :meth:`MPCController.control` is one real-time iteration:
+
+1. the nominal inputs ū are the previous plan shifted by one step; the nominal states z̄ are
+   ``bicycle_step`` (ego.py, the plant's own Euler model) rolled out from the measured state;
+2. the model is linearised along (z̄, ū) and the states are condensed out,
+   ``z = z̄ + S (u - ū)``, so the prediction equals the plant's at u = ū;
+3. one QP over ``w = [δ_0, a_0, ..., δ_{N-1}, a_{N-1}, s_1, ..., s_{N·M}]`` is solved::
+
+       min  Σ_k w_lat (lat_k - lat*_k)² + w_ψ (ψ_k - ψ*_k)² + w_v (v_k - v*_k)²
+            + Σ_k w_δ δ_k² + w_a (a_k - a*_k)² + w_δ̇ (δ_k - δ_{k-1})² + w_ȧ (a_k - a_{k-1})²
+            + ρ Σ s²
+       s.t. |δ_k| <= δ_max(v),  a_min <= a_k <= a_max,
+            n_kj · (p_k - p_j,k) + s_kj >= h_kj,  s_kj >= 0     (linearised ellipses)
+
+   where ψ* = atan2(d lat*/dt, v*), a* is the acceleration of the speed reference,
+   (δ_{-1}, a_{-1}) is the input applied last and δ_max(v) also keeps the lateral acceleration
+   v² sin β / (L/2) within ``max_lateral_acceleration``. The ellipse
+   ((x - x_j)/A)² + ((lat - lat_j)/B)² >= 1 around obstacle j is replaced by its tangent
+   half-plane at the radial projection of the nominal point onto the ellipse.
+
+The sparsity pattern is fixed (``max_obstacles`` constraint slots, unused ones are free rows), so
+OSQP is set up once per episode and every later step is one ``update(q, l, u, Px, Ax)`` and a
+warm-started ``solve()``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from hmdp_gym.ego import LENGTH, MAX_SPEED, MIN_SPEED
+
+MPC_DEFAULTS: dict = {
+    "horizon": 3,  # N_l, prediction steps
+    "dt": 0.1,  # T_l, low-level step [s]
+    "weight_lat": 200.0,  # lateral position error [1/m²]
+    "weight_heading": 100.0,  # heading error [1/rad²]
+    "weight_speed": 10.0,  # speed error [s²/m²]
+    "weight_steering": 1.0,  # steering [1/rad²]
+    "weight_acceleration": 0.05,  # acceleration minus the reference's acceleration [s⁴/m²]
+    "weight_steering_rate": 100.0,  # steering change per step [1/rad²]
+    "weight_acceleration_rate": 0.01,  # acceleration change per step [s⁴/m²]
+    "max_steering": 0.5,  # front wheel angle bound [rad]
+    "max_lateral_acceleration": 8.0,  # tightens the steering bound at speed [m/s²]
+    "min_acceleration": -8.0,  # [m/s²]
+    "max_acceleration": 6.0,  # [m/s²]
+    "ellipse_longitudinal": 7.0,  # safety ellipse semi-axis A along the road [m]
+    "ellipse_lateral": 3.0,  # safety ellipse semi-axis B across the road [m]
+    "ellipse_range": 50.0,  # obstacles farther than this along the road are ignored [m]
+    "max_obstacles": 6,  # constraint slots; the nearest obstacles in range are kept
+    "slack_weight": 1.0e4,  # ρ, quadratic penalty on the ellipse slacks [1/m²]
+    "solver_eps": 1.0e-5,  # OSQP eps_abs = eps_rel
+    "solver_max_iter": 400,  # OSQP iteration cap
+    "solver_accept_residual": 0.05,  # largest primal residual of an iterate still applied when
+    # OSQP stops at the cap [rad, m/s², m]; a worse iterate is replaced by the fallback input
+}
+
+ACCEPTED_STATUS = ("solved", "solved inaccurate")
+"""OSQP statuses whose solution is applied as it is."""
+APPROXIMATE_STATUS = ("maximum iterations reached", "run time limit reached")
+"""OSQP statuses whose last iterate is applied if its primal residual is small enough; its first
+input, clipped to the bounds, is then within a few mrad and cm/s² of the optimum."""
+
+_POSITIVE = (
+    "dt",
+    "max_steering",
+    "max_lateral_acceleration",
+    "ellipse_longitudinal",
+    "ellipse_lateral",
+    "slack_weight",
+    "solver_eps",
+    "solver_accept_residual",
+)
+_NONNEGATIVE = (
+    "weight_lat",
+    "weight_heading",
+    "weight_speed",
+    "weight_steering",
+    "weight_acceleration",
+    "weight_steering_rate",
+    "weight_acceleration_rate",
+    "ellipse_range",
+)
+_INTEGERS = {"horizon": 1, "max_obstacles": 0, "solver_max_iter": 1}  # key: minimum
+
+
+def validate_config(config: dict | None) -> dict:
+    """Merge ``config`` into :data:`MPC_DEFAULTS`; a bad entry raises ValueError naming ``mpc.key``."""
+    merged = dict(MPC_DEFAULTS)
+    for key, value in (config or {}).items():
+        if key not in MPC_DEFAULTS:
+            raise ValueError(f"mpc.{key}: unknown key, expected one of {sorted(MPC_DEFAULTS)}")
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+            raise ValueError(f"mpc.{key}: expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ValueError(f"mpc.{key}: expected a finite number, got {value!r}")
+        merged[key] = value
+    for key, minimum in _INTEGERS.items():
+        if int(merged[key]) != merged[key] or merged[key] < minimum:
+            raise ValueError(f"mpc.{key}: expected an integer >= {minimum}, got {merged[key]!r}")
+        merged[key] = int(merged[key])
+    for key in _POSITIVE:
+        if merged[key] <= 0:
+            raise ValueError(f"mpc.{key}: must be > 0, got {merged[key]!r}")
+    for key in _NONNEGATIVE:
+        if merged[key] < 0:
+            raise ValueError(f"mpc.{key}: must be >= 0, got {merged[key]!r}")
+    if merged["max_steering"] >= math.pi / 2:
+        raise ValueError(f"mpc.max_steering: must be < pi/2 rad, got {merged['max_steering']!r}")
+    if merged["min_acceleration"] > 0:
+        raise ValueError(f"mpc.min_acceleration: must be <= 0, got {merged['min_acceleration']!r}")
+    if merged["max_acceleration"] < 0:
+        raise ValueError(f"mpc.max_acceleration: must be >= 0, got {merged['max_acceleration']!r}")
+    if merged["solver_eps"] >= 1:
+        raise ValueError(f"mpc.solver_eps: must be < 1, got {merged['solver_eps']!r}")
+    for key in merged:
+        if key not in _INTEGERS:
+            merged[key] = float(merged[key])
+    return merged
+
+
+def linearised_rollout(
+    state: np.ndarray, inputs: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Roll ``bicycle_step`` out along ``inputs`` and linearise it at every step.
+
+    :param state: ``[x, lat, heading, speed]``
+    :param inputs: nominal ``[steering, acceleration]`` per step, shape ``(N, 2)``
+    :param dt: [s]
+    :return: nominal states z̄_1..z̄_N ``(N, 4)``, Jacobians ∂z_{k+1}/∂z_k ``(N, 4, 4)`` and
+        ∂z_{k+1}/∂u_k ``(N, 4, 2)``
+    """
+    n = len(inputs)
+    states = np.empty((n, 4))
+    jac_z = np.zeros((n, 4, 4))
+    jac_u = np.zeros((n, 4, 2))
+    x, lat, heading, speed = state.tolist()
+    half = LENGTH / 2
+    for k, (steering, acceleration) in enumerate(inputs.tolist()):
+        tan_d = math.tan(steering)
+        beta = math.atan(0.5 * tan_d)
+        dbeta = 0.5 * (1.0 + tan_d * tan_d) / (1.0 + 0.25 * tan_d * tan_d)  # dβ/dδ
+        cos_c, sin_c = math.cos(heading + beta), math.sin(heading + beta)
+        sin_b, cos_b = math.sin(beta), math.cos(beta)
+        vdt = speed * dt
+        jz, ju = jac_z[k], jac_u[k]
+        jz[0, 0] = jz[1, 1] = jz[2, 2] = 1.0
+        jz[0, 2], jz[0, 3] = -vdt * sin_c, dt * cos_c
+        jz[1, 2], jz[1, 3] = vdt * cos_c, dt * sin_c
+        jz[2, 3] = dt * sin_b / half
+        ju[0, 0] = -vdt * sin_c * dbeta
+        ju[1, 0] = vdt * cos_c * dbeta
+        ju[2, 0] = vdt * cos_b * dbeta / half
+        x += vdt * cos_c
+        lat += vdt * sin_c
+        heading += vdt * sin_b / half
+        free = speed + acceleration * dt
+        speed = min(max(free, MIN_SPEED), MAX_SPEED)
+        if speed == free:  # the plant's speed clip has zero slope while it is active
+            jz[3, 3], ju[3, 1] = 1.0, dt
+        states[k] = x, lat, heading, speed
+    return states, jac_z, jac_u
+
+
+def condense(jac_z: np.ndarray, jac_u: np.ndarray) -> np.ndarray:
+    """Sensitivities of z_1..z_N to u_0..u_{N-1}, ``δz_{k+1} = S[k] @ δu``, shape ``(N, 4, 2N)``."""
+    n = len(jac_z)
+    sens = np.zeros((n, 4, 2 * n))
+    for k in range(n):
+        if k:
+            np.matmul(jac_z[k], sens[k - 1], out=sens[k])
+        sens[k, :, 2 * k : 2 * k + 2] = jac_u[k]
+    return sens
+
+
+def predict_obstacles(obstacles: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Positions of the obstacles at ``times``: double integrators that stop at standstill.
+
+    :param obstacles: ``[x, lat, speed, acceleration]`` now, shape ``(M, 4)``
+    :param times: [s], shape ``(N,)``
+    :return: ``x`` along the road [m], shape ``(M, N)`` (lat is held constant)
+    """
+    speed = np.maximum(obstacles[:, 2:3], 0.0)
+    accel = obstacles[:, 3:4]
+    # Time to standstill: finite only for braking vehicles (inf / positive is inf, no warning).
+    stop = np.where(accel < 0.0, speed, np.inf) / np.maximum(-accel, 1e-12)
+    t = np.minimum(times, stop)
+    return obstacles[:, 0:1] + t * (speed + 0.5 * accel * t)
+
+
+def steering_bound(speed: float, max_steering: float, max_lateral_acceleration: float) -> float:
+    """Largest steering angle whose lateral acceleration v² sin β / (L/2) is admissible [rad]."""
+    sin_beta = max_lateral_acceleration * (LENGTH / 2) / max(speed * speed, 1e-9)
+    if sin_beta >= 1.0:
+        return max_steering
+    return min(max_steering, math.atan(2.0 * math.tan(math.asin(sin_beta))))
+
+
+class MPCController:
+    """Linear time-varying MPC on the bicycle model, one OSQP QP per low-level step.
+
+    :param config: entries overriding :data:`MPC_DEFAULTS`
+
+    Diagnostics after each :meth:`control`: ``last_status`` (OSQP status, or ``"unsolved"``),
+    ``last_iterations``, ``last_slack`` (largest ellipse slack of the solution [m]),
+    ``last_plan`` (planned inputs ``(N, 2)``), ``last_prediction`` (states ``(N, 4)`` the
+    linearised model predicts for the plan), ``solve_count``, ``fallback_count`` (calls that
+    applied the fallback input) and ``approximate_count`` (calls that applied an iterate OSQP
+    stopped at the iteration cap, see :data:`APPROXIMATE_STATUS`).
+    """
+
+    def __init__(self, config: dict | None = None) -> None:
+        self.config = validate_config(config)
+        self.horizon = self.config["horizon"]
+        self.dt = self.config["dt"]
+        self.n_inputs = 2 * self.horizon
+        self.n_slacks = self.horizon * self.config["max_obstacles"]
+        self.times = self.dt * np.arange(1, self.horizon + 1)
+        self._build_qp_data()
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous plan, the last applied input and the solver's warm start."""
+        self._solver: osqp.OSQP | None = None
+        self.last_plan: np.ndarray | None = None
+        self.last_input = np.zeros(2)
+        self.last_prediction: np.ndarray | None = None
+        self.last_status = "unsolved"
+        self.last_iterations = 0
+        self.last_slack = 0.0
+        self.solve_count = 0
+        self.fallback_count = 0
+        self.approximate_count = 0
+
+    # -- QP data -----------------------------------------------------------------------------
+
+    def _build_qp_data(self) -> None:
+        """Constant cost terms, the fixed CSC patterns of P and A, and the buffers of q, l, u."""
+        c, n, nu, ns = self.config, self.horizon, self.n_inputs, self.n_slacks
+        self._tracking_weights = np.tile(
+            [c["weight_lat"], c["weight_heading"], c["weight_speed"]], n
+        )
+        self._input_weights = np.tile([c["weight_steering"], c["weight_acceleration"]], n)
+        rate_weights = np.tile([c["weight_steering_rate"], c["weight_acceleration_rate"]], n)
+        self._first_rate_weights = rate_weights[:2]
+        diff = np.eye(nu) - np.eye(nu, k=-2)  # rows u_k - u_{k-1}; u_{-1} enters q
+        self._input_hessian = 2.0 * (
+            np.diag(self._input_weights) + diff.T @ (rate_weights[:, None] * diff)
+        )
+        self._reference = np.empty((n, 3))  # lat*, ψ*, v* per step
+        self._input_reference = np.zeros((n, 2))  # 0, a* per step
+
+        # P (upper triangle, CSC): dense over the inputs, diagonal over the slacks.
+        rows, cols = np.triu_indices(nu)
+        order = np.lexsort((rows, cols))  # CSC order: by column, then row
+        self._triu = (rows[order], cols[order])
+        n_triu = len(order)
+        p_indices = np.concatenate([self._triu[0], nu + np.arange(ns)])
+        p_indptr = np.concatenate(
+            [[0], np.cumsum(np.arange(1, nu + 1)), n_triu + np.arange(1, ns + 1)]
+        )
+        self._p_pattern = (p_indices.astype(np.int64), p_indptr.astype(np.int64))
+        self._px = np.empty(n_triu + ns)
+        self._px_inputs = self._px[:n_triu]
+        self._px[n_triu:] = 2.0 * c["slack_weight"]
+
+        # A rows: input bounds [0, nu), ellipses [nu, nu + ns), slack bounds [nu + ns, nu + 2ns).
+        # An input column holds its bound row and every ellipse row, a slack column two ones.
+        per_input = 1 + ns
+        a_indices = np.concatenate(
+            [np.concatenate([[j], nu + np.arange(ns)]) for j in range(nu)]
+            + [np.array([nu + s, nu + ns + s]) for s in range(ns)]
+        )
+        a_indptr = np.concatenate(
+            [per_input * np.arange(nu + 1), per_input * nu + 2 * np.arange(1, ns + 1)]
+        )
+        self._a_pattern = (a_indices.astype(np.int64), a_indptr.astype(np.int64))
+        self._ax = np.ones(len(a_indices))
+        self._ax_ellipse = self._ax[: per_input * nu].reshape(nu, per_input)[:, 1:]  # a view
+        self._ax_ellipse[:] = 0.0
+
+        self._q = np.zeros(nu + ns)  # slacks: purely quadratic, a linear term spoils the tolerance
+        self._lower = np.concatenate([np.zeros(nu), np.full(ns, -np.inf), np.zeros(ns)])
+        self._upper = np.concatenate([np.zeros(nu), np.full(ns, np.inf), np.full(ns, np.inf)])
+        self._lower_inputs = self._lower[:nu].reshape(n, 2)  # views, refreshed every call
+        self._upper_inputs = self._upper[:nu].reshape(n, 2)
+        self._lower_inputs[:, 1] = c["min_acceleration"]
+        self._upper_inputs[:, 1] = c["max_acceleration"]
+        self._lower_ellipse = self._lower[nu : nu + ns]
+        self._ellipse_rows_used = 0
+        axes = np.array([c["ellipse_longitudinal"], c["ellipse_lateral"]])
+        self._inverse_axes_squared = 1.0 / axes**2
+        self._ref_accel = np.zeros(n)
+
+    def _setup_solver(self) -> None:
+        nu, ns = self.n_inputs, self.n_slacks
+        size = nu + ns
+        p = sp.csc_matrix((self._px.copy(), *self._p_pattern), shape=(size, size))
+        a = sp.csc_matrix((self._ax.copy(), *self._a_pattern), shape=(nu + 2 * ns, size))
+        self._solver = osqp.OSQP()
+        settings = dict(
+            eps_abs=self.config["solver_eps"],
+            eps_rel=self.config["solver_eps"],
+            max_iter=self.config["solver_max_iter"],
+            polishing=False,
+            adaptive_rho=True,
+            adaptive_rho_interval=25,  # iteration based (0 would be time based, not reproducible)
+            check_termination=5,
+            check_dualgap=False,  # the duality gap turns NaN on warm re-solves and stalls
+            warm_starting=True,
+            verbose=False,
+        )
+        self._solver.setup(p, self._q, a, self._lower, self._upper, **settings)
+
+    def _set_tracking_cost(
+        self, sens: np.ndarray, offset: np.ndarray, ref_accel: np.ndarray
+    ) -> None:
+        """Fill the input block of P and q (OSQP's ½wᵀPw + qᵀw) from the tracking and input costs."""
+        gain = sens[:, 1:4, :].reshape(-1, self.n_inputs)  # (lat, ψ, v) at steps 1..N
+        error = offset[:, 1:4].ravel() - self._reference.ravel()
+        weighted = self._tracking_weights[:, None] * gain
+        hessian = 2.0 * (gain.T @ weighted) + self._input_hessian
+        self._px_inputs[:] = hessian[self._triu]
+        self._input_reference[:, 1] = ref_accel
+        gradient = 2.0 * (weighted.T @ error - self._input_weights * self._input_reference.ravel())
+        gradient[:2] -= 2.0 * self._first_rate_weights * self.last_input
+        self._q[: self.n_inputs] = gradient
+
+    def _set_ellipse_rows(
+        self, sens: np.ndarray, offset: np.ndarray, nominal: np.ndarray, obstacles: np.ndarray
+    ) -> None:
+        """Fill the ellipse rows ``n·S u + s >= h - n·(offset - p_j)`` of A and l.
+
+        Row ``j·N + k`` holds obstacle j at step k+1; unused rows are emptied and left free.
+        """
+        rows = len(obstacles) * self.horizon
+        if rows < self._ellipse_rows_used:
+            self._ax_ellipse[:, rows:] = 0.0
+            self._lower_ellipse[rows:] = -np.inf
+        self._ellipse_rows_used = rows
+        if not rows:
+            return
+        obs_x = predict_obstacles(obstacles, self.times)  # (M', N)
+        obs_lat = obstacles[:, 1:2]
+        dx = nominal[:, 0] - obs_x
+        dy = nominal[:, 1] - obs_lat
+        gx = dx * self._inverse_axes_squared[0]  # half the gradient of the ellipse function
+        gy = dy * self._inverse_axes_squared[1]
+        norm = np.hypot(gx, gy)
+        centred = norm == 0.0
+        if centred.any():  # exactly on the obstacle's centre: push backwards
+            dx[centred] = -1e-6
+            gx = dx * self._inverse_axes_squared[0]
+            norm = np.hypot(gx, gy)
+        nx, ny = gx / norm, gy / norm
+        # Tangent half-plane at the radial projection p_j + d / r: n·(p - p_j) >= r / |∇|.
+        lower = np.sqrt(dx * gx + dy * gy) / norm
+        lower -= nx * (offset[:, 0] - obs_x)
+        lower -= ny * (offset[:, 1] - obs_lat)
+        coef = nx[..., None] * sens[:, 0, :] + ny[..., None] * sens[:, 1, :]  # (M', N, 2N)
+        self._ax_ellipse[:, :rows] = coef.reshape(rows, self.n_inputs).T
+        self._lower_ellipse[:rows] = lower.ravel()
+
+    def _select_obstacles(self, x: float, obstacles: np.ndarray) -> np.ndarray:
+        """The nearest ``max_obstacles`` obstacles within ``ellipse_range`` of ``x`` along the road."""
+        obstacles = np.asarray(obstacles, dtype=float)
+        if not obstacles.size:
+            return obstacles.reshape(0, 4)
+        if obstacles.ndim != 2 or obstacles.shape[1] != 4:
+            raise ValueError(f"obstacles: expected shape (M, 4), got {obstacles.shape}")
+        distance = np.abs(obstacles[:, 0] - x)
+        keep = distance <= self.config["ellipse_range"]
+        if np.count_nonzero(keep) > self.config["max_obstacles"]:
+            nearest = np.argsort(distance, kind="stable")[: self.config["max_obstacles"]]
+            keep = np.zeros(len(obstacles), dtype=bool)
+            keep[nearest] = distance[nearest] <= self.config["ellipse_range"]
+        return obstacles[keep]
+
+    # -- control -----------------------------------------------------------------------------
+
+    def control(
+        self,
+        state: np.ndarray,
+        ref_lat: np.ndarray,
+        ref_lat_rate: np.ndarray,
+        ref_speed: np.ndarray,
+        obstacles: np.ndarray,
+    ) -> tuple[float, float]:
+        """Solve the MPC problem and return the first input.
+
+        :param state: ego ``[x, lat, heading, speed]`` now
+        :param ref_lat: reference lat at t+dt ... t+N·dt [m], shape ``(N,)``
+        :param ref_lat_rate: reference d lat/dt at the same times [m/s], shape ``(N,)``
+        :param ref_speed: reference speed at the same times [m/s], shape ``(N,)``
+        :param obstacles: surrounding vehicles now, one ``[x, lat, speed, acceleration]`` per
+            row, shape ``(M, 4)`` (M may be 0)
+        :return: (steering [rad], acceleration [m/s²]) to apply over the next dt
+        """
+        state = np.asarray(state, dtype=float)
+        reference = self._reference
+        reference[:, 0] = ref_lat
+        reference[:, 2] = ref_speed
+        reference[:, 1] = np.arctan2(ref_lat_rate, reference[:, 2])
+        ref_accel = self._reference_acceleration()
+        bound = steering_bound(
+            state[3], self.config["max_steering"], self.config["max_lateral_acceleration"]
+        )
+        self._lower_inputs[:, 0] = -bound
+        self._upper_inputs[:, 0] = bound
+
+        nominal_u = self._nominal_inputs(ref_accel)
+        nominal_z, jac_z, jac_u = linearised_rollout(state, nominal_u, self.dt)
+        sens = condense(jac_z, jac_u)
+        offset = nominal_z - sens @ nominal_u.ravel()  # z_k = offset_k + S_k u
+        self._set_tracking_cost(sens, offset, ref_accel)
+        self._set_ellipse_rows(sens, offset, nominal_z, self._select_obstacles(state[0], obstacles))
+
+        plan = self._solve()
+        if plan is None:
+            self.fallback_count += 1
+            plan = nominal_u if self.last_plan is not None else self._feedback(state)
+        self.last_plan = plan
+        self.last_prediction = offset + sens @ plan.ravel()
+        self.last_input = plan[0].copy()
+        return float(plan[0, 0]), float(plan[0, 1])
+
+    def _reference_acceleration(self) -> np.ndarray:
+        """a*_k of the speed reference [m/s²], shape ``(N,)``; the first step repeats the second."""
+        speeds = self._reference[:, 2]
+        accel = self._ref_accel
+        if self.horizon > 1:
+            np.subtract(speeds[1:], speeds[:-1], out=accel[1:])
+            accel[1:] /= self.dt
+            accel[0] = accel[1]
+        return accel
+
+    def _nominal_inputs(self, ref_accel: np.ndarray) -> np.ndarray:
+        """The previous plan shifted by one step, or zero steering and a* at first; ``(N, 2)``."""
+        nominal = np.empty((self.horizon, 2))
+        if self.last_plan is None:
+            nominal[:, 0] = 0.0
+            nominal[:, 1] = ref_accel
+        else:
+            nominal[:-1] = self.last_plan[1:]
+            nominal[-1] = self.last_plan[-1]
+        np.maximum(nominal, self._lower_inputs, out=nominal)
+        return np.minimum(nominal, self._upper_inputs, out=nominal)
+
+    def _solve(self) -> np.ndarray | None:
+        """Update and solve the QP; the planned inputs ``(N, 2)``, or None if OSQP failed."""
+        if self._solver is None:
+            self._setup_solver()
+        else:
+            self._solver.update(q=self._q, l=self._lower, u=self._upper, Px=self._px, Ax=self._ax)
+        result = self._solver.solve(raise_error=False)
+        self.solve_count += 1
+        self.last_status = result.info.status
+        self.last_iterations = result.info.iter
+        solution = result.x
+        if not math.isfinite(solution.sum()):
+            self._solver = None  # set up afresh at the next call: no warm start from NaNs
+            return None
+        if self.last_status not in ACCEPTED_STATUS:
+            if self.last_status not in APPROXIMATE_STATUS:
+                return None
+            if result.info.prim_res > self.config["solver_accept_residual"]:
+                return None
+            self.approximate_count += 1
+        self.last_slack = float(solution[self.n_inputs :].max()) if self.n_slacks else 0.0
+        inputs = np.maximum(solution[: self.n_inputs].reshape(self.horizon, 2), self._lower_inputs)
+        return np.minimum(inputs, self._upper_inputs, out=inputs)
+
+    def _feedback(self, state: np.ndarray) -> np.ndarray:
+        """Fallback without a previous plan: proportional lateral and speed feedback, held [N, 2]."""
+        lat_ref, heading_ref, speed_ref = self._reference[0]
+        speed = max(state[3], 1.0)
+        steering = -2.0 * (state[1] - lat_ref) / speed - (state[2] - heading_ref)
+        acceleration = (speed_ref - state[3]) / (3.0 * self.dt)
+        plan = np.tile([steering, acceleration], (self.horizon, 1))
+        return np.clip(plan, self._lower_inputs, self._upper_inputs)

@@ -1,0 +1,134 @@
+"""The observation: a flat ``Box`` an MLP can learn from and a planner can decode.
+
+Layout, all in SI units (float64), shape ``(EGO_FEATURES + K * VEHICLE_FEATURES,)``:
+
+* ego: ``lat`` [m] (offset from the right lane centre towards the left lane), ``speed`` [m/s],
+  ``acceleration`` [m/s²], the mode one-hot (5), ``lc_elapsed`` [s] (time since the current QLC or
+  Return began, 0 if none), ``lc_duration`` [s] (its total duration), ``lc_start_lat`` [m] (its
+  start), ``ref_lane`` (0 right, 1 left: the lane centre the reference holds when no manoeuvre is
+  in progress);
+* the K nearest vehicles by longitudinal distance, rows of ``presence`` (1/0), ``dx`` [m]
+  (centre to centre, positive ahead), ``dy`` [m] (lateral, positive towards the left lane),
+  ``dv`` [m/s] (their speed minus the ego's), ``acceleration`` [m/s²] (sensed looking back over
+  the last low-level step). Absent rows are zeros.
+
+:func:`decode` turns the vector back into a :class:`Scene`; agents use it, nothing else.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hmdp_gym.hmdp import N_MODES, Mode
+
+EGO_FEATURES = ("lat", "speed", "acceleration", *(f"mode_{m.name.lower()}" for m in Mode),
+                "lc_elapsed", "lc_duration", "lc_start_lat", "ref_lane")
+VEHICLE_FEATURES = ("presence", "dx", "dy", "dv", "acceleration")
+N_EGO = len(EGO_FEATURES)
+N_VEHICLE = len(VEHICLE_FEATURES)
+
+# Typical magnitudes of each feature, used by learning agents to scale their inputs.
+EGO_SCALE = np.array([3.8, 30.0, 5.0, 1, 1, 1, 1, 1, 2.4, 2.4, 3.8, 1.0])
+VEHICLE_SCALE = np.array([1.0, 100.0, 3.8, 20.0, 5.0])
+
+
+def observation_size(vehicles_count: int) -> int:
+    return N_EGO + N_VEHICLE * vehicles_count
+
+
+def feature_scale(vehicles_count: int) -> np.ndarray:
+    """Per-feature scale, shape ``(observation_size,)``: divide by it to get O(1) inputs."""
+    return np.concatenate([EGO_SCALE, np.tile(VEHICLE_SCALE, vehicles_count)])
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A decoded observation; arrays of the present vehicles have shape ``(n,)``."""
+
+    lat: float
+    speed: float
+    acceleration: float
+    mode: Mode
+    lc_elapsed: float
+    lc_duration: float
+    lc_start_lat: float
+    ref_lane: int
+    dx: np.ndarray
+    dy: np.ndarray
+    dv: np.ndarray
+    others_acceleration: np.ndarray
+
+    def lanes(self, lane_width: float) -> np.ndarray:
+        """Lane of each vehicle (0 right, 1 left), from its lateral position."""
+        return np.rint((self.lat + self.dy) / lane_width).astype(np.int64)
+
+    @property
+    def others_speed(self) -> np.ndarray:
+        return self.speed + self.dv
+
+
+def encode(
+    ego: np.ndarray,
+    mode: Mode,
+    lc: tuple[float, float, float],
+    ref_lane: int,
+    ego_acceleration: float,
+    others: np.ndarray,
+    vehicles_count: int,
+    perception_distance: float,
+) -> np.ndarray:
+    """Build the observation vector.
+
+    :param ego: ``[x, lat, heading, speed]``
+    :param lc: ``(lc_elapsed, lc_duration, lc_start_lat)``
+    :param others: ``(n, 4)`` rows ``[x, lat, speed, sensed acceleration]``
+    """
+    obs = np.zeros(observation_size(vehicles_count))
+    obs[0], obs[1], obs[2] = ego[1], ego[3], ego_acceleration
+    obs[3 + int(mode)] = 1.0
+    obs[3 + N_MODES : N_EGO - 1] = lc
+    obs[N_EGO - 1] = ref_lane
+    if len(others):
+        dx = others[:, 0] - ego[0]
+        near = np.flatnonzero(np.abs(dx) <= perception_distance)
+        near = near[np.argsort(np.abs(dx[near]), kind="stable")][:vehicles_count]
+        rows = obs[N_EGO:].reshape(vehicles_count, N_VEHICLE)
+        k = len(near)
+        rows[:k, 0] = 1.0
+        rows[:k, 1] = dx[near]
+        rows[:k, 2] = others[near, 1] - ego[1]
+        rows[:k, 3] = others[near, 2] - ego[3]
+        rows[:k, 4] = others[near, 3]
+    return obs
+
+
+def decode(obs: np.ndarray) -> Scene:
+    """Observation vector -> :class:`Scene`. Raises ValueError on a malformed or non-finite one."""
+    obs = np.asarray(obs, dtype=float)
+    if obs.ndim != 1 or (obs.size - N_EGO) % N_VEHICLE or obs.size < N_EGO:
+        raise ValueError(f"observation: expected a flat vector of {N_EGO} + {N_VEHICLE}·K values, got shape {obs.shape}")
+    bad = np.flatnonzero(~np.isfinite(obs))
+    if bad.size:
+        raise ValueError(f"observation[{bad[0]}]: expected a finite number, got {obs[bad[0]]!r}")
+    one_hot = obs[3 : 3 + N_MODES]
+    if not np.isclose(one_hot.sum(), 1.0) or not np.all((one_hot == 0) | (one_hot == 1)):
+        raise ValueError(f"observation[3:8]: the mode must be one-hot, got {one_hot.tolist()}")
+    rows = obs[N_EGO:].reshape(-1, N_VEHICLE)
+    present = rows[:, 0] > 0.5
+    lc_elapsed, lc_duration, lc_start_lat = obs[3 + N_MODES : N_EGO - 1]
+    return Scene(
+        lat=float(obs[0]),
+        speed=float(obs[1]),
+        acceleration=float(obs[2]),
+        mode=Mode(int(np.argmax(one_hot))),
+        lc_elapsed=float(lc_elapsed),
+        lc_duration=float(lc_duration),
+        lc_start_lat=float(lc_start_lat),
+        ref_lane=int(round(obs[N_EGO - 1])),
+        dx=rows[present, 1].copy(),
+        dy=rows[present, 2].copy(),
+        dv=rows[present, 3].copy(),
+        others_acceleration=rows[present, 4].copy(),
+    )

@@ -1,0 +1,245 @@
+"""Scenario schema (hmdp_gym.scenario) and the named scenario generators (hmdp_gym.scenarios)."""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hmdp_gym import scenarios
+from hmdp_gym.scenario import (
+    MAX_SPEED,
+    SpeedProfile,
+    load_scenario_file,
+    parse_profile,
+    parse_scenario,
+    scenario_to_dict,
+)
+
+PAPER = scenarios.paper_scenario()
+
+# ----------------------------------------------------------------------------- schema round trip
+
+finite = st.floats(-500.0, 500.0, allow_nan=False, allow_infinity=False)
+speeds = st.floats(0.0, MAX_SPEED, allow_nan=False)
+
+
+@st.composite
+def profiles(draw):
+    if draw(st.booleans()):
+        return draw(speeds)
+    times = sorted(set(draw(st.lists(st.floats(0.0, 30.0, allow_nan=False), min_size=1, max_size=5))))
+    return [[t, draw(speeds)] for t in times]
+
+
+@st.composite
+def scenario_dicts(draw):
+    """Valid schema dicts: vehicles spaced along their lane so none overlap at t = 0."""
+    vehicles = []
+    occupied = {"right": [0.0], "left": []}  # the ego at x = 0 in the right lane
+    for i in range(draw(st.integers(0, 6))):
+        lane = draw(st.sampled_from(["right", "left"]))
+        x = draw(finite)
+        if any(abs(x - other) < 5.0 for other in occupied[lane]):
+            continue
+        occupied[lane].append(x)
+        behavior = draw(st.sampled_from(["idm", "profile"]))
+        vehicle = {"name": f"V{i}", "lane": lane, "x": x, "speed": draw(profiles()), "behavior": behavior}
+        if behavior == "idm" and draw(st.booleans()):
+            vehicle["max_acceleration"] = draw(st.floats(0.1, 10.0))
+        vehicles.append(vehicle)
+    return {
+        "name": draw(st.text(min_size=1, max_size=8)),
+        "ego": {"lane": "right", "x": 0.0, "speed": draw(speeds)},
+        "vehicles": vehicles,
+        "duration": draw(st.floats(0.1, 60.0)),
+    }
+
+
+@settings(max_examples=60, deadline=None)
+@given(scenario_dicts())
+def test_schema_round_trip(data):
+    scenario = parse_scenario(data)
+    as_dict = scenario_to_dict(scenario)
+    assert parse_scenario(as_dict) == scenario
+    assert json.loads(json.dumps(as_dict)) == as_dict  # JSON-able
+    assert scenario_to_dict(parse_scenario(as_dict)) == as_dict
+    assert len(scenario.vehicles) == len(data["vehicles"])
+    for spec, raw in zip(scenario.vehicles, data["vehicles"], strict=True):
+        assert spec.x == raw["x"] and spec.behavior == raw["behavior"]
+        first = raw["speed"] if not isinstance(raw["speed"], list) else raw["speed"][0][1]
+        assert spec.profile.speeds[0] == first
+
+
+def test_paper_scenario_parses_and_round_trips(tmp_path):
+    scenario = parse_scenario(PAPER, name="paper")
+    assert [v.name for v in scenario.vehicles] == ["Or", "Og", "Ob"]
+    assert scenario.ego_speed == 25.0 and scenario.duration == 11.0
+    file = tmp_path / "paper.json"
+    file.write_text(json.dumps(PAPER))
+    assert load_scenario_file(file) == scenario
+
+
+# ----------------------------------------------------------------------------- speed profiles
+
+
+def test_speed_profile_interpolates_and_integrates_exactly():
+    profile = parse_profile([[0.0, 20.0], [0.8, 20.0], [2.0, 34.0]], "p")
+    assert profile.speed(0.0) == 20.0 and profile.speed(0.8) == 20.0
+    assert profile.speed(1.4) == pytest.approx(27.0)
+    assert profile.speed(10.0) == 34.0  # held after the last breakpoint
+    assert profile.acceleration(1.0) == pytest.approx(14.0 / 1.2)
+    assert profile.acceleration(0.5) == 0.0 and profile.acceleration(3.0) == 0.0
+    # ∫ v dt: 0.8 s at 20, a trapezoid (20 -> 34) over 1.2 s, then 1 s at 34.
+    assert profile.distance(0.0, 3.0) == pytest.approx(16.0 + 1.2 * 27.0 + 34.0)
+    t = np.linspace(0.3, 2.7, 200001)
+    v = np.interp(t, profile.times, profile.speeds)
+    assert profile.distance(0.3, 2.7) == pytest.approx(np.trapezoid(v, t), abs=1e-6)
+    assert SpeedProfile((0.0,), (5.0,)).is_constant and not profile.is_constant
+
+
+# ----------------------------------------------------------------------------- errors name the path
+
+
+def _with(change) -> dict:
+    data = copy.deepcopy(PAPER)
+    change(data)
+    return data
+
+
+BAD_SCENARIOS = [
+    (
+        lambda d: d["vehicles"][2].update(lane="middle"),
+        r"scenario\.vehicles\[2\]\.lane: expected \"left\" or \"right\"",
+    ),
+    (lambda d: d["vehicles"][0].update(colour="red"), r"scenario\.vehicles\[0\]\.colour: unknown field"),
+    (lambda d: d.update(weather="rain"), r"scenario\.weather: unknown field"),
+    (lambda d: d["vehicles"][1].update(speed=-1.0), r"scenario\.vehicles\[1\]\.speed: must be >= 0"),
+    (lambda d: d["vehicles"][1].update(speed=50.0), r"scenario\.vehicles\[1\]\.speed: must be <= 45"),
+    (lambda d: d["ego"].update(speed=math.nan), r"scenario\.ego\.speed: expected a finite number"),
+    (lambda d: d["vehicles"][0].update(x=math.nan), r"scenario\.vehicles\[0\]\.x: expected a finite number"),
+    (lambda d: d["vehicles"][1].update(x="far"), r"scenario\.vehicles\[1\]\.x: expected a number"),
+    (
+        lambda d: d["vehicles"][2]["speed"][1].__setitem__(1, math.nan),
+        r"scenario\.vehicles\[2\]\.speed\[1\]\[1\]",
+    ),
+    (
+        lambda d: d["vehicles"][2]["speed"][2].__setitem__(0, 0.4),
+        r"scenario\.vehicles\[2\]\.speed\[2\]\[0\]: profile times must be strictly increasing",
+    ),
+    (
+        lambda d: d["vehicles"][2]["speed"][0].__setitem__(0, -1.0),
+        r"scenario\.vehicles\[2\]\.speed\[0\]\[0\]",
+    ),
+    (lambda d: d["vehicles"][2].update(speed=[]), r"scenario\.vehicles\[2\]\.speed: a speed profile needs"),
+    (
+        lambda d: d["vehicles"][2].update(speed=[[0.0]]),
+        r"scenario\.vehicles\[2\]\.speed\[0\]: expected a \[t, v\]",
+    ),
+    (lambda d: d.update(duration=0.0), r"scenario\.duration: must be > 0"),
+    (lambda d: d.update(duration=-3.0), r"scenario\.duration: must be > 0"),
+    (lambda d: d.update(duration=math.inf), r"scenario\.duration: expected a finite number"),
+    (lambda d: d["vehicles"][0].update(behavior="aggressive"), r"scenario\.vehicles\[0\]\.behavior"),
+    (lambda d: d["vehicles"][1].update(max_acceleration=2.0), r"scenario\.vehicles\[1\]\.max_acceleration"),
+    (lambda d: d["ego"].update(lane="left"), r"scenario\.ego\.lane"),
+    (lambda d: d["ego"].pop("x"), r"scenario\.ego\.x: missing required field"),
+    (lambda d: d.update(vehicles={}), r"scenario\.vehicles: expected a list"),
+    (
+        lambda d: d["vehicles"][1].update(lane="right", x=3.0),
+        r"scenario\.vehicles\[1\]\.x: overlaps scenario\.ego",
+    ),
+    (
+        lambda d: d["vehicles"][2].update(x=d["vehicles"][1]["x"] - 4.9),
+        r"scenario\.vehicles\[2\]\.x: overlaps",
+    ),
+]
+
+
+@pytest.mark.parametrize("change, message", BAD_SCENARIOS)
+def test_bad_scenario_names_the_path(change, message):
+    with pytest.raises(ValueError, match=message):
+        parse_scenario(_with(change))
+
+
+def test_touching_vehicles_are_not_overlapping():
+    data = _with(lambda d: d["vehicles"][1].update(lane="right", x=5.0))  # bumper to bumper
+    assert parse_scenario(data).vehicles[1].x == 5.0
+
+
+def test_scenario_files(tmp_path):
+    with pytest.raises(ValueError, match="does not exist"):
+        load_scenario_file(tmp_path / "missing.json")
+    broken = tmp_path / "broken.json"
+    broken.write_text('{"ego": {"x": 0.0,')
+    with pytest.raises(ValueError, match=r"broken\.json.*not valid JSON"):
+        load_scenario_file(broken)
+    not_object = tmp_path / "list.json"
+    not_object.write_text("[1, 2]")
+    with pytest.raises(ValueError, match="scenario: expected an object"):
+        load_scenario_file(not_object)
+    bad_field = tmp_path / "bad.json"
+    bad_field.write_text(json.dumps(_with(lambda d: d["vehicles"][0].update(lane="up"))))
+    with pytest.raises(ValueError, match=r"scenario\.vehicles\[0\]\.lane"):
+        load_scenario_file(bad_field)
+
+
+# ----------------------------------------------------------------------------- generators
+
+
+@pytest.mark.parametrize("setting", scenarios.traffic_settings())
+def test_random_scenarios_are_valid_and_seeded(setting):
+    data = scenarios.random_scenario(np.random.default_rng(3), setting)
+    again = scenarios.random_scenario(np.random.default_rng(3), setting)
+    assert data == again
+    scenario = parse_scenario(data, name=setting)
+    density, surge, obstacle = setting.split("-")
+    lanes = [v.lane for v in scenario.vehicles]
+    assert lanes.count(1) >= 2, "a platoon in the target lane"
+    obstacle_spec = scenario.vehicles[0]
+    assert obstacle_spec.name == "Or" and obstacle_spec.lane == 0 and obstacle_spec.x > 0
+    assert (obstacle_spec.initial_speed == 0.0) == (obstacle == "stopped")
+    surging = [v for v in scenario.vehicles if not v.profile.is_constant]
+    assert len(surging) == (0 if surge == "calm" else 1)
+    low, high = scenarios.DENSITIES[density]
+    left = sorted(v.x for v in scenario.vehicles if v.lane == 1)
+    gaps = np.diff(left) - scenarios.LENGTH
+    assert np.all(gaps >= low - 1e-9) and np.all(gaps <= high + 1e-9)
+
+
+def test_random_scenarios_differ_between_seeds():
+    a = scenarios.random_scenario(np.random.default_rng(0), "dense-sudden-slow")
+    b = scenarios.random_scenario(np.random.default_rng(1), "dense-sudden-slow")
+    assert a != b
+
+
+def test_traffic_settings():
+    names = scenarios.traffic_settings()
+    assert len(names) == len(set(names)) == 18
+    assert scenarios.validate_settings(None) == names
+    assert scenarios.validate_settings("sparse-calm-slow") == ["sparse-calm-slow"]
+    for name in names:
+        assert scenarios.describe_setting(name)
+    with pytest.raises(
+        ValueError, match=r"traffic_settings\[1\]: unknown traffic setting 'dense-calm-parked'"
+    ):
+        scenarios.validate_settings(["dense-calm-slow", "dense-calm-parked"])
+    with pytest.raises(ValueError, match="traffic_settings: unknown traffic setting"):
+        scenarios.validate_settings("heavy")
+    with pytest.raises(ValueError, match="traffic_settings: expected a setting name or a non-empty list"):
+        scenarios.validate_settings([])
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_nominal_scenarios_have_constant_accelerations(seed):
+    scenario = parse_scenario(scenarios.nominal_scenario(np.random.default_rng(seed)))
+    for vehicle in scenario.vehicles:
+        assert vehicle.behavior == "profile"
+        p = vehicle.profile
+        assert len(p.times) <= 2  # one linear piece: constant acceleration over the episode
+        assert p.acceleration(0.0) == p.acceleration(scenario.duration / 2)
+        assert min(p.speeds) >= (0.0 if vehicle.name == "Or" else 1.0)
