@@ -149,6 +149,10 @@ class EgoBatch:
         keep = ~done | (self.mode == Mode.QLC) | (self.mode == Mode.RETURN)
         self.m_active = self.m_active & keep
 
+    def settled_lane(self) -> np.ndarray:
+        """The lane held with no lateral motion pending, or -1 during a lane change, ``(B,)``."""
+        return np.where(~self.m_active | self.lateral_complete(), self.lane, -1)
+
     def at_target(self, p: ModelParameters) -> np.ndarray:
         return (self.lane == 1) & (~self.m_active | (self.m_target > 0.0))
 
@@ -278,24 +282,50 @@ class Constraints:
         gap = self.others.distance(k, ego_x)[:, self.left] - LENGTH
         return (gap <= self.p.d_safe).any(axis=1)
 
-    def violated(self, k0: int, xs: np.ndarray, lats: np.ndarray) -> np.ndarray:
-        """C1 or C3 violated over sub-steps k0+1 .. k0+K: (B,) bool; xs, lats ``(B, K)``."""
+    def followers(self, settled_lane: np.ndarray) -> np.ndarray:
+        """Vehicles behind the ego in the lane it holds without moving laterally, ``(B, n)``.
+
+        They are left out of C3: being rear-ended while wholly in one's lane is the follower's
+        fault (the env's ``collision_at_fault`` uses the same rule), and no action of the ego
+        could prevent it under a worst-case prediction of the follower.
+        """
+        return (~self.others.ahead & (self.others.lane[None, :] == settled_lane[:, None]))
+
+    def violated(self, k0: int, xs: np.ndarray, lats: np.ndarray, settled_lane: np.ndarray) -> np.ndarray:
+        """C1 or C3 violated over sub-steps k0+1 .. k0+K: (B,) bool; xs, lats ``(B, K)``.
+
+        :param settled_lane: per hypothesis, the lane held without lateral motion over the
+            period, or -1 while changing lanes, ``(B,)``
+        """
         p = self.p
         if self.others.n == 0:
             return np.zeros(len(xs), dtype=bool)
         k = k0 + 1 + np.arange(xs.shape[1])
-        half = 0.5 * p.vehicle_width
-        in_right = lats - half < 0.5 * p.lane_width  # (B, K)
-        in_left = lats + half > 0.5 * p.lane_width
-        overlapped = np.where(self.right[None, None, :], in_right[:, :, None], in_left[:, :, None])
         gap = self.others.distance(k, xs) - LENGTH  # (B, K, n)
-        bad = (overlapped & (gap < p.collision_margin)).any(axis=(1, 2))
+        relevant = self.overlapped(lats) & ~self.followers(settled_lane)[:, None, :]
+        bad = (relevant & (gap < p.collision_margin)).any(axis=(1, 2))
         if self.right_ahead.any():
             centre_in_right = lats < 0.5 * p.lane_width
             lead_gap = self.others.gap_ahead(k, xs)[:, :, self.right_ahead]
             still_ahead = self.others.high[k][None][:, :, self.right_ahead] >= xs[:, :, None]
             bad |= (centre_in_right[:, :, None] & still_ahead & (lead_gap < p.d_safe)).any(axis=(1, 2))
         return bad
+
+    def overlapped(self, lats: np.ndarray) -> np.ndarray:
+        """Whether the ego's body overlaps each vehicle's lane, ``(B, K, n)`` from lats ``(B, K)``."""
+        half = 0.5 * self.p.vehicle_width
+        in_right = lats - half < 0.5 * self.p.lane_width
+        in_left = lats + half > 0.5 * self.p.lane_width
+        return np.where(self.right[None, None, :], in_right[:, :, None], in_left[:, :, None])
+
+    def clearance(self, k0: int, xs: np.ndarray, lats: np.ndarray, settled_lane: np.ndarray) -> np.ndarray:
+        """Smallest bumper gap [m] to a vehicle that C3 watches over the period, ``(B,)``."""
+        if self.others.n == 0:
+            return np.full(len(xs), np.inf)
+        k = k0 + 1 + np.arange(xs.shape[1])
+        gap = self.others.distance(k, xs) - LENGTH
+        relevant = self.overlapped(lats) & ~self.followers(settled_lane)[:, None, :]
+        return np.where(relevant, gap, np.inf).min(axis=(1, 2))
 
 
 def action_labels(modes: list[int], start: int) -> list[str]:

@@ -8,8 +8,13 @@ policy π̄ (the rule-based agent, :func:`agents.rule_based.baseline_modes`) rol
 model until the goal; a rollout that breaks a constraint or misses the goal within
 ``rollout_steps`` gives J̄ = ∞. Leaves are rolled out in increasing order of their running cost
 and the search stops once no leaf can beat the best (J̄ >= 0): branch and bound, still exact.
-Ties go to the sequence that reaches the goal sooner. If nothing is feasible, the planner falls
-back to the allowed first mode whose predicted clearance to the other vehicles is largest.
+Ties go to the sequence that reaches the goal sooner.
+
+If no sequence reaches the goal (J̄ = ∞ everywhere: the HMDP is infeasible), the planner falls
+back in two tiers and says so in ``diagnostics["fallback"]``: first the cheapest horizon plan that
+keeps the constraints and from which the ego can still brake to a safe standstill in a lane
+(abandoning a change in progress); if there is none, the allowed first mode whose predicted
+clearance to the vehicles it could hit is largest.
 """
 
 from __future__ import annotations
@@ -37,6 +42,8 @@ from hmdp_gym.observation import Scene, decode
 
 LENGTH = 5.0  # vehicle length [m]
 CHUNK = 64  # leaves rolled out per branch-and-bound batch
+# Tie-break of the last-resort fallback, by first mode: Braking, Return, Cruise, QLC, Acceleration.
+FALLBACK_PREFERENCE = np.array([2, 0, 3, 4, 1])
 
 
 @dataclass
@@ -135,6 +142,8 @@ class HMDPMPCAgent(Agent):
         leaves, sequences, running, goal_step = self._expand(root, others, constraints, prune=True)
         if len(leaves):
             plan = self._best(leaves, sequences, running, goal_step, others, constraints)
+            if plan is None:
+                plan = self._safe_stop(leaves, sequences, running, others, constraints)
             if plan is not None:
                 return plan
         return self._fallback(root, others, constraints)
@@ -149,7 +158,8 @@ class HMDPMPCAgent(Agent):
 
         Returns the leaves (EgoBatch at step N), their sequences ``(L, N)``, running costs
         ``Σ_{i<N} J(s(i))`` and the first step at which each reached the goal (inf if none).
-        Without pruning, the running cost is replaced by the smallest clearance [m] seen.
+        Without pruning, the running cost is replaced by ``(first_bad, clearance)``: the first
+        period in which a constraint breaks (inf if none) and the smallest clearance [m] seen.
         """
         p = self.params
         batch = root
@@ -157,6 +167,7 @@ class HMDPMPCAgent(Agent):
         running = self._stage_cost(root)
         goal_step = np.where(self._is_goal(root), 0.0, np.inf)
         clearance = np.full(1, np.inf)
+        first_bad = np.full(1, np.inf)  # first period with a broken constraint
         for i in range(self.horizon):
             k = i * p.substeps
             mask = batch.allowed(p)
@@ -165,22 +176,26 @@ class HMDPMPCAgent(Agent):
             parent, child_mode = np.nonzero(mask)
             children = batch.take(parent)
             children.switch(child_mode, p)
-            xs, lats = children.advance(p)
+            xs, lats, settled = _advance(children, p)
             sequences = np.column_stack([sequences[parent], child_mode])
             running, goal_step, clearance = running[parent], goal_step[parent], clearance[parent]
             if prune:
-                keep = ~constraints.violated(k, xs, lats)
+                keep = ~constraints.violated(k, xs, lats, settled)
                 children = children.take(keep)
                 sequences, running, goal_step = sequences[keep], running[keep], goal_step[keep]
             else:
-                clearance = np.minimum(clearance, self._clearance(constraints, k, xs, lats))
+                clearance = np.minimum(clearance, constraints.clearance(k, xs, lats, settled))
+                bad = constraints.violated(k, xs, lats, settled)
+                first_bad = np.where(np.isinf(first_bad[parent]) & bad, float(i), first_bad[parent])
             goal_step = np.where(np.isinf(goal_step) & self._is_goal(children), i + 1.0, goal_step)
             if i + 1 < self.horizon:
                 running = running + self._stage_cost(children)
             batch = children
             if len(batch) == 0:
                 break
-        return batch, sequences, (running if prune else clearance), goal_step
+        if prune:
+            return batch, sequences, running, goal_step
+        return batch, sequences, (first_bad, clearance), goal_step
 
     def _is_goal(self, batch: EgoBatch) -> np.ndarray:
         return (batch.mode == Mode.CRUISE) & batch.at_target(self.params)
@@ -229,8 +244,8 @@ class HMDPMPCAgent(Agent):
             modes = baseline_modes(batch, k, others, p, respect_d_safe=True)
             unsafe = (modes == Mode.QLC) & constraints.qlc_blocked(k, batch.x)
             batch.switch(modes, p)
-            xs, lats = batch.advance(p)
-            unsafe |= constraints.violated(k, xs, lats)
+            xs, lats, settled = _advance(batch, p)
+            unsafe |= constraints.violated(k, xs, lats, settled)
             total[ids[unsafe]] = np.inf
             reached = self._is_goal(batch) & ~unsafe
             goal_at[ids[reached]] = self.horizon + step + 1
@@ -241,24 +256,49 @@ class HMDPMPCAgent(Agent):
         return total, goal_at
 
     # ------------------------------------------------------------------ fallback
-    def _clearance(self, constraints: Constraints, k0: int, xs: np.ndarray, lats: np.ndarray) -> np.ndarray:
-        """Smallest bumper gap [m] to a vehicle in a lane the ego's body overlaps, ``(B,)``."""
+    def _safe_stop(self, leaves, sequences, running, others, constraints) -> Plan | None:
+        """Goal out of reach: the cheapest safe horizon plan from which a safe stop exists.
+
+        From each leaf, :func:`stop_modes` brakes to a standstill in a lane (abandoning a lane
+        change in progress); the leaf is kept if that rollout keeps C1 and C3.
+        """
         p = self.params
-        others = constraints.others
-        if others.n == 0:
-            return np.full(len(xs), np.inf)
-        k = k0 + 1 + np.arange(xs.shape[1])
-        half = 0.5 * p.vehicle_width
-        in_right = lats - half < 0.5 * p.lane_width
-        in_left = lats + half > 0.5 * p.lane_width
-        overlapped = np.where((others.lane == 0)[None, None, :], in_right[:, :, None], in_left[:, :, None])
-        gap = others.distance(k, xs) - LENGTH
-        return np.where(overlapped, gap, np.inf).min(axis=(1, 2))
+        order = np.lexsort((np.arange(len(running)), running))
+        for start in range(0, len(order), CHUNK):
+            chunk = order[start : start + CHUNK]
+            batch, ids = leaves.take(chunk), np.arange(len(chunk))
+            safe = np.ones(len(chunk), dtype=bool)
+            k = self.horizon * p.substeps
+            for _ in range(self.rollout_steps):
+                stopped = (batch.v <= 0.0) & (batch.settled_lane() >= 0) & (batch.mode == Mode.BRAKING)
+                batch, ids = batch.take(~stopped), ids[~stopped]
+                if len(ids) == 0:
+                    break
+                batch.switch(stop_modes(batch), p)
+                xs, lats, settled = _advance(batch, p)
+                unsafe = constraints.violated(k, xs, lats, settled)
+                safe[ids[unsafe]] = False
+                batch, ids = batch.take(~unsafe), ids[~unsafe]
+                k += p.substeps
+            safe[ids] = False  # not stopped within the cap
+            if safe.any():
+                best = chunk[np.flatnonzero(safe)[0]]
+                return Plan(
+                    modes=sequences[best].tolist(),
+                    value=float("inf"),
+                    goal_step=float("inf"),
+                    feasible=False,
+                    fallback=True,
+                    leaves=start + len(chunk),
+                )
+        return None
 
     def _fallback(self, root: EgoBatch, others: OthersPrediction, constraints: Constraints) -> Plan:
         """No feasible sequence: the allowed first mode with the largest predicted clearance."""
-        _, sequences, clearance, _ = self._expand(root, others, constraints, prune=False)
-        best = np.lexsort((np.arange(len(clearance)), -clearance))[0]
+        _, sequences, (first_bad, clearance), _ = self._expand(root, others, constraints, prune=False)
+        # Latest first violation, then the largest clearance, then the gentlest first mode.
+        preference = FALLBACK_PREFERENCE[sequences[:, 0]]
+        best = np.lexsort((np.arange(len(clearance)), preference, -clearance, -first_bad))[0]
         return Plan(
             modes=sequences[best].tolist(),
             value=float("inf"),
@@ -267,6 +307,25 @@ class HMDPMPCAgent(Agent):
             fallback=True,
             leaves=len(sequences),
         )
+
+
+def stop_modes(batch: EgoBatch) -> np.ndarray:
+    """The safe-stop policy: abandon or finish the lateral motion, then brake to a standstill."""
+    complete = batch.lateral_complete()
+    moving_laterally = ((batch.mode == Mode.QLC) | (batch.mode == Mode.RETURN)) & ~complete
+    return np.where(
+        moving_laterally,
+        Mode.RETURN,
+        np.where((batch.mode == Mode.QLC) | (batch.mode == Mode.RETURN), Mode.CRUISE, Mode.BRAKING),
+    ).astype(np.int64)
+
+
+def _advance(batch: EgoBatch, p: ModelParameters) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Advance one period; also the lane held without lateral motion throughout (-1 if none)."""
+    before = batch.settled_lane()
+    xs, lats = batch.advance(p)
+    after = batch.settled_lane()
+    return xs, lats, np.where(before == after, before, -1)
 
 
 def _pair(value, name: str) -> tuple[float, float]:

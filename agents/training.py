@@ -521,8 +521,8 @@ def resolve_run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> di
                 parser.error(
                     f"--{key.replace('_', '-')}: the run in {out} used {run.get(key)!r}, got {given[key]!r}"
                 )
-        if args.hp:
-            parser.error("--hp: cannot change hyperparameters of a run being resumed")
+        if args.hp and _hyperparams(run["algo"], args.hp, parser) != saved["hyperparams"]:
+            parser.error(f"--hp: differs from the hyperparameters of the run in {out}; a resumed run keeps its own")
         for key in ("timesteps", "eval_freq", "checkpoint_freq", "keep_checkpoints"):
             if key in given:
                 run[key] = given[key]

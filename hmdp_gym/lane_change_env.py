@@ -236,8 +236,9 @@ class LaneChangeEnv(AbstractEnv):
     def _controller(self) -> MPCController:
         """The MPC controller, set up once per config and reset (warm start cleared) per episode."""
         cached = getattr(self, "_mpc_cache", None)
-        if cached is None or cached[0] != self.config["mpc"]:
-            cached = (dict(self.config["mpc"]), MPCController(self.config["mpc"]))
+        settings = {**self.config["mpc"], "dt": self.dt}  # the MPC steps at T_l, always
+        if cached is None or cached[0] != settings:
+            cached = (settings, MPCController(settings))
             self._mpc_cache = cached
         cached[1].reset()
         return cached[1]
@@ -340,13 +341,13 @@ class LaneChangeEnv(AbstractEnv):
         steps = np.arange(horizon + 1)
         times = t1 + self.dt * steps[:-1]
         acc = self.reference.acceleration
-        ref_speed = np.clip(self.ref_speed + acc * self.dt * steps[1:], 0.0, MAX_SPEED)
+        ref_speed = np.minimum(np.maximum(self.ref_speed + acc * self.dt * steps[1:], 0.0), MAX_SPEED)
         steering, acceleration = self.controller.control(
             self.ego_state,
             np.asarray(self.reference.lat(times), dtype=float),
             np.asarray(self.reference.lat_rate(times), dtype=float),
             ref_speed,
-            self._others(),
+            self._mpc_obstacles(),
         )
         previous_speed = self.ego_state[3]
         self.ego_state = bicycle_step(self.ego_state, steering, acceleration, self.dt)
@@ -365,6 +366,18 @@ class LaneChangeEnv(AbstractEnv):
             if abs(dx) < reach and abs(dy) < reach and _rectangles_intersect(dx, dy, heading, LENGTH, width):
                 return i
         return None
+
+    def _mpc_obstacles(self) -> np.ndarray:
+        """What the MPC keeps clear of: all vehicles but those behind in the lane the ego holds.
+
+        A follower in the ego's own lane is left to its driver (as the planner's C3 and the
+        ``collision_at_fault`` rule do); otherwise it would push the ego forward or sideways.
+        """
+        others = self._others()
+        if self.reference.manoeuvre is not None and not self.reference.lateral_complete(self.time):
+            return others
+        follower = (self.traffic.lane == self.reference.lane) & (self.traffic.x < self.ego_state[0])
+        return others[~follower]
 
     def _others(self) -> np.ndarray:
         """Surrounding vehicles now, rows ``[x, lat, speed, sensed acceleration]``, shape ``(n, 4)``.

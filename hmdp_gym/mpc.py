@@ -64,6 +64,8 @@ MPC_DEFAULTS: dict = {
     # OSQP stops at the cap [rad, m/s², m]; a worse iterate is replaced by the fallback input
 }
 
+SAME_LANE_OFFSET = 1.0  # lateral offset below which an obstacle is treated as in line [m]
+
 ACCEPTED_STATUS = ("solved", "solved inaccurate")
 """OSQP statuses whose solution is applied as it is."""
 APPROXIMATE_STATUS = ("maximum iterations reached", "run time limit reached")
@@ -246,18 +248,18 @@ class MPCController:
     def _build_qp_data(self) -> None:
         """Constant cost terms, the fixed CSC patterns of P and A, and the buffers of q, l, u."""
         c, n, nu, ns = self.config, self.horizon, self.n_inputs, self.n_slacks
-        self._tracking_weights = np.tile(
-            [c["weight_lat"], c["weight_heading"], c["weight_speed"]], n
-        )
-        self._input_weights = np.tile([c["weight_steering"], c["weight_acceleration"]], n)
+        # Weights are stored doubled: OSQP minimises ½wᵀPw + qᵀw.
+        tracking = [c["weight_lat"], c["weight_heading"], c["weight_speed"]]
+        self._tracking_weights_2 = 2.0 * np.tile(tracking, n)
+        input_weights = np.tile([c["weight_steering"], c["weight_acceleration"]], n)
         rate_weights = np.tile([c["weight_steering_rate"], c["weight_acceleration_rate"]], n)
-        self._first_rate_weights = rate_weights[:2]
+        self._acceleration_weight_2 = 2.0 * c["weight_acceleration"]
+        self._first_rate_weights_2 = 2.0 * rate_weights[:2]
         diff = np.eye(nu) - np.eye(nu, k=-2)  # rows u_k - u_{k-1}; u_{-1} enters q
         self._input_hessian = 2.0 * (
-            np.diag(self._input_weights) + diff.T @ (rate_weights[:, None] * diff)
+            np.diag(input_weights) + diff.T @ (rate_weights[:, None] * diff)
         )
         self._reference = np.empty((n, 3))  # lat*, ψ*, v* per step
-        self._input_reference = np.zeros((n, 2))  # 0, a* per step
 
         # P (upper triangle, CSC): dense over the inputs, diagonal over the slacks.
         rows, cols = np.triu_indices(nu)
@@ -289,6 +291,7 @@ class MPCController:
         self._ax_ellipse[:] = 0.0
 
         self._q = np.zeros(nu + ns)  # slacks: purely quadratic, a linear term spoils the tolerance
+        self._q_inputs = self._q[:nu]
         self._lower = np.concatenate([np.zeros(nu), np.full(ns, -np.inf), np.zeros(ns)])
         self._upper = np.concatenate([np.zeros(nu), np.full(ns, np.inf), np.full(ns, np.inf)])
         self._lower_inputs = self._lower[:nu].reshape(n, 2)  # views, refreshed every call
@@ -324,16 +327,17 @@ class MPCController:
     def _set_tracking_cost(
         self, sens: np.ndarray, offset: np.ndarray, ref_accel: np.ndarray
     ) -> None:
-        """Fill the input block of P and q (OSQP's ½wᵀPw + qᵀw) from the tracking and input costs."""
+        """Fill the input block of P and q from the tracking, input and input-rate costs."""
         gain = sens[:, 1:4, :].reshape(-1, self.n_inputs)  # (lat, ψ, v) at steps 1..N
         error = offset[:, 1:4].ravel() - self._reference.ravel()
-        weighted = self._tracking_weights[:, None] * gain
-        hessian = 2.0 * (gain.T @ weighted) + self._input_hessian
+        weighted = self._tracking_weights_2[:, None] * gain
+        hessian = gain.T @ weighted
+        hessian += self._input_hessian
         self._px_inputs[:] = hessian[self._triu]
-        self._input_reference[:, 1] = ref_accel
-        gradient = 2.0 * (weighted.T @ error - self._input_weights * self._input_reference.ravel())
-        gradient[:2] -= 2.0 * self._first_rate_weights * self.last_input
-        self._q[: self.n_inputs] = gradient
+        gradient = self._q_inputs
+        np.matmul(error, weighted, out=gradient)
+        gradient[1::2] -= self._acceleration_weight_2 * ref_accel
+        gradient[:2] -= self._first_rate_weights_2 * self.last_input
 
     def _set_ellipse_rows(
         self, sens: np.ndarray, offset: np.ndarray, nominal: np.ndarray, obstacles: np.ndarray
@@ -364,6 +368,13 @@ class MPCController:
         nx, ny = gx / norm, gy / norm
         # Tangent half-plane at the radial projection p_j + d / r: n·(p - p_j) >= r / |∇|.
         lower = np.sqrt(dx * gx + dy * gy) / norm
+        # An obstacle (nearly) in line with the ego is kept clear of by braking, not by swerving
+        # into the other lane: its half-plane is the ellipse's vertex tangent, |x - x_j| >= A.
+        in_line = np.abs(dy) < SAME_LANE_OFFSET
+        if in_line.any():
+            nx = np.where(in_line, np.where(dx >= 0.0, 1.0, -1.0), nx)
+            ny = np.where(in_line, 0.0, ny)
+            lower = np.where(in_line, self.config["ellipse_longitudinal"], lower)
         lower -= nx * (offset[:, 0] - obs_x)
         lower -= ny * (offset[:, 1] - obs_lat)
         coef = nx[..., None] * sens[:, 0, :] + ny[..., None] * sens[:, 1, :]  # (M', N, 2N)

@@ -7,7 +7,8 @@ Layout, all in SI units (float64), shape ``(EGO_FEATURES + K * VEHICLE_FEATURES,
   Return began, 0 if none), ``lc_duration`` [s] (its total duration), ``lc_start_lat`` [m] (its
   start), ``ref_lane`` (0 right, 1 left: the lane centre the reference holds when no manoeuvre is
   in progress);
-* the K nearest vehicles by longitudinal distance, rows of ``presence`` (1/0), ``dx`` [m]
+* K vehicles, nearest first: the nearest ahead and behind in each lane, then the nearest others
+  by longitudinal distance; rows of ``presence`` (1/0), ``dx`` [m]
   (centre to centre, positive ahead), ``dy`` [m] (lateral, positive towards the left lane),
   ``dv`` [m/s] (their speed minus the ego's), ``acceleration`` [m/s²] (sensed looking back over
   the last low-level step). Absent rows are zeros.
@@ -92,8 +93,7 @@ def encode(
     obs[N_EGO - 1] = ref_lane
     if len(others):
         dx = others[:, 0] - ego[0]
-        near = np.flatnonzero(np.abs(dx) <= perception_distance)
-        near = near[np.argsort(np.abs(dx[near]), kind="stable")][:vehicles_count]
+        near = _observed(dx, others[:, 1], perception_distance, vehicles_count)
         rows = obs[N_EGO:].reshape(vehicles_count, N_VEHICLE)
         k = len(near)
         rows[:k, 0] = 1.0
@@ -102,6 +102,32 @@ def encode(
         rows[:k, 3] = others[near, 2] - ego[3]
         rows[:k, 4] = others[near, 3]
     return obs
+
+
+def _observed(dx: np.ndarray, lat: np.ndarray, perception_distance: float, count: int) -> np.ndarray:
+    """Indices of the observed vehicles, nearest first.
+
+    The nearest vehicle ahead and behind in each lane come first (so a stopped car beyond a
+    dense platoon is never crowded out), then the nearest others by |dx|, up to ``count``.
+    """
+    in_range = np.flatnonzero(np.abs(dx) <= perception_distance)
+    by_distance = in_range[np.argsort(np.abs(dx[in_range]), kind="stable")]
+    left = lat[by_distance] > 0.0
+    ahead = dx[by_distance] >= 0.0
+    chosen: list[int] = []
+    for lane_mask in (~left, left):
+        for side in (ahead, ~ahead):
+            first = np.flatnonzero(lane_mask & side)
+            if first.size:
+                chosen.append(int(by_distance[first[0]]))
+    chosen = chosen[:count]
+    for index in by_distance:
+        if len(chosen) >= count:
+            break
+        if index not in chosen:
+            chosen.append(int(index))
+    chosen_array = np.array(chosen, dtype=np.int64)
+    return chosen_array[np.argsort(np.abs(dx[chosen_array]), kind="stable")]
 
 
 def decode(obs: np.ndarray) -> Scene:

@@ -221,6 +221,8 @@ def test_actions_outside_the_space_raise():
     for bad in (5, -1, 2.5, "2", None, True, np.array([1, 2])):
         with pytest.raises(ValueError, match="action"):
             env.unwrapped.step(bad)
+    with pytest.raises(ValueError, match="action"):
+        env.step(7)  # through gym.make's wrappers too
     _, _, _, _, info = env.unwrapped.step(np.int64(2))
     assert info["mode"] == "QLC"
 

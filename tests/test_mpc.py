@@ -317,6 +317,20 @@ def test_failed_solve_falls_back_to_a_sensible_input():
     assert second == (plan[1, 0], plan[1, 1])  # the previous plan, shifted
 
 
+def test_iterate_at_the_iteration_cap_is_applied_if_its_residual_is_small():
+    controller = MPCController({"solver_max_iter": 5, "solver_accept_residual": 1.0})
+    state = np.array([0.0, 1.0, 0.0, SPEED])
+    obstacle = np.array([[14.3, 0.0, 0.0, 0.0]])
+    steering, acceleration = controller.control(
+        state, np.zeros(3), np.zeros(3), np.full(3, SPEED), obstacle
+    )
+    assert controller.last_status == "maximum iterations reached"
+    assert controller.approximate_count == 1 and controller.fallback_count == 0
+    assert steering < 0.0 and acceleration < -1.0  # the direction of the converged solution
+    assert abs(steering) <= MPC_DEFAULTS["max_steering"]
+    assert acceleration >= MPC_DEFAULTS["min_acceleration"]
+
+
 @pytest.mark.parametrize(
     ("config", "key"),
     [

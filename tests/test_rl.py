@@ -89,7 +89,7 @@ def test_short_training_writes_model_config_curve_and_the_model_acts(algo, tmp_p
     assert any((out / "tb").rglob("events.out.tfevents.*"))
     config = json.loads((out / "config.json").read_text())
     assert config["algo"] == algo and config["status"] == "done"
-    assert config["run"]["seed"] == 3 and config["run"]["timesteps"] == 1200
+    assert config["run"]["seed"] == 3 and config["run"]["timesteps"] == 1000
     assert config["env_config"]["scenario"] == "random" and config["env_config"]["low_level"] == "mpc"
     assert config["hyperparams"]["policy_kwargs"]["net_arch"]
     assert {"torch", "stable-baselines3", "sb3-contrib", "gymnasium", "highway-env"} <= set(
@@ -97,7 +97,7 @@ def test_short_training_writes_model_config_curve_and_the_model_acts(algo, tmp_p
     )
     assert config["segments"][0]["env_steps_per_s"] > 0
     evaluations = json.loads((out / "evaluations.json").read_text())["evaluations"]
-    assert [e["timesteps"] for e in evaluations][:2] == [600, 1200]
+    assert [e["timesteps"] for e in evaluations][:2] == [500, 1000]
     agent = make_agent(algo, env, model_path=out / "model.zip")
     assert len(_play(agent, env, seed=0)) > 0
     assert agent.diagnostics["decision_time_s"] > 0
@@ -111,9 +111,10 @@ def test_short_training_writes_model_config_curve_and_the_model_acts(algo, tmp_p
 
 def test_resume_after_kill_continues_from_the_checkpoint(tmp_path):
     out = tmp_path / "run"
-    target = 2400
+    target = 1600
     args = [sys.executable, str(TRAIN_SCRIPT), "--algo", "dqn", "--timesteps", str(target), "--out", str(out)]
-    args += ["--checkpoint-freq", "400", "--keep-checkpoints", "2", "--eval-freq", "0", "--no-progress-bar"]
+    args += ["--checkpoint-freq", "300", "--keep-checkpoints", "2", "--eval-freq", "0", "--no-progress-bar"]
+    args += ["--hp", "learning_starts=100", "--hp", "train_freq=4"]  # the same command is rerun with --resume
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     proc = subprocess.Popen(args, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     checkpoints = out / "checkpoints"

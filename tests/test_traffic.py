@@ -135,8 +135,7 @@ def test_idm_tracks_its_desired_speed_profile_within_its_acceleration_bound():
 )
 def test_leader_gaps_match_a_brute_force_search(cars, ego_x, occupied):
     vehicles = [
-        {"lane": ("right", "left")[lane], "x": k * 10.0 + 1000.0 * 0, "speed": float(abs(k) % 30)}
-        for lane, k in cars
+        {"lane": ("right", "left")[lane], "x": k * 10.0, "speed": float(abs(k) % 30)} for lane, k in cars
     ]
     traffic = Traffic(parse_scenario({"ego": {"x": 1e5, "speed": 0.0}, "vehicles": vehicles}))
     gap, lead_speed = traffic._leader_gaps((ego_x, 33.0, occupied))

@@ -1,0 +1,114 @@
+"""Decision time of the HMDP-MPC planner and the rule-based agent, against a simulator-copy planner.
+
+Each agent drives its own episode of ``hmdp-lane-change-v0`` with ``{"scenario": "random"}`` for
+seeds 0..N-1 (``low_level="ideal"`` by default: the low level does not change what a decision
+costs, only how long the episodes take to simulate); every ``agent.act`` call is timed with
+``time.perf_counter``. In the same run, the script times what a planner that searches on copies of
+the simulator (rl-agents' OPD) pays per node expansion: one ``copy.deepcopy(env.unwrapped)`` of a
+reset highway-env ``highway-fast-v0`` plus one ``step`` of the copy. The table gives each agent's
+median and p99 decision time and how many times cheaper its median is than one node expansion.
+
+    python scripts/bench_planner.py                    # 200 episodes per agent
+    python scripts/bench_planner.py --episodes 20 --low-level mpc
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import time
+import warnings
+
+import gymnasium as gym
+import highway_env  # noqa: F401  (registers highway-fast-v0)
+import numpy as np
+from tqdm import tqdm
+
+import hmdp_gym  # noqa: F401  (registers hmdp-lane-change-v0)
+from agents import make_agent
+
+AGENTS = (  # (label, make_agent name, kwargs)
+    ("HMDP-MPC (constant-acceleration)", "hmdp-mpc", {"prediction": "constant-acceleration"}),
+    ("HMDP-MPC (interval)", "hmdp-mpc", {"prediction": "interval"}),
+    ("rule-based", "rule-based", {}),
+)
+MS = 1e3  # [ms/s]
+
+
+def episode_decision_times(agent_name: str, kwargs: dict, seed: int, low_level: str) -> list[float]:
+    """Run one random episode with the agent; returns the wall time of every decision [s]."""
+    env = gym.make("hmdp-lane-change-v0", config={"scenario": "random", "low_level": low_level})
+    agent = make_agent(agent_name, env, **kwargs)
+    obs, info = env.reset(seed=seed)
+    agent.reset(seed=seed)
+    times, done = [], False
+    while not done:
+        start = time.perf_counter()
+        action = agent.act(obs, info)
+        times.append(time.perf_counter() - start)
+        obs, _, terminated, truncated, info = env.step(action)
+        done = terminated or truncated
+    env.close()
+    return times
+
+
+def node_expansion_times(repetitions: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(deepcopy, step) wall times [s] of ``repetitions`` node expansions on highway-fast-v0."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        env = gym.make("highway-fast-v0")
+        env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    copies, steps = np.empty(repetitions), np.empty(repetitions)
+    for i in range(repetitions):
+        start = time.perf_counter()
+        state = copy.deepcopy(env.unwrapped)
+        copied = time.perf_counter()
+        state.step(int(rng.integers(env.action_space.n)))
+        copies[i], steps[i] = copied - start, time.perf_counter() - copied
+    env.close()
+    return copies, steps
+
+
+def table(rows: list[tuple[str, ...]], header: tuple[str, ...]) -> str:
+    """A markdown table, columns padded."""
+    widths = [max(len(r[i]) for r in (header, *rows)) for i in range(len(header))]
+    line = lambda r: "| " + " | ".join(c.ljust(w) for c, w in zip(r, widths)) + " |"  # noqa: E731
+    rule = "|" + "|".join("-" * (w + 2) for w in widths) + "|"
+    return "\n".join([line(header), rule, *map(line, rows)])
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--episodes", type=int, default=200, help="random episodes per agent (seeds 0..N-1)")
+    parser.add_argument("--low-level", default="ideal", choices=("ideal", "mpc"), help="the env's low level")
+    parser.add_argument("--repetitions", type=int, default=200, help="highway-fast-v0 node expansions timed")
+    args = parser.parse_args(argv)
+
+    times: dict[str, list[float]] = {label: [] for label, _, _ in AGENTS}
+    for seed in tqdm(range(args.episodes), desc="episodes", unit="ep"):
+        for label, name, kwargs in AGENTS:  # interleaved, so load changes hit all agents alike
+            times[label] += episode_decision_times(name, kwargs, seed, args.low_level)
+    copies, steps = node_expansion_times(args.repetitions)
+    node = np.median(copies + steps)
+
+    rows = []
+    for label, _, _ in AGENTS:
+        t = np.asarray(times[label])
+        rows.append(
+            (label, str(len(t)), f"{np.median(t) * MS:.3f}", f"{np.percentile(t, 99) * MS:.3f}",
+             f"{t.mean() * MS:.3f}", f"{node / np.median(t):.0f}x")
+        )
+    rows.append(
+        ("highway-fast-v0 deepcopy + step (1 node)", str(args.repetitions), f"{node * MS:.3f}",
+         f"{np.percentile(copies + steps, 99) * MS:.3f}", f"{np.mean(copies + steps) * MS:.3f}", "1x")
+    )
+    header = ("decision maker", "decisions", "median [ms]", "p99 [ms]", "mean [ms]", "node / median")
+    print(f"\n{args.episodes} random episodes per agent, low_level={args.low_level!r}, seeds 0..{args.episodes - 1}")
+    print(table(rows, header))
+    print(f"node expansion = deepcopy {np.median(copies) * MS:.3f} ms + step {np.median(steps) * MS:.3f} ms (medians)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,83 @@
+"""Roles (Or, Og, Ob) found from positions, and the per-episode metrics fed by the environment."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hmdp_gym.metrics import EpisodeMetrics, _rss_safe_distance_scalar, rss_safe_distance
+from hmdp_gym.roles import role_gaps, role_indices
+
+LENGTH = 5.0
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 1), st.integers(-6, 6).map(float)), max_size=10))
+def test_roles_match_their_definition(cars):
+    """Or / Og: nearest at or ahead in the right / left lane; Ob: nearest behind in the left lane."""
+    lanes = np.array([lane for lane, _ in cars], dtype=np.int64)
+    dx = np.array([x for _, x in cars])
+    found = role_indices(dx, lanes)
+    assert list(found) == ["Or", "Og", "Ob"]
+    for role, lane, ahead in (("Or", 0, True), ("Og", 1, True), ("Ob", 1, False)):
+        candidates = [
+            i for i, (car_lane, x) in enumerate(cars) if car_lane == lane and (x >= 0 if ahead else x < 0)
+        ]
+        if not candidates:
+            assert found[role] is None
+            continue
+        best = min(abs(cars[i][1]) for i in candidates)
+        assert found[role] == min(i for i in candidates if abs(cars[i][1]) == best)  # ties: lowest index
+    gaps = role_gaps(dx, lanes, LENGTH)
+    assert all(gaps[r] == (None if found[r] is None else abs(dx[found[r]]) - LENGTH) for r in gaps)
+    assert role_indices(dx.tolist(), lanes.tolist()) == found  # lists work too
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(0.0, 45.0), st.floats(0.0, 45.0))
+def test_rss_scalar_is_the_vector_formula(v_rear, v_front):
+    assert (
+        _rss_safe_distance_scalar(v_rear, v_front)
+        == rss_safe_distance(np.array([v_rear]), np.array([v_front]))[0]
+    )
+
+
+def test_rss_safe_distance_closed_form():
+    # d = v_r ρ + ½ a ρ² + (v_r + ρ a)² / (2 b_min) - v_f² / (2 b_max), ρ 0.5, a 3, b_min 4, b_max 8
+    assert rss_safe_distance(np.array([25.0]), np.array([20.0]))[0] == pytest.approx(
+        12.5 + 0.375 + 26.5**2 / 8 - 400 / 16
+    )
+    assert rss_safe_distance(np.array([0.0]), np.array([40.0]))[0] == 0.0  # never negative
+
+
+def _metrics() -> EpisodeMetrics:
+    return EpisodeMetrics(lane_width=3.8, vehicle_length=LENGTH, vehicle_width=2.5, dt=0.1)
+
+
+def test_metrics_of_one_low_level_step():
+    m = _metrics()
+    ego = np.array([0.0, 0.0, 0.0, 25.0])
+    # [x, lat, speed]: a slower car 30 m ahead in the ego's lane, a faster one 40 m behind in the left lane.
+    others = np.array([[30.0, 0.0, 20.0], [-40.0, 3.8, 30.0], [60.0, 3.8, 10.0]])
+    m.update_low_level(0.1, ego, 0.0, others, np.array([0, 1, 1]))
+    s = m.summary()
+    assert s["min_ttc"] == pytest.approx(25.0 / 5.0)  # only the ego's lane: gap 25 m closing at 5 m/s
+    assert s["min_gap_Or"] == pytest.approx(25.0)
+    assert s["min_gap_Og"] is None and s["min_gap_Ob"] is None  # the ego's body is not over the left lane
+    assert s["min_gap_rear_during_change"] is None
+    assert s["rss_seconds"] == pytest.approx(0.1)  # 25 m < the RSS distance at 25 -> 20 m/s
+    # Half over the lane line: the left lane counts now.
+    m.update_low_level(0.2, np.array([2.5, 1.9, 0.1, 25.0]), 0.0, others, np.array([0, 1, 1]))
+    s = m.summary()
+    assert (
+        s["min_gap_Ob"] == pytest.approx(42.5 - LENGTH) and s["min_gap_rear_during_change"] == s["min_gap_Ob"]
+    )
+    assert s["min_gap_Og"] == pytest.approx(57.5 - LENGTH)
+    assert s["min_gap_Or"] == pytest.approx(27.5 - LENGTH)
+    assert s["min_ttc"] == pytest.approx(
+        min((27.5 - LENGTH) / 5.0, (42.5 - LENGTH) / 5.0, (57.5 - LENGTH) / 15.0)
+    )
+    assert s["mean_speed"] == pytest.approx(25.0) and s["duration"] == pytest.approx(0.2)
+    assert s["max_lateral_acceleration"] == 0.0  # two samples of lat give one rate, no acceleration yet
