@@ -35,6 +35,7 @@ import argparse
 import csv
 import hashlib
 import importlib.util
+import itertools
 import json
 import math
 import os
@@ -86,6 +87,7 @@ class EpisodeTask:
     :param seed: the env's (and agent's) seed, from :func:`episode_seed`
     :param scenario_file: the JSON file of a ``"file"`` suite setting
     :param full_duration: run to the scenario's duration instead of ending at the goal
+    :param model_path: an RL agent's model file (None: the shipped one)
     """
 
     agent: str
@@ -96,6 +98,7 @@ class EpisodeTask:
     low_level: str = "mpc"
     scenario_file: str | None = None
     full_duration: bool = False
+    model_path: str | None = None
 
     @property
     def key(self) -> str:
@@ -142,9 +145,10 @@ def _agent_for(task: EpisodeTask, env: gym.Env):
     """A fresh agent for the episode; RL agents (a model load each) are built once per process."""
     if task.agent not in RL_AGENTS:
         return make_agent(task.agent, env)
-    cache_key = (task.agent, task.low_level)
+    cache_key = (task.agent, task.model_path)
     if cache_key not in _AGENT_CACHE:
-        _AGENT_CACHE[cache_key] = make_agent(task.agent, env)
+        kwargs = {} if task.model_path is None else {"model_path": task.model_path}
+        _AGENT_CACHE[cache_key] = make_agent(task.agent, env, **kwargs)
         _set_single_thread()
     return _AGENT_CACHE[cache_key]
 
@@ -230,10 +234,12 @@ def plan_tasks(
     low_level: str = "mpc",
     files: dict[str, str] | None = None,
     full_duration: bool = False,
+    models: dict[str, str] | None = None,
 ) -> list[EpisodeTask]:
     """Every (agent, suite, setting, index) to run, ordered so that all agents advance together.
 
     :param suites: suite -> its settings (``"file"`` -> file stems, paths in ``files``)
+    :param models: RL agent -> model file, for agents not using their shipped model
     """
     tasks = []
     for suite, settings in suites.items():
@@ -252,6 +258,7 @@ def plan_tasks(
                             low_level=low_level,
                             scenario_file=(files or {}).get(setting) if suite == "file" else None,
                             full_duration=full_duration,
+                            model_path=(models or {}).get(agent),
                         )
                     )
     return tasks
@@ -312,7 +319,9 @@ def wilson_interval(successes: int, trials: int, z: float = Z_95) -> tuple[float
     denominator = 1.0 + z * z / trials
     centre = (p + z * z / (2 * trials)) / denominator
     half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denominator
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    low = 0.0 if successes == 0 else max(0.0, centre - half)
+    high = 1.0 if successes == trials else min(1.0, centre + half)
+    return (low, high)
 
 
 def _finite(values: Iterable[float | None]) -> list[float]:
@@ -470,7 +479,10 @@ def write_csv(path: Path, rows: Sequence[dict]) -> None:
 
 
 def write_markdown(path: Path, rows: Sequence[dict], setting_rows: Sequence[dict], meta: dict) -> None:
-    suites = ", ".join(f"{suite} ({len(settings)} setting{'s' * (len(settings) != 1)})" for suite, settings in meta["suites"].items())
+    suites = ", ".join(
+        f"{suite} ({len(settings)} setting{'s' * (len(settings) != 1)})"
+        for suite, settings in meta["suites"].items()
+    )
     commit = meta["git_commit"] or "unknown"
     dirty = " (uncommitted changes)" if meta.get("git_dirty") else ""
     text = [
@@ -481,7 +493,7 @@ def write_markdown(path: Path, rows: Sequence[dict], setting_rows: Sequence[dict
         f"{meta['arguments']['seed']}; episodes end {'at the scenario duration' if meta['arguments']['full_duration'] else 'at the goal'}.",
         f"Suites: {suites}.",
         "",
-        "Collision rates carry a 95% Wilson interval; \"at fault\" excludes rear-end hits on an ego lying wholly "
+        'Collision rates carry a 95% Wilson interval; "at fault" excludes rear-end hits on an ego lying wholly '
         "in the hitter's lane. Time to goal: mean over successful episodes. Min gap: bumper-to-bumper gap to "
         "any of Or, Og, Ob while the ego's body overlaps its lane. Min TTC: median over episodes (∞: never "
         "closing on anything) and worst. RSS: seconds below the RSS safe distance. Max jerk, cost J: means. "
@@ -497,15 +509,22 @@ def write_markdown(path: Path, rows: Sequence[dict], setting_rows: Sequence[dict
         "",
         f"```\n{meta['command']}\n```",
         "",
-        f"Episode seeds: `{meta['episode_seed_rule']}`; each line of `episodes.jsonl` carries its seed. "
-        "`run.json` holds the full env config.",
+        f"Episode seeds: `{meta['episode_seed_rule']}`; each line of `episodes.jsonl` carries its seed.",
+        "",
+        "<details><summary>env config (every episode; the scenario per suite and setting)</summary>",
+        "",
+        f"```json\n{json.dumps(meta['env_config'], indent=1, sort_keys=True)}\n```",
+        "",
+        "</details>",
         "",
     ]
     path.write_text("\n".join(text))
 
 
 # --------------------------------------------------------------------------- plots
-def make_plots(out: Path, records: Sequence[dict], setting_rows: Sequence[dict], timeline_episode: str | None) -> list[Path]:
+def make_plots(
+    out: Path, records: Sequence[dict], setting_rows: Sequence[dict], timeline_episode: str | None
+) -> list[Path]:
     """Write ``plots/*.png``; returns the files written."""
     import matplotlib
 
@@ -516,7 +535,10 @@ def make_plots(out: Path, records: Sequence[dict], setting_rows: Sequence[dict],
     plots.mkdir(exist_ok=True)
     written = []
     agents = sorted({r["agent"] for r in setting_rows}, key=lambda a: _group_order((a,), ("agent",)))
-    settings = sorted({(r["suite"], r["setting"]) for r in setting_rows}, key=lambda s: _group_order(s, ("suite", "setting")))
+    settings = sorted(
+        {(r["suite"], r["setting"]) for r in setting_rows},
+        key=lambda s: _group_order(s, ("suite", "setting")),
+    )
     index = {(r["agent"], r["suite"], r["setting"]): r for r in setting_rows}
     for metric, title in (("collision_rate", "Collision rate"), ("success_rate", "Success rate")):
         fig, ax = plt.subplots(figsize=(max(6.0, 0.35 * len(settings) * len(agents) + 2), 4.2))
@@ -529,11 +551,15 @@ def make_plots(out: Path, records: Sequence[dict], setting_rows: Sequence[dict],
                     continue
                 xs.append(s + (a - (len(agents) - 1) / 2) * width)
                 heights.append(row[metric])
-                low.append(row[metric] - row[f"{metric}_low"])
-                high.append(row[f"{metric}_high"] - row[metric])
+                low.append(max(row[metric] - row[f"{metric}_low"], 0.0))
+                high.append(max(row[f"{metric}_high"] - row[metric], 0.0))
             ax.bar(xs, heights, width, yerr=[low, high], capsize=2, label=agent)
         ax.set_xticks(range(len(settings)))
-        ax.set_xticklabels([setting if suite in ("random", "adversarial") else f"{suite}" if suite == setting else f"{suite}/{setting}" for suite, setting in settings], rotation=60, ha="right", fontsize=8)
+        labels = [
+            setting if suite in ("random", "adversarial", setting) else f"{suite}/{setting}"
+            for suite, setting in settings
+        ]
+        ax.set_xticklabels(labels, rotation=60, ha="right", fontsize=8)
         ax.set_ylim(0, 1.05)
         ax.set_ylabel(f"{title.lower()} (95% Wilson interval)")
         ax.set_title(f"{title} per agent x setting")
@@ -544,12 +570,17 @@ def make_plots(out: Path, records: Sequence[dict], setting_rows: Sequence[dict],
         plt.close(fig)
         written.append(path)
     suites = sorted({r["suite"] for r in records}, key=lambda s: _group_order((s,), ("suite",)))
-    for metric, label, clip in (("min_ttc", "minimum TTC [s] (clipped at 10 s)", 10.0), ("time_to_goal", "time to goal [s] (successful episodes)", None)):
+    for metric, label, clip in (
+        ("min_ttc", "minimum TTC [s] (clipped at 10 s)", 10.0),
+        ("time_to_goal", "time to goal [s] (successful episodes)", None),
+    ):
         fig, axes = plt.subplots(1, len(suites), figsize=(4.5 * len(suites) + 1, 4.0), squeeze=False)
         for ax, suite in zip(axes[0], suites, strict=True):
             data = []
             for agent in agents:
-                values = [r["metrics"][metric] for r in records if r["agent"] == agent and r["suite"] == suite]
+                values = [
+                    r["metrics"][metric] for r in records if r["agent"] == agent and r["suite"] == suite
+                ]
                 values = [v for v in values if v is not None]
                 data.append([min(v, clip) for v in values] if clip is not None else values)
             ax.boxplot([d if d else [np.nan] for d in data], tick_labels=agents, showfliers=True)
@@ -562,6 +593,12 @@ def make_plots(out: Path, records: Sequence[dict], setting_rows: Sequence[dict],
         plt.close(fig)
         written.append(path)
     chosen = timeline_episode or critical_episode(records)
+    if chosen is not None and not any(_episode_id(r) == chosen for r in records):
+        print(
+            f"warning: --timeline-episode {chosen} is not among the episodes; plotting the most critical one",
+            file=sys.stderr,
+        )
+        chosen = critical_episode(records)
     if chosen is not None:
         path = plots / "timeline.png"
         plot_timeline(path, [r for r in records if _episode_id(r) == chosen], chosen)
@@ -596,8 +633,16 @@ def plot_timeline(path: Path, records: Sequence[dict], episode: str) -> None:
     for k, record in enumerate(records):
         offset = 0.08 * (k - (len(records) - 1) / 2)
         times = [0.0] + [d["time"] for d in record["timeline"]]
-        ys = [modes[record["timeline"][0]["mode"]] + offset] + [modes[d["mode"]] + offset for d in record["timeline"]]
-        outcome = "collision" if record["metrics"]["collision"] else "success" if record["metrics"]["success"] else "no goal"
+        ys = [modes[record["timeline"][0]["mode"]] + offset] + [
+            modes[d["mode"]] + offset for d in record["timeline"]
+        ]
+        outcome = (
+            "collision"
+            if record["metrics"]["collision"]
+            else "success"
+            if record["metrics"]["success"]
+            else "no goal"
+        )
         ax.step(times, ys, where="pre", label=f"{record['agent']} ({outcome})")
         if record["metrics"]["collision"]:
             ax.plot(times[-1], ys[-1], "kx", markersize=9)
@@ -650,13 +695,16 @@ def _even(frame: np.ndarray) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- execution
+THREAD_VARIABLES = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+"""Worker environment: one BLAS thread each (set before numpy loads), so N workers use N cores."""
+
+
 def _worker_init() -> None:
-    for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
-        os.environ[name] = "1"
     warnings.filterwarnings("ignore")
 
 
 def _run_process(tasks: Sequence[EpisodeTask], workers: int, on_result: Callable[[dict], None]) -> None:
+    """Run the tasks in this process (1 worker) or in ``workers`` spawned processes."""
     if workers <= 1:
         for task in tasks:
             on_result(run_task(task))
@@ -665,33 +713,51 @@ def _run_process(tasks: Sequence[EpisodeTask], workers: int, on_result: Callable
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     context = multiprocessing.get_context("spawn")
+    saved = {name: os.environ.get(name) for name in THREAD_VARIABLES}
+    os.environ.update(THREAD_VARIABLES)  # inherited by the spawned workers before they import numpy
     executor = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_worker_init)
+    queue = iter(tasks)
     try:
-        pending = {executor.submit(run_task, task) for task in tasks}
+        # A bounded number in flight: little is lost or left running when the run is stopped.
+        pending = {executor.submit(run_task, task) for task in itertools.islice(queue, 2 * workers)}
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for future in done:
                 on_result(future.result())
+                pending |= {executor.submit(run_task, task) for task in itertools.islice(queue, 1)}
     except BaseException:
         executor.shutdown(wait=False, cancel_futures=True)
         raise
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
     executor.shutdown(wait=True)
 
 
-def _run_ray(tasks: Sequence[EpisodeTask], workers: int, address: str | None, on_result: Callable[[dict], None]) -> None:
+def _run_ray(
+    tasks: Sequence[EpisodeTask], workers: int, address: str | None, on_result: Callable[[dict], None]
+) -> None:
+    """Run the tasks as Ray tasks: on a local Ray with ``workers`` CPUs, or on the cluster at ``address``."""
     import ray
 
+    runtime_env = {"env_vars": dict(THREAD_VARIABLES)}
     if address is None:
-        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, configure_logging=False)
+        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, runtime_env=runtime_env)
     else:
-        ray.init(address=address, log_to_driver=False, configure_logging=False)
+        ray.init(address=address, log_to_driver=False, runtime_env=runtime_env)
+        workers = max(1, int(ray.cluster_resources().get("CPU", workers)))
     try:
         remote = ray.remote(num_cpus=1)(_ray_episode)
-        pending = [remote.remote(task) for task in tasks]
+        queue = iter(tasks)
+        pending = [remote.remote(task) for task in itertools.islice(queue, 2 * workers)]
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             for ref in done:
                 on_result(ray.get(ref))
+                pending.extend(remote.remote(task) for task in itertools.islice(queue, 1))
     finally:
         ray.shutdown()
 
@@ -710,7 +776,9 @@ def run_task(task: EpisodeTask) -> dict:
     try:
         return run_episode(task)
     except Exception as error:
-        raise EpisodeError(f"episode {task.key} (seed {task.seed}) failed: {type(error).__name__}: {error}") from error
+        raise EpisodeError(
+            f"episode {task.key} (seed {task.seed}) failed: {type(error).__name__}: {error}"
+        ) from error
 
 
 # --------------------------------------------------------------------------- metadata
@@ -718,9 +786,19 @@ def git_state() -> tuple[str | None, bool | None]:
     """(commit, has uncommitted changes) of the checkout the package runs from, or (None, None)."""
     root = Path(__file__).resolve().parents[1]
     try:
-        commit = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+        commit = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
         status = subprocess.run(
-            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True, timeout=10, check=True
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
         ).stdout
     except (OSError, subprocess.SubprocessError):
         return None, None
@@ -762,29 +840,111 @@ def _default_workers() -> int:
         return os.cpu_count() or 1
 
 
+EPILOG = """examples:
+  hmdp-benchmark                                    all agents, every random setting, 3 episodes each
+  hmdp-benchmark --agents hmdp-mpc rule-based --suite adversarial --episodes 20 --video 2
+  hmdp-benchmark --suite random --settings dense-sudden-stopped dense-sudden-slow --episodes 100 --resume
+  hmdp-benchmark --suite paper my_scenario.json --low-level ideal
+  hmdp-benchmark --backend ray --address auto --episodes 500      on a running Ray cluster
+"""
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hmdp-benchmark",
         description="Benchmark decision makers on hmdp-lane-change-v0: every agent on every scenario suite.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--agents", nargs="+", default=None, metavar="NAME", help=f"agents to run, any of {list(AGENT_NAMES)} (default: all; RL agents without a model are then skipped)")
-    parser.add_argument("--suite", nargs="+", default=list(DEFAULT_SUITES), metavar="SUITE", help=f"suites: {list(SUITES)} or scenario JSON files")
-    parser.add_argument("--settings", nargs="+", default=None, metavar="NAME", help="subset of the random traffic settings / adversarial kinds (default: all)")
-    parser.add_argument("--episodes", type=_positive_int, default=DEFAULT_EPISODES, help="episodes per agent x setting")
-    parser.add_argument("--seed", type=_nonnegative_int, default=0, help="base seed; episode seeds derive from it")
-    parser.add_argument("--low-level", choices=LOW_LEVELS, default="mpc", help="low-level controller of the env")
-    parser.add_argument("--full-duration", action="store_true", help="run every episode to its scenario's duration instead of ending it at the goal")
-    parser.add_argument("--out", default=DEFAULT_OUT, help="output directory")
-    parser.add_argument("--resume", action="store_true", help="keep the episodes already in --out and run the missing ones")
-    parser.add_argument("--overwrite", action="store_true", help="discard a previous run in --out")
-    parser.add_argument("--workers", type=_positive_int, default=None, help="parallel processes (default: all cores)")
-    parser.add_argument("--backend", choices=BACKENDS, default="process", help="run episodes in local processes or on a Ray cluster")
-    parser.add_argument("--address", default=None, help="Ray cluster address to join (with --backend ray; default: start a local one)")
-    parser.add_argument("--video", type=_nonnegative_int, default=0, metavar="K", help="MP4s of the K worst episodes per agent (by min TTC)")
-    parser.add_argument("--timeline-episode", default=None, metavar="SUITE/SETTING/INDEX", help="episode of plots/timeline.png (default: the most critical)")
-    parser.add_argument("--no-plots", action="store_true", help="skip plots/*.png")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add = parser.add_argument
+    add(
+        "--agents",
+        nargs="+",
+        default=None,
+        metavar="NAME",
+        help=f"agents, any of {', '.join(AGENT_NAMES)} (default: all; RL agents whose model is missing are then skipped with a note)",
+    )
+    add(
+        "--suite",
+        nargs="+",
+        default=list(DEFAULT_SUITES),
+        metavar="SUITE",
+        help=f"suites: {', '.join(SUITES)} or scenario JSON files (default: random)",
+    )
+    add(
+        "--settings",
+        nargs="+",
+        default=None,
+        metavar="NAME",
+        help="a subset of the random traffic settings and adversarial kinds (default: all of the chosen suites)",
+    )
+    add(
+        "--episodes",
+        type=_positive_int,
+        default=DEFAULT_EPISODES,
+        help=f"episodes per agent x setting; fixed scenarios run once (default: {DEFAULT_EPISODES})",
+    )
+    add(
+        "--seed",
+        type=_nonnegative_int,
+        default=0,
+        help="base seed; every episode's seed derives from it, the suite, setting and index (default: 0)",
+    )
+    add(
+        "--low-level",
+        choices=LOW_LEVELS,
+        default="mpc",
+        help="low-level controller of the env (default: mpc)",
+    )
+    add(
+        "--full-duration",
+        action="store_true",
+        help="run every episode to its scenario's duration instead of ending it at the goal",
+    )
+    add("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output directory (default: {DEFAULT_OUT})")
+    add(
+        "--resume", action="store_true", help="keep the episodes already in DIR and run only the missing ones"
+    )
+    add("--overwrite", action="store_true", help="discard a previous run in DIR")
+    add(
+        "--workers",
+        type=_positive_int,
+        default=None,
+        metavar="N",
+        help="parallel processes, or Ray CPUs of a local Ray (default: all cores)",
+    )
+    add(
+        "--backend",
+        choices=BACKENDS,
+        default="process",
+        help="local processes or Ray tasks (default: process)",
+    )
+    add(
+        "--address",
+        default=None,
+        help="address of a Ray cluster to join, e.g. auto (with --backend ray; default: start a local Ray)",
+    )
+    add(
+        "--model",
+        action="append",
+        metavar="NAME=PATH",
+        help="an RL agent's model file instead of its shipped one, e.g. dqn=runs/dqn/best_model.zip (repeatable)",
+    )
+    add(
+        "--video",
+        type=_nonnegative_int,
+        default=0,
+        metavar="K",
+        help="MP4s of the K worst episodes of each agent, by min TTC (default: 0)",
+    )
+    add(
+        "--timeline-episode",
+        default=None,
+        metavar="SUITE/SETTING/INDEX",
+        help="episode shown in plots/timeline.png (default: the most critical one)",
+    )
+    add("--no-plots", action="store_true", help="skip plots/*.png")
+    add("--no-progress", action="store_true", help="no progress bar")
     return parser
 
 
@@ -798,6 +958,7 @@ class Setup:
     out: Path
     workers: int
     skipped: list[tuple[str, str]]
+    models: dict[str, str]
 
 
 def _validate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Setup:
@@ -819,24 +980,34 @@ def _validate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Setu
             }[item]
             continue
         if not (item.endswith(".json") or Path(item).exists()):
-            parser.error(f"--suite: unknown suite {item!r}; expected any of {list(SUITES)} or a scenario JSON file")
+            parser.error(
+                f"--suite: unknown suite {item!r}; expected any of {list(SUITES)} or a scenario JSON file"
+            )
         try:
             load_scenario_file(item)
         except ValueError as error:
             parser.error(f"--suite: {item}: {error}")
         stem = Path(item).stem
         if stem in files or stem in SUITES:
-            parser.error(f"--suite: two scenario files named {stem!r} (or a file named like a suite); rename one")
+            parser.error(
+                f"--suite: two scenario files named {stem!r} (or a file named like a suite); rename one"
+            )
         files[stem] = str(Path(item).resolve())
     if files:
         suites["file"] = list(files)
     if args.settings is not None:
-        selectable = {name: suite for suite in ("random", "adversarial") if suite in suites for name in suites[suite]}
+        selectable = {
+            name: suite for suite in ("random", "adversarial") if suite in suites for name in suites[suite]
+        }
         if not selectable:
-            parser.error("--settings: only the random and adversarial suites have settings; add --suite random or adversarial")
+            parser.error(
+                "--settings: only the random and adversarial suites have settings; add --suite random or adversarial"
+            )
         for name in args.settings:
             if name not in selectable:
-                parser.error(f"--settings: unknown setting {name!r} for suites {[s for s in suites if s in ('random', 'adversarial')]}; expected any of {list(selectable)}")
+                parser.error(
+                    f"--settings: unknown setting {name!r} for suites {[s for s in suites if s in ('random', 'adversarial')]}; expected any of {list(selectable)}"
+                )
         for suite in ("random", "adversarial"):
             if suite in suites:
                 chosen = [name for name in dict.fromkeys(args.settings) if selectable[name] == suite]
@@ -861,7 +1032,9 @@ def _validate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Setu
     if args.resume and args.overwrite:
         parser.error("--resume: not together with --overwrite")
     if episodes_file.exists() and episodes_file.stat().st_size > 0 and not (args.resume or args.overwrite):
-        parser.error(f"--out: {str(out)!r} holds a previous run's {EPISODES_FILE}; pass --resume to continue it or --overwrite to start again")
+        parser.error(
+            f"--out: {str(out)!r} holds a previous run's {EPISODES_FILE}; pass --resume to continue it or --overwrite to start again"
+        )
     if args.resume and (out / RUN_FILE).exists():
         try:
             previous = json.loads((out / RUN_FILE).read_text())["arguments"]
@@ -871,22 +1044,37 @@ def _validate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Setu
             for key in RESUME_KEYS:
                 if previous.get(key) != getattr(args, key):
                     option = "--" + key.replace("_", "-")
-                    parser.error(f"--resume: the run in {str(out)!r} used {option} {previous.get(key)!r}, not {getattr(args, key)!r}")
+                    parser.error(
+                        f"--resume: the run in {str(out)!r} used {option} {previous.get(key)!r}, not {getattr(args, key)!r}"
+                    )
+    models: dict[str, str] = {}
+    for item in args.model or []:
+        name, _, path = item.partition("=")
+        if name not in RL_AGENTS or not path:
+            parser.error(f"--model: expected NAME=PATH with NAME one of {list(RL_AGENTS)}, got {item!r}")
+        if not Path(path).is_file():
+            parser.error(f"--model: {name}: model file {path!r} does not exist")
+        models[name] = str(Path(path).resolve())
+        if name not in agents:
+            agents.append(name)
     skipped = []
     probe = gym.make(hmdp_gym.ENV_ID, config={"low_level": args.low_level})
     for name in list(agents):
         try:
-            make_agent(name, probe)
+            make_agent(name, probe, **({"model_path": models[name]} if name in models else {}))
         except (ValueError, ImportError, OSError) as error:
-            if explicit_agents:
-                parser.error(f"--agents: {name}: {error}")
+            if explicit_agents or name in models:
+                option = "--model" if name in models else "--agents"
+                parser.error(f"{option}: {name}: {error}")
             agents.remove(name)
             skipped.append((name, str(error)))
     probe.close()
     if not agents:
         parser.error("--agents: no agent could be built: " + "; ".join(f"{n}: {e}" for n, e in skipped))
     workers = args.workers if args.workers is not None else _default_workers()
-    return Setup(agents=agents, suites=suites, files=files, out=out, workers=workers, skipped=skipped)
+    return Setup(
+        agents=agents, suites=suites, files=files, out=out, workers=workers, skipped=skipped, models=models
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -897,7 +1085,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = setup.out
     for name, reason in setup.skipped:
         print(f"note: skipping agent {name}: {reason}", file=sys.stderr)
-    tasks = plan_tasks(setup.agents, setup.suites, args.episodes, args.seed, args.low_level, setup.files, args.full_duration)
+    tasks = plan_tasks(
+        setup.agents,
+        setup.suites,
+        args.episodes,
+        args.seed,
+        args.low_level,
+        setup.files,
+        args.full_duration,
+        setup.models,
+    )
     planned = {task.key for task in tasks}
     episodes_file = out / EPISODES_FILE
     if args.overwrite:
@@ -926,6 +1123,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         },
         "suites": setup.suites,
         "scenario_files": setup.files,
+        "models": setup.models,
         "episode_seed_rule": "sha256(f'{seed}/{suite}/{setting}/{index}')[:4] little-endian",
         "skipped_agents": dict(setup.skipped),
         "env_config": _env_config_snapshot(args.low_level, args.full_duration),
@@ -935,14 +1133,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     workers = max(1, min(setup.workers, len(remaining))) if remaining else 1
     print(
         f"hmdp-benchmark: {len(tasks)} episodes ({len(done & planned)} already done, {len(remaining)} to run) "
-        f"of {len(setup.agents)} agents on {sum(len(s) for s in setup.suites.values())} settings; "
+        f"of {_plural(len(setup.agents), 'agent')} on {_plural(sum(len(s) for s in setup.suites.values()), 'setting')}; "
         f"{workers} {'Ray task slots' if args.backend == 'ray' else 'worker processes' if workers > 1 else 'process'}",
         file=sys.stderr,
     )
     start = time.perf_counter()
     from tqdm import tqdm
 
-    progress = tqdm(total=len(tasks), initial=len(done & planned), unit="ep", disable=args.no_progress, dynamic_ncols=True, file=sys.stderr)
+    progress = tqdm(
+        total=len(tasks),
+        initial=len(done & planned),
+        unit="ep",
+        disable=args.no_progress,
+        dynamic_ncols=True,
+        file=sys.stderr,
+    )
     with open(episodes_file, "a") as handle:
 
         def on_result(record: dict) -> None:
@@ -960,7 +1165,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 _run_process(remaining, workers, on_result)
         except KeyboardInterrupt:
             progress.close()
-            print(f"\ninterrupted: {len(done & planned)} of {len(tasks)} episodes in {episodes_file}; rerun with --resume", file=sys.stderr)
+            print(
+                f"\ninterrupted: {len(done & planned)} of {len(tasks)} episodes in {episodes_file}; rerun with --resume",
+                file=sys.stderr,
+            )
             return 130
     progress.close()
     wall = time.perf_counter() - start
@@ -980,11 +1188,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     meta["backend"] = args.backend
     (out / RUN_FILE).write_text(json.dumps(meta, indent=2) + "\n")
     print(markdown_table(rows))
-    print(f"\n{len(remaining)} episodes run in {wall:.1f} s wall time ({workers} {'workers' if workers > 1 else 'worker'}, backend {args.backend}); results in {out}/", file=sys.stderr)
+    print(
+        f"\n{len(remaining)} episodes run in {wall:.1f} s wall time ({workers} {'workers' if workers > 1 else 'worker'}, backend {args.backend}); results in {out}/",
+        file=sys.stderr,
+    )
     return 0
 
 
-def _videos(out: Path, records: Sequence[dict], tasks: Sequence[EpisodeTask], agents: Sequence[str], k: int) -> None:
+def _videos(
+    out: Path, records: Sequence[dict], tasks: Sequence[EpisodeTask], agents: Sequence[str], k: int
+) -> None:
     videos = out / "videos"
     videos.mkdir(exist_ok=True)
     by_key = {task.key: task for task in tasks}
@@ -994,7 +1207,14 @@ def _videos(out: Path, records: Sequence[dict], tasks: Sequence[EpisodeTask], ag
             name = f"{agent}_{task.suite}_{task.setting}_{task.index}.mp4".replace("/", "-")
             replay = record_video(task, videos / name)
             if replay["metrics"] != record["metrics"]:
-                print(f"warning: the re-run of {record['key']} for {name} differs from the recorded episode", file=sys.stderr)
+                print(
+                    f"warning: the re-run of {record['key']} for {name} differs from the recorded episode",
+                    file=sys.stderr,
+                )
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}{'s' * (n != 1)}"
 
 
 def _quote(text: str) -> str:

@@ -50,7 +50,13 @@ def _round(profile: list[list[float]]) -> list[list[float]]:
 
 
 def _obstacle(rng: np.random.Generator) -> dict:
-    return {"name": "Or", "lane": "right", "x": float(rng.uniform(*OBSTACLE_X)), "speed": 0.0, "behavior": "profile"}
+    return {
+        "name": "Or",
+        "lane": "right",
+        "x": float(rng.uniform(*OBSTACLE_X)),
+        "speed": 0.0,
+        "behavior": "profile",
+    }
 
 
 def _ramp(t0: float, v0: float, v1: float, rate: float) -> list[list[float]]:
@@ -88,7 +94,13 @@ def emerging_rear_scenario(rng: np.random.Generator) -> dict:
         "ego": {"lane": "right", "x": 0.0, "speed": ego_speed},
         "vehicles": [
             _obstacle(rng),
-            {"name": "Og", "lane": "left", "x": LENGTH + og_gap, "speed": ego_speed + float(rng.uniform(1.0, 3.0)), "behavior": "profile"},
+            {
+                "name": "Og",
+                "lane": "left",
+                "x": LENGTH + og_gap,
+                "speed": ego_speed + float(rng.uniform(1.0, 3.0)),
+                "behavior": "profile",
+            },
             {"name": "Ob", "lane": "left", "x": round(x_fast, 6), "speed": speed, "behavior": "profile"},
         ],
         "duration": DURATION,
@@ -115,7 +127,12 @@ def braking_lead_scenario(rng: np.random.Generator) -> dict:
         "vehicles": [
             _obstacle(rng),
             {"name": "Og", "lane": "left", "x": round(LENGTH + gap, 6), "speed": lead, "behavior": "profile"},
-            {"name": "Ob", "lane": "left", "x": round(-(LENGTH + rear_gap), 6), "speed": ego_speed + float(rng.uniform(-2.0, 1.0))},
+            {
+                "name": "Ob",
+                "lane": "left",
+                "x": round(-(LENGTH + rear_gap), 6),
+                "speed": ego_speed + float(rng.uniform(-2.0, 1.0)),
+            },
         ],
         "duration": DURATION,
     }
@@ -140,8 +157,20 @@ def closing_gap_scenario(rng: np.random.Generator) -> dict:
         d_og, d_ob, ramps = d_og * scale, d_ob * scale, between - final_gap
     hold = max(between - final_gap - ramps, 0.0) / (d_og + d_ob)
     t_og, t_ob = t_close + d_og / r_og, t_close + d_ob / r_ob  # ends of the first ramps [s]
-    og = [[0.0, v_lane], [t_close, v_lane], [t_og, v_lane - d_og], [t_og + hold, v_lane - d_og], [t_og + hold + d_og / r_og, v_lane]]
-    ob = [[0.0, v_lane], [t_close, v_lane], [t_ob, v_lane + d_ob], [t_ob + hold, v_lane + d_ob], [t_ob + hold + d_ob / r_ob, v_lane]]
+    og = [
+        [0.0, v_lane],
+        [t_close, v_lane],
+        [t_og, v_lane - d_og],
+        [t_og + hold, v_lane - d_og],
+        [t_og + hold + d_og / r_og, v_lane],
+    ]
+    ob = [
+        [0.0, v_lane],
+        [t_close, v_lane],
+        [t_ob, v_lane + d_ob],
+        [t_ob + hold, v_lane + d_ob],
+        [t_ob + hold + d_ob / r_ob, v_lane],
+    ]
     return {
         "name": "closing-gap",
         "description": (
@@ -151,8 +180,20 @@ def closing_gap_scenario(rng: np.random.Generator) -> dict:
         "ego": {"lane": "right", "x": 0.0, "speed": ego_speed},
         "vehicles": [
             _obstacle(rng),
-            {"name": "Og", "lane": "left", "x": round(LENGTH + gap_ahead, 6), "speed": _dedupe(og), "behavior": "profile"},
-            {"name": "Ob", "lane": "left", "x": round(-(LENGTH + gap_behind), 6), "speed": _dedupe(ob), "behavior": "profile"},
+            {
+                "name": "Og",
+                "lane": "left",
+                "x": round(LENGTH + gap_ahead, 6),
+                "speed": _dedupe(og),
+                "behavior": "profile",
+            },
+            {
+                "name": "Ob",
+                "lane": "left",
+                "x": round(-(LENGTH + gap_behind), 6),
+                "speed": _dedupe(ob),
+                "behavior": "profile",
+            },
         ],
         "duration": DURATION,
     }
@@ -184,7 +225,9 @@ def adversarial_kinds() -> list[str]:
 def adversarial_scenario(kind: str, rng: np.random.Generator | int) -> dict:
     """The schema dict of one adversarial scenario of ``kind``, drawn from ``rng`` (or a seed)."""
     if kind not in GENERATORS:
-        raise ValueError(f"kind: unknown adversarial scenario {kind!r}, expected one of {adversarial_kinds()}")
+        raise ValueError(
+            f"kind: unknown adversarial scenario {kind!r}, expected one of {adversarial_kinds()}"
+        )
     if not isinstance(rng, np.random.Generator):
         rng = np.random.default_rng(rng)
     return GENERATORS[kind](rng)

@@ -13,7 +13,8 @@ Random traffic settings are named ``"<density>-<surge>-<obstacle>"`` (18 in all,
   jumps): ``calm`` (none), ``moderate`` (+8 m/s desired, a_max 3 m/s², for 3 s), ``sudden``
   (+15 m/s desired, a_max 8 m/s², for 1–2 s); the surge starts 0–3 s into the episode;
 * the obstacle ahead of the ego in its lane: ``stopped`` (0 m/s, 90–160 m ahead) or ``slow``
-  (an IDM vehicle at 6–12 m/s, 50–100 m ahead).
+  (an IDM vehicle at 6–12 m/s, 50–100 m ahead), never closer than the ego can stop behind it at
+  4 m/s² with 20 m to spare (so hitting it is never unavoidable by construction).
 
 All surrounding vehicles of random scenarios are IDM drivers that brake for their leader
 (bounded at 9 m/s²), so none rear-ends a vehicle that keeps its lane.
@@ -34,6 +35,8 @@ SURGES = {
 OBSTACLES = ("stopped", "slow")
 LENGTH = 5.0  # vehicle length [m]
 RANDOM_DURATION = 15.0  # [s]
+BRAKING = 4.0  # deceleration the obstacle's distance allows for, |de| [m/s²]
+STOP_GAP = 20.0  # bumper gap left after such a stop: d_safe (15 m) plus 5 m [m]
 
 
 def traffic_settings() -> list[str]:
@@ -107,9 +110,13 @@ def random_scenario(rng: np.random.Generator, setting: str) -> dict:
     ego_speed = float(rng.uniform(20.0, 28.0))
     vehicles = []
     if obstacle == "stopped":
-        vehicles.append({"name": "Or", "lane": "right", "x": float(rng.uniform(90, 160)), "speed": 0.0, "behavior": "profile"})
+        or_speed = 0.0
+        or_x = _obstacle_position(float(rng.uniform(90, 160)), ego_speed, or_speed)
+        vehicles.append({"name": "Or", "lane": "right", "x": or_x, "speed": or_speed, "behavior": "profile"})
     else:
-        vehicles.append({"name": "Or", "lane": "right", "x": float(rng.uniform(50, 100)), "speed": float(rng.uniform(6, 12))})
+        draw = float(rng.uniform(50, 100))
+        or_speed = float(rng.uniform(6, 12))
+        vehicles.append({"name": "Or", "lane": "right", "x": _obstacle_position(draw, ego_speed, or_speed), "speed": or_speed})
     # Followers in the ego's lane.
     x = 0.0
     for k in range(int(rng.integers(1, 3))):
@@ -132,6 +139,17 @@ def random_scenario(rng: np.random.Generator, setting: str) -> dict:
             vehicle["name"] = "Ob"
         vehicles.append(vehicle)
     return {"name": setting, "ego": {"lane": "right", "x": 0.0, "speed": ego_speed}, "vehicles": vehicles, "duration": RANDOM_DURATION}
+
+
+def _obstacle_position(drawn: float, ego_speed: float, obstacle_speed: float) -> float:
+    """The obstacle's centre [m]: as drawn, but never closer than the ego can stop behind it.
+
+    Braking at BRAKING (the HMDP's de) from the start must leave STOP_GAP bumper to bumper, so
+    a collision with the obstacle is never unavoidable by construction.
+    """
+    closing = max(ego_speed - obstacle_speed, 0.0)
+    needed = LENGTH + closing**2 / (2.0 * BRAKING) + STOP_GAP
+    return max(drawn, needed)
 
 
 def _surge(rng: np.random.Generator, speed: float, surge: dict) -> dict:

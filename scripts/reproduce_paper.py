@@ -136,7 +136,7 @@ def plot_ob_speed(runs: dict, file: Path) -> None:
 def save_strip(frames: dict, file: Path, title: str) -> None:
     times = sorted(frames)
     fig, axes = plt.subplots(len(times), 1, figsize=(9, 1.1 * len(times)))
-    for ax, t in zip(np.atleast_1d(axes), times):
+    for ax, t in zip(np.atleast_1d(axes), times, strict=True):
         ax.imshow(frames[t][:105])
         ax.set_axis_off()
     fig.suptitle(title, fontsize=10)
@@ -148,7 +148,7 @@ def save_strip(frames: dict, file: Path, title: str) -> None:
 def timeline_table(runs: dict) -> str:
     d_h, d_r = runs["hmdp-mpc"]["decisions"], runs["rule-based"]["decisions"]
     rows = ["| t [s] | HMDP-MPC s(t) | HMDP-MPC a(t) | rule-based s(t) | rule-based a(t) |", "|---|---|---|---|---|"]
-    for h, r in zip(d_h, d_r):
+    for h, r in zip(d_h, d_r, strict=False):
         if h["time"] > 5.0:
             break
         rows.append(f"| {h['time']:.1f} | {h['mode']} | {h['action']} | {r['mode']} | {r['action']} |")

@@ -358,6 +358,7 @@ def test_truncated_at_duration():
 
 
 def test_observation_decodes_to_the_state():
+    """K = 4: the nearest vehicle ahead and behind in each lane are always among the observed."""
     env = make("random", low_level="mpc", vehicles_count=4)
     obs, info = env.reset(seed=5)
     for action in (Mode.QLC, Mode.QLC, Mode.QLC):
@@ -369,7 +370,15 @@ def test_observation_decodes_to_the_state():
     assert scene.lc_elapsed == pytest.approx(info["time"]) and scene.lc_duration == pytest.approx(T_QLC)
     traffic = unwrapped.traffic
     dx = traffic.x - info["ego"]["x"]
-    near = np.argsort(np.abs(dx), kind="stable")[:4]
+    # The nearest ahead and behind in each lane first, then the nearest others, sorted by |dx|.
+    priority = []
+    for lane in (0, 1):
+        for ahead in (True, False):
+            side = [i for i in range(traffic.n) if traffic.lane[i] == lane and (dx[i] >= 0) == ahead]
+            if side:
+                priority.append(min(side, key=lambda i: abs(dx[i])))
+    rest = [i for i in np.argsort(np.abs(dx), kind="stable") if i not in priority]
+    near = np.array(sorted((priority + rest)[:4], key=lambda i: abs(dx[i])))
     np.testing.assert_allclose(scene.dx, dx[near])
     np.testing.assert_allclose(scene.dy + scene.lat, traffic.lane[near] * LANE)
     np.testing.assert_allclose(scene.others_speed, traffic.speed[near])

@@ -13,7 +13,7 @@ from agents import make_agent
 from hmdp_gym import hmdp
 from hmdp_gym.hmdp import Mode
 from hmdp_gym.observation import decode
-from hmdp_gym.scenarios import nominal_scenario
+from hmdp_gym.scenarios import nominal_scenario, traffic_settings
 
 
 def run_episode(agent_name: str, config: dict, seed: int = 0, **agent_kwargs):
@@ -225,3 +225,11 @@ def test_planner_ignores_the_simulator():
     a = make_agent("hmdp-mpc", env_a).act(obs, info)
     b = make_agent("hmdp-mpc", env_b).act(obs, info)
     assert a == b
+
+
+@pytest.mark.parametrize("setting", traffic_settings())
+def test_interval_planner_has_no_collision_in_any_traffic_setting(setting):
+    """One seeded episode per setting here; the 500-episode figure is the benchmark's."""
+    config = {"scenario": "random", "traffic_settings": setting}
+    infos, _, _ = run_episode("hmdp-mpc", config, seed=7, prediction="interval")
+    assert not infos[-1]["metrics"]["collision"]

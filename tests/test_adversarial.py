@@ -1,0 +1,156 @@
+"""Adversarial scenarios: valid, physically plausible, seeded, and they do what they claim."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import hmdp_gym
+from agents import make_agent
+from hmdp_gym.adversarial import (
+    LENGTH,
+    MAX_ACCELERATION,
+    MAX_SPEED,
+    adversarial_kinds,
+    adversarial_scenario,
+)
+from hmdp_gym.hmdp import Mode
+from hmdp_gym.scenario import parse_scenario
+
+SEEDS = range(12)
+D_SAFE = 15.0  # the env's default [m]
+T_QLC = 2.4  # [s]
+LANE_WIDTH = 3.8  # [m]
+
+
+def _vehicle(data: dict, name: str) -> dict:
+    return next(v for v in data["vehicles"] if v["name"] == name)
+
+
+def _profile(vehicle: dict):
+    return (
+        parse_scenario({"ego": {"x": 0.0, "speed": 0.0}, "vehicles": [{**vehicle, "x": 1e3}]})
+        .vehicles[0]
+        .profile
+    )
+
+
+def _run(data: dict, agent_name: str | None, seed: int) -> tuple[list[dict], dict, list[dict]]:
+    """Episode of ``data`` under an agent (None: always Braking); (decisions, metrics, low-level trace)."""
+    env = gym.make(hmdp_gym.ENV_ID, config={"scenario": data, "low_level": "ideal", "record_low_level": True})
+    agent = make_agent(agent_name, env) if agent_name else None
+    obs, info = env.reset(seed=seed)
+    decisions, trace = [], [{"time": 0.0, "ego": {"x": 0.0, "y": 0.0}, "vehicles": {}}]
+    done = False
+    while not done:
+        action = agent.act(obs, info) if agent else int(Mode.BRAKING)
+        obs, _, terminated, truncated, info = env.step(action)
+        done = terminated or truncated
+        decisions.append(info)
+        trace.extend(info["low_level"])
+    env.close()
+    return decisions, info["metrics"], trace[1:]
+
+
+def _initiation_time(decisions: list[dict]) -> float:
+    """Time [s] of the first Initiate decision (taken one decision period before its info)."""
+    first = next(d for d in decisions if d["hmdp_action"] == "Initiate")
+    return first["time"] - 0.4
+
+
+@pytest.mark.parametrize("kind", adversarial_kinds())
+def test_scenarios_validate_and_are_physically_plausible(kind):
+    drawn = []
+    for seed in SEEDS:
+        data = adversarial_scenario(kind, seed)
+        scenario = parse_scenario(data)
+        assert scenario.duration == 15.0 and scenario.name == kind
+        for spec in scenario.vehicles:
+            p = spec.profile
+            assert all(0.0 <= v <= MAX_SPEED for v in p.speeds)
+            slopes = np.abs(np.diff(p.speeds) / np.diff(p.times)) if len(p.times) > 1 else np.zeros(1)
+            assert slopes.max() <= MAX_ACCELERATION + 1e-6, (kind, seed, spec.name, slopes)
+            assert spec.max_acceleration <= 10.0
+        assert 0.0 <= scenario.ego_speed <= 26.0
+        drawn.append(data)
+    assert adversarial_scenario(kind, 3) == adversarial_scenario(kind, np.random.default_rng(3))  # seeded
+    assert len({str(d) for d in drawn}) == len(drawn)  # randomised per seed, not one fixed scenario
+
+
+def test_unknown_kind_is_rejected():
+    with pytest.raises(ValueError, match="kind: unknown adversarial scenario 'cut-in'"):
+        adversarial_scenario("cut-in", 0)
+
+
+def test_emerging_rear_vehicle_is_far_behind_then_reaches_the_ego_during_the_change():
+    hits = 0
+    for seed in SEEDS:
+        data = adversarial_scenario("emerging-rear", seed)
+        fast = _vehicle(data, "Ob")
+        gap0 = -fast["x"] - LENGTH
+        advantage = fast["speed"][0][1] - data["ego"]["speed"]
+        # Far behind at t = 0: beyond d_safe and beyond the spacing a full lane change needs at
+        # the current speeds (what the rule-based MSS checks), and no acceleration yet.
+        assert gap0 > D_SAFE and gap0 > advantage * T_QLC
+        assert _profile(fast).acceleration(0.0) == 0.0
+        decisions, metrics, trace = _run(data, "rule-based", seed)
+        assert decisions[0]["hmdp_action"] == "Initiate"  # the rule judges the gap safe at t = 0
+        t_init = _initiation_time(decisions)
+        # It surges hard shortly after the change has begun.
+        surge_start = _profile(fast).times[1]
+        assert t_init <= surge_start <= t_init + 0.6
+        assert _profile(fast).acceleration(surge_start + 0.05) >= 9.0
+        # Its front reaches the ego's rear within the change window (or it hits the ego first).
+        reached = [s["time"] for s in trace if s["vehicles"]["Ob"]["x"] + LENGTH >= s["ego"]["x"]]
+        t_reach = reached[0] if reached else decisions[-1]["time"]
+        assert reached or metrics["collision"]
+        assert t_init < t_reach <= t_init + T_QLC + 0.1, (seed, t_init, t_reach)
+        hits += metrics["collision"]
+    assert hits == len(SEEDS)  # the rule never reverses: it meets the emerging vehicle every time
+
+
+def test_braking_lead_brakes_hard_mid_change():
+    for seed in SEEDS:
+        data = adversarial_scenario("braking-lead", seed)
+        lead = _profile(_vehicle(data, "Og"))
+        t_brake = lead.times[1]
+        assert lead.speed(t_brake) - lead.speed(t_brake + 2.0) >= 12.0  # >= 12 m/s lost within 2 s
+        assert lead.speed(t_brake) - lead.speed(t_brake + 1.0) >= 8.0
+        decisions, metrics, trace = _run(data, "rule-based", seed)
+        t_init = _initiation_time(decisions)
+        # The lead starts braking while the ego is between the lanes, mid-change.
+        lat = np.interp(t_brake, [s["time"] for s in trace], [s["ego"]["y"] for s in trace])
+        assert t_init < t_brake < t_init + T_QLC and 0.0 < lat < LANE_WIDTH, (seed, t_init, t_brake, lat)
+        # The sensed speed of the lead in the simulation follows the brake.
+        v = {round(s["time"], 1): s["vehicles"]["Og"]["speed"] for s in trace}
+        t_end = max(v)
+        assert min(v.values()) <= lead.speed(min(t_end, t_brake + 2.0)) + 1e-9
+        assert metrics["min_ttc"] is not None and metrics["min_ttc"] < 1.5  # it really bites
+
+
+def test_closing_gap_converges_to_less_than_an_ego_length_without_the_two_colliding():
+    for seed in SEEDS:
+        data = adversarial_scenario("closing-gap", seed)
+        og, ob = _vehicle(data, "Og"), _vehicle(data, "Ob")
+        p_og, p_ob = _profile(og), _profile(ob)
+        ts = np.arange(0.0, 15.0 + 1e-9, 0.05)
+        gap = np.array([og["x"] + p_og.distance(0, t) - ob["x"] - p_ob.distance(0, t) - LENGTH for t in ts])
+        assert gap[0] >= 37.0  # room for the ego with margins at t = 0
+        assert gap.min() >= 5.5  # the two scripted vehicles never touch each other
+        assert gap[-1] <= 10.0 + 1e-6  # ... but leave no room for the ego's 5 m body and any margin
+        assert 0.0 < p_og.times[1] < 1.0 and p_og.times[1] == p_ob.times[1]  # converging from mid-change
+        # By the end of a lane change begun at t = 0 the gap has lost a good part of its length.
+        assert np.interp(T_QLC + 0.4, ts, gap) <= gap[0] - 12.0
+        # And they move towards each other: Og slows, Ob speeds up.
+        assert p_og.speed(1.5) < p_og.speed(0.0) and p_ob.speed(1.5) > p_ob.speed(0.0)
+
+
+@pytest.mark.parametrize("kind", adversarial_kinds())
+def test_no_collision_is_unavoidable_by_construction(kind):
+    """Keeping the lane and braking is always collision-free: the adversaries stay in the target lane."""
+    for seed in SEEDS[:8]:
+        _, metrics, trace = _run(adversarial_scenario(kind, seed), None, seed)
+        assert not metrics["collision"], (kind, seed)
+        assert max(abs(s["ego"]["y"]) for s in trace) < 1e-9
+        assert metrics["min_gap_Or"] >= D_SAFE  # stopped more than d_safe behind the obstacle

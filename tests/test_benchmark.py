@@ -1,0 +1,305 @@
+"""The benchmark: outputs, statistics, resume after a real kill, workers and Ray give the same episodes."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from agents import benchmark
+from agents.benchmark import (
+    EpisodesFileError,
+    comparable,
+    episode_seed,
+    main,
+    plan_tasks,
+    read_episodes,
+    summarise,
+    wilson_interval,
+)
+from hmdp_gym import scenarios
+
+REPO = Path(__file__).resolve().parents[1]
+SCRIPT = REPO / "scripts" / "benchmark.py"
+# Tiny but real: two agents, one random setting and one adversarial kind, two episodes each.
+RUN = [
+    "--agents", "rule-based", "hmdp-mpc",
+    "--suite", "random", "adversarial",
+    "--settings", "dense-sudden-stopped", "emerging-rear",
+    "--episodes", "2",
+    "--low-level", "ideal",
+    "--seed", "7",
+    "--no-progress",
+]  # fmt: skip
+N_EPISODES = 2 * 2 * 2
+TIMING_COLUMNS = {"decision_time_mean_ms", "decision_time_p99_ms"}
+
+
+def _records(out: Path) -> list[dict]:
+    return sorted((comparable(r) for r in read_episodes(out / "episodes.jsonl")), key=lambda r: r["key"])
+
+
+def _summary(out: Path) -> list[dict]:
+    with open(out / "summary.csv") as handle:
+        return [{k: v for k, v in row.items() if k not in TIMING_COLUMNS} for row in csv.DictReader(handle)]
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> Path:
+    """An uninterrupted run in one process, with a video of each agent's worst episode."""
+    out = tmp_path_factory.mktemp("reference")
+    start = time.perf_counter()
+    assert main([*RUN, "--workers", "1", "--video", "1", "--out", str(out)]) == 0
+    print(f"\nreference run (1 worker, with plots and videos): {time.perf_counter() - start:.1f} s")
+    return out
+
+
+# --------------------------------------------------------------------------- statistics
+def test_wilson_interval_matches_hand_computed_values():
+    # p = k/n, z = 1.96: centre (p + z²/2n) / (1 + z²/n), half-width z sqrt(p(1-p)/n + z²/4n²) / (1 + z²/n).
+    # 0/10: centre = half = 0.19208 / 1.38415 = 0.13877  -> (0, 0.2775)
+    # 5/10: centre 0.5, half = 1.96 * sqrt(0.025 + 0.009604) / 1.38415 = 0.26339 -> (0.2366, 0.7634)
+    # 1/4:  centre = (0.25 + 0.48018) / 1.96037 = 0.37247, half = 1.96 * sqrt(0.046875 + 0.060025) / 1.96037
+    #       = 0.32688 -> (0.0456, 0.6994)
+    for k, n, low, high in (
+        (0, 10, 0.0, 0.2775),
+        (5, 10, 0.2366, 0.7634),
+        (1, 4, 0.0456, 0.6994),
+        (10, 10, 0.7225, 1.0),
+    ):
+        got = wilson_interval(k, n)
+        assert got == pytest.approx((low, high), abs=5e-5), (k, n, got)
+    assert wilson_interval(0, 0) == (0.0, 1.0)
+
+
+def _fake(agent: str, index: int, collision: bool, success: bool, ttg, ttc, times, at_fault=None) -> dict:
+    metrics = {
+        "collision": collision, "collision_at_fault": collision if at_fault is None else at_fault,
+        "success": success, "time_to_goal": ttg, "aborts": 1, "min_ttc": ttc, "rss_seconds": 0.5,
+        "max_jerk": 10.0, "max_lateral_acceleration": 1.0, "mean_speed": 20.0, "cost": 30.0,
+        "min_gap_rear_during_change": None, "duration": 5.0, "min_gap_Or": 40.0, "min_gap_Og": 12.0, "min_gap_Ob": None,
+    }  # fmt: skip
+    return {"key": f"{agent}|random|s|{index}", "agent": agent, "suite": "random", "setting": "s", "index": index,
+            "metrics": metrics, "timing": {"decision_time_s": times}}  # fmt: skip
+
+
+def test_summary_statistics():
+    records = [
+        _fake("rule-based", 0, True, False, None, 0.0, [0.001, 0.002], at_fault=False),
+        _fake("rule-based", 1, False, True, 3.0, 2.0, [0.003]),
+        _fake("rule-based", 2, False, True, 5.0, None, [0.004] * 97),
+        _fake("rule-based", 3, True, False, None, 0.0, [0.100], at_fault=True),
+    ]
+    (row,) = summarise(records)
+    assert (row["episodes"], row["collisions"], row["collisions_at_fault"], row["successes"]) == (4, 2, 1, 2)
+    assert (row["collision_rate_low"], row["collision_rate_high"]) == pytest.approx(wilson_interval(2, 4))
+    assert row["time_to_goal_mean"] == 4.0  # successful episodes only
+    assert row["min_ttc_worst"] == 0.0 and row["min_ttc_median"] == 1.0  # None counts as never closing (inf)
+    assert row["min_gap_worst"] == 12.0 and row["aborts_total"] == 4
+    times = [0.001, 0.002, 0.003] + [0.004] * 97 + [0.100]  # 101 decisions: p99 is the 100th smallest
+    assert row["decision_time_mean_ms"] == pytest.approx(1e3 * sum(times) / len(times))
+    assert row["decision_time_p99_ms"] == pytest.approx(4.0)
+
+
+# --------------------------------------------------------------------------- seeds and plans
+def test_episode_seeds_are_agent_independent_and_distinct():
+    tasks = plan_tasks(
+        ["rule-based", "hmdp-mpc"],
+        {"random": ["dense-calm-slow", "sparse-calm-slow"], "paper": ["paper"]},
+        3,
+        0,
+    )
+    by_episode: dict[tuple, set[int]] = {}
+    for task in tasks:
+        by_episode.setdefault((task.suite, task.setting, task.index), set()).add(task.seed)
+    assert all(len(seeds) == 1 for seeds in by_episode.values())  # every agent meets the same episodes
+    assert len({next(iter(s)) for s in by_episode.values()}) == len(by_episode)
+    assert len(tasks) == 2 * (2 * 3 + 1)  # the fixed paper scenario runs once per agent
+    assert episode_seed(0, "random", "dense-calm-slow", 0) == episode_seed(0, "random", "dense-calm-slow", 0)
+    assert episode_seed(1, "random", "dense-calm-slow", 0) != episode_seed(0, "random", "dense-calm-slow", 0)
+
+
+# --------------------------------------------------------------------------- outputs
+def test_outputs(reference):
+    lines = (reference / "episodes.jsonl").read_text().splitlines()
+    assert len(lines) == N_EPISODES
+    records = [json.loads(line) for line in lines]
+    assert len({r["key"] for r in records}) == N_EPISODES
+    for r in records:
+        assert {"agent", "suite", "setting", "seed", "index", "metrics", "timeline", "timing"} <= set(r)
+        assert {"collision", "collision_at_fault", "success", "time_to_goal", "aborts", "min_ttc", "rss_seconds",
+                "max_jerk", "max_lateral_acceleration", "mean_speed", "cost", "min_gap_Or", "min_gap_Og",
+                "min_gap_Ob", "min_gap_rear_during_change"} <= set(r["metrics"])  # fmt: skip
+        assert len(r["timeline"]) == r["decisions"] == len(r["timing"]["decision_time_s"])
+        assert all({"time", "mode", "hmdp_action"} <= set(d) for d in r["timeline"])
+        assert r["timeline"][-1]["time"] == pytest.approx(r["metrics"]["duration"])
+    rows = _summary(reference)
+    assert [(r["agent"], r["suite"]) for r in rows] == [
+        ("hmdp-mpc", "random"), ("hmdp-mpc", "adversarial"), ("rule-based", "random"), ("rule-based", "adversarial"),
+    ]  # fmt: skip
+    for row in rows:
+        members = [r for r in records if (r["agent"], r["suite"]) == (row["agent"], row["suite"])]
+        assert int(row["episodes"]) == len(members) == 2
+        assert int(row["collisions"]) == sum(r["metrics"]["collision"] for r in members)
+        assert int(row["collisions_at_fault"]) == sum(r["metrics"]["collision_at_fault"] for r in members)
+    rule_adv = next(r for r in rows if (r["agent"], r["suite"]) == ("rule-based", "adversarial"))
+    assert rule_adv["collisions"] == "2"  # the rule-based agent meets the emerging vehicle
+    md = (reference / "summary.md").read_text()
+    meta = json.loads((reference / "run.json").read_text())
+    assert "| rule-based | adversarial | 2 | 2 (" in md and "collision rate [95% CI]" in md
+    assert (
+        meta["version"] in md
+        and meta["arguments"]["seed"] == 7
+        and meta["env_config"]["low_level"] == "ideal"
+    )
+    assert meta["git_commit"] is None or meta["git_commit"] in md
+    for name in ("collision_rate", "success_rate", "min_ttc", "time_to_goal", "timeline"):
+        assert (reference / "plots" / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    videos = sorted((reference / "videos").glob("*.mp4"))
+    assert [v.name.split("_")[0] for v in videos] == ["hmdp-mpc", "rule-based"]
+    imageio = pytest.importorskip("imageio.v3")
+    (worst,) = benchmark.worst_episodes(records, "rule-based", 1)
+    assert worst["metrics"]["collision"] or all(
+        not r["metrics"]["collision"] for r in records if r["agent"] == "rule-based"
+    )
+    frames = imageio.imread(videos[1])
+    assert videos[1].name == f"rule-based_{worst['suite']}_{worst['setting']}_{worst['index']}.mp4"
+    assert (
+        frames.ndim == 4 and len(frames) == round(worst["metrics"]["duration"] / 0.1) + 1
+    )  # a frame per T_l
+
+
+def test_workers_do_not_change_the_episodes(reference, tmp_path):
+    start = time.perf_counter()
+    assert main([*RUN, "--workers", "2", "--no-plots", "--out", str(tmp_path)]) == 0
+    print(f"\n2 workers: {time.perf_counter() - start:.1f} s")
+    assert _records(tmp_path) == _records(reference)
+    assert _summary(tmp_path) == _summary(reference)
+
+
+def test_resume_after_a_kill_gives_the_uninterrupted_result(reference, tmp_path):
+    episodes = tmp_path / "episodes.jsonl"
+    command = [sys.executable, str(SCRIPT), *RUN, "--workers", "1", "--no-plots", "--out", str(tmp_path)]
+    process = subprocess.Popen(
+        command, cwd=REPO, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and process.poll() is None:
+            if episodes.exists() and episodes.read_bytes().count(b"\n") >= 3:
+                break
+            time.sleep(0.01)
+        assert process.poll() is None, process.stderr.read().decode()
+        os.killpg(process.pid, signal.SIGKILL)  # a real signal to the real process (and its group)
+        process.wait(timeout=10)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+        process.stderr.close()
+    assert process.returncode == -signal.SIGKILL
+    written = episodes.read_bytes().count(b"\n")
+    assert 3 <= written < N_EPISODES  # killed midway
+    with open(episodes, "ab") as handle:  # as if the kill had landed mid-write
+        handle.write(b'{"key": "hmdp-mpc|adversarial|emerging-rear|1", "agent": "hmdp-m')
+    with pytest.raises(SystemExit) as error:  # a rerun must say whether it continues or restarts
+        main([*RUN, "--workers", "1", "--no-plots", "--out", str(tmp_path)])
+    assert error.value.code == 2
+    assert main([*RUN, "--workers", "2", "--no-plots", "--resume", "--out", str(tmp_path)]) == 0
+    lines = episodes.read_text().splitlines()
+    assert len(lines) == N_EPISODES and len({json.loads(line)["key"] for line in lines}) == N_EPISODES
+    assert _records(tmp_path) == _records(reference)  # episode for episode, wall-clock fields aside
+    assert _summary(tmp_path) == _summary(reference)
+    assert main([*RUN, "--no-plots", "--resume", "--out", str(tmp_path)]) == 0  # nothing left: nothing added
+    assert len(episodes.read_text().splitlines()) == N_EPISODES
+
+
+def test_ray_backend_gives_the_same_episodes(reference, tmp_path):
+    pytest.importorskip("ray")
+    assert main([*RUN, "--backend", "ray", "--workers", "2", "--no-plots", "--out", str(tmp_path)]) == 0
+    assert _records(tmp_path) == _records(reference)
+
+
+def test_read_episodes_tolerates_only_a_truncated_last_line(tmp_path):
+    path = tmp_path / "episodes.jsonl"
+    good = [json.dumps({"key": f"a|random|s|{i}", "metrics": {}}) for i in range(2)]
+    path.write_text("\n".join(good) + '\n{"key": "a|ran')
+    assert [r["key"] for r in read_episodes(path, repair=True)] == ["a|random|s|0", "a|random|s|1"]
+    assert path.read_text() == "\n".join(good) + "\n"  # cut back to the last complete line
+    path.write_text(good[0] + "\n{broken\n" + good[1] + "\n")
+    with pytest.raises(EpisodesFileError, match="line 2"):
+        read_episodes(path)
+
+
+# --------------------------------------------------------------------------- bad arguments
+@pytest.fixture
+def no_episodes(monkeypatch):
+    def fail(task):  # pragma: no cover - reached only on a bug
+        raise AssertionError(f"an episode ran: {task}")
+
+    monkeypatch.setattr(benchmark, "run_task", fail)
+
+
+def _bad_file(tmp_path: Path) -> str:
+    data = scenarios.paper_scenario()
+    data["vehicles"][1]["lane"] = "middle"
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(data))
+    return str(path)
+
+
+@pytest.mark.parametrize(
+    "args, named",
+    [
+        (["--agents", "rule-based", "alphago"], "--agents: unknown agent 'alphago'"),
+        (["--suite", "highway"], "--suite: unknown suite 'highway'"),
+        (["--settings", "dense-calm-fast"], "--settings: unknown setting 'dense-calm-fast'"),
+        (["--suite", "paper", "--settings", "dense-calm-slow"], "--settings"),
+        (["--episodes", "0"], "argument --episodes: must be >= 1"),
+        (["--workers", "0"], "argument --workers: must be >= 1"),
+        (["--low-level", "pid"], "argument --low-level"),
+        (["--out", "{file}/sub"], "--out: cannot write"),
+        (["--suite", "{bad}"], "scenario.vehicles[1].lane"),
+        (["--suite", "{missing}"], "--suite:"),
+        (["--address", "auto"], "--address"),
+    ],
+)
+def test_bad_arguments_fail_at_once(args, named, tmp_path, capsys, no_episodes):
+    blocker = tmp_path / "file.txt"
+    blocker.write_text("")
+    subs = {"{file}": str(blocker), "{bad}": _bad_file(tmp_path), "{missing}": str(tmp_path / "nope.json")}
+    args = [next((a.replace(k, v) for k, v in subs.items() if k in a), a) for a in args]
+    out = tmp_path / "out"
+    start = time.perf_counter()
+    with pytest.raises(SystemExit) as error:
+        main(["--agents", "rule-based", "--out", str(out), "--no-progress", *args])
+    assert error.value.code == 2
+    assert named in capsys.readouterr().err
+    assert not (out / "episodes.jsonl").exists()
+    assert time.perf_counter() - start < 10.0
+
+
+def test_explicit_agent_without_a_model_fails_at_once(tmp_path, capsys, no_episodes):
+    pytest.importorskip("stable_baselines3")
+    with pytest.raises(SystemExit) as error:
+        main(["--agents", "dqn", "--out", str(tmp_path), "--no-progress"])
+    if error.value.code == 0:  # pragma: no cover - the shipped model exists
+        return
+    assert error.value.code == 2 and "--agents: dqn:" in capsys.readouterr().err
+
+
+def test_scenario_files_and_the_paper_suite_run_once_per_agent(tmp_path):
+    path = tmp_path / "my_case.json"
+    path.write_text(json.dumps(scenarios.paper_scenario()))
+    out = tmp_path / "out"
+    assert main(["--agents", "rule-based", "--suite", "paper", str(path), "--episodes", "3", "--low-level", "ideal",
+                 "--workers", "1", "--no-plots", "--no-progress", "--out", str(out)]) == 0  # fmt: skip
+    records = _records(out)
+    assert [(r["suite"], r["setting"]) for r in records] == [("file", "my_case"), ("paper", "paper")]
+    assert records[0]["metrics"] == records[1]["metrics"]  # the same scenario, the same episode
