@@ -11,14 +11,19 @@ import gymnasium as gym
 
 from agents.base import Agent
 
-AGENT_NAMES = ("hmdp-mpc", "rule-based", "dqn", "ppo", "maskable-ppo")
+AGENT_NAMES = ("hmdp-mpc", "hmdp-mpc-interval", "rule-based", "dqn", "ppo", "maskable-ppo")
 
 
 def make_agent(name: str, env: gym.Env, **kwargs: Any) -> Agent:
-    """Build the agent called ``name`` for ``env``; ``kwargs`` go to its constructor."""
-    if name == "hmdp-mpc":
+    """Build the agent called ``name`` for ``env``; ``kwargs`` go to its constructor.
+
+    ``"hmdp-mpc-interval"`` is ``"hmdp-mpc"`` with ``prediction="interval"`` (the robust variant).
+    """
+    if name in ("hmdp-mpc", "hmdp-mpc-interval"):
         from agents.hmdp_mpc import HMDPMPCAgent
 
+        if name == "hmdp-mpc-interval":
+            kwargs = {"prediction": "interval", **kwargs}
         return HMDPMPCAgent(env, **kwargs)
     if name == "rule-based":
         from agents.rule_based import RuleBasedAgent

@@ -10,20 +10,31 @@ exasurroundingmodel), batched in numpy over many hypotheses at once.
 * :class:`Constraints`: the safety constraints of paper 5.1.3 plus a collision check.
 
 Positions are relative to the ego's position at the decision instant (x = 0).
+
+Speed: a decision evaluates a few hundred hypotheses over tens of periods, so numpy's per-call
+overhead, not arithmetic, sets the cost. Per-decision quantities are computed once (predicted
+positions on the T_l grid, stored vehicle-major so reductions run over the leading axis), and one
+decision period of the ego is a handful of whole-array operations: under a constant acceleration
+the T_l sub-steps of :func:`hmdp_gym.ego.longitudinal_step` are running sums, which
+``np.cumsum`` evaluates in the same order, so the result is bit-identical to stepping.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
-from hmdp_gym.ego import MAX_SPEED, longitudinal_step, quintic
+from hmdp_gym.ego import MAX_SPEED, longitudinal_step
 from hmdp_gym.hmdp import GUARDED_RECOVER, TRANSITIONS, Action, Mode, mode_acceleration
 from hmdp_gym.observation import Scene
 
 LENGTH = 5.0  # vehicle length [m]
 PREDICTIONS = ("constant-acceleration", "interval")
+# Mode ids as plain ints: an IntEnum member lookup costs a microsecond in the hot loops.
+CRUISE, BRAKING, QLC, ACCELERATION, RETURN = (int(m) for m in Mode)
+COMPLETE_TOLERANCE = 1e-9  # a manoeuvre is complete this close to its duration [s] (as hmdp_gym.ego)
 
 # allowed[m, m'] is True where f has a transition m -> m' (guards applied separately).
 ALLOWED = np.zeros((5, 5), dtype=bool)
@@ -32,6 +43,8 @@ for _mode, _row in TRANSITIONS.items():
         ALLOWED[_mode, _target] = True
 RECOVER_GUARDED = np.zeros(5, dtype=bool)
 RECOVER_GUARDED[list(GUARDED_RECOVER)] = True
+LATERAL = np.zeros(5, dtype=bool)  # modes that carry a lateral manoeuvre (QLC, Return)
+LATERAL[[QLC, RETURN]] = True
 
 
 @dataclass(frozen=True)
@@ -52,9 +65,12 @@ class ModelParameters:
     def period(self) -> float:
         return self.dt * self.substeps
 
-    @property
+    @cached_property
     def acceleration(self) -> np.ndarray:
-        return np.array([mode_acceleration(m, self.de, self.ac) for m in Mode])
+        """Longitudinal acceleration per mode [m/s²], shape ``(5,)``."""
+        values = np.array([mode_acceleration(m, self.de, self.ac) for m in Mode])
+        values.flags.writeable = False
+        return values
 
 
 def parameters_from_config(config: dict, **overrides) -> ModelParameters:
@@ -106,8 +122,8 @@ class EgoBatch:
 
     @classmethod
     def from_scene(cls, scene: Scene, p: ModelParameters) -> EgoBatch:
-        active = scene.mode in (Mode.QLC, Mode.RETURN) and scene.lc_duration > 0.0
-        target = p.lane_width if scene.mode == Mode.QLC else 0.0
+        active = scene.mode in (QLC, RETURN) and scene.lc_duration > 0.0
+        target = p.lane_width if scene.mode == QLC else 0.0
         return cls(
             p.lane_width,
             x=np.zeros(1),
@@ -125,29 +141,36 @@ class EgoBatch:
         return len(self.x)
 
     def take(self, index: np.ndarray) -> EgoBatch:
-        return EgoBatch(self.lane_width, **{name: getattr(self, name)[index] for name in self.FIELDS})
+        """The hypotheses at ``index`` (integer indices or a boolean mask, ``(B,)``)."""
+        if index.dtype == bool:
+            index = index.nonzero()[0]
+        return EgoBatch(self.lane_width, **{name: getattr(self, name).take(index) for name in self.FIELDS})
 
     # ------------------------------------------------------------- lateral reference
     def lateral_complete(self) -> np.ndarray:
-        return self.m_active & (self.m_elapsed >= self.m_duration - 1e-9)
+        return self.m_active & (self.m_elapsed >= self.m_duration - COMPLETE_TOLERANCE)
 
     def lat(self, extra_time: np.ndarray | float = 0.0) -> np.ndarray:
         """Reference lateral position [m] now (or ``extra_time`` later, shape broadcast)."""
         held = self.lane * self.lane_width
-        if not self.m_active.any():
+        if not np.count_nonzero(self.m_active):
             return np.broadcast_to(held, np.broadcast(held, extra_time).shape) * 1.0
-        duration = np.where(self.m_duration > 0.0, self.m_duration, 1.0)
-        s = (self.m_elapsed + extra_time) / duration
-        s = np.where(self.m_duration > 0.0, s, 1.0)
-        moving = self.m_start + (self.m_target - self.m_start) * quintic(s)
+        return self._lat_at(self.m_elapsed + extra_time, held)
+
+    def _lat_at(self, elapsed: np.ndarray, held: np.ndarray) -> np.ndarray:
+        """Reference lateral position [m] at manoeuvre time ``elapsed``, ``(B,)`` or ``(K, B)``."""
+        positive = self.m_duration > 0.0
+        duration = np.where(positive, self.m_duration, 1.0)
+        s = np.where(positive, elapsed / duration, 1.0)
+        moving = self.m_start + (self.m_target - self.m_start) * _quintic(s)
         return np.where(self.m_active, moving, held)
 
     def settle(self, p: ModelParameters) -> None:
         """A completed manoeuvre sets the held lane; it is dropped once the mode leaves it."""
         done = self.lateral_complete()
-        self.lane = np.where(done, (self.m_target > 0.5 * p.lane_width).astype(np.int64), self.lane)
-        keep = ~done | (self.mode == Mode.QLC) | (self.mode == Mode.RETURN)
-        self.m_active = self.m_active & keep
+        if np.count_nonzero(done):
+            self.lane = np.where(done, (self.m_target > 0.5 * p.lane_width).astype(np.int64), self.lane)
+            self.m_active = self.m_active & (~done | LATERAL[self.mode])
 
     def settled_lane(self) -> np.ndarray:
         """The lane held with no lateral motion pending, or -1 during a lane change, ``(B,)``."""
@@ -159,42 +182,107 @@ class EgoBatch:
     def allowed(self, p: ModelParameters) -> np.ndarray:
         """Mask of the modes f allows next, shape ``(B, 5)`` (hmdp.allowed_modes, batched)."""
         self.settle(p)
-        mask = ALLOWED[self.mode].copy()
+        mask = ALLOWED[self.mode]
         guard_open = self.lateral_complete()
-        mask[:, Mode.CRUISE] &= ~(RECOVER_GUARDED[self.mode] & ~guard_open)
-        at_target = self.at_target(p)
-        mask[:, Mode.QLC] &= ~(at_target & (self.mode != Mode.QLC))
+        mask[:, CRUISE] &= ~(RECOVER_GUARDED[self.mode] & ~guard_open)
+        mask[:, QLC] &= ~(self.at_target(p) & (self.mode != QLC))
         return mask
 
     # ------------------------------------------------------------- dynamics
     def switch(self, new_mode: np.ndarray, p: ModelParameters) -> None:
         """Enter ``new_mode`` (B,) now: a QLC or Return starts a quintic from the reference."""
         self.settle(p)
-        lat_now = self.lat()
-        qlc = (new_mode == Mode.QLC) & (self.mode != Mode.QLC)
-        ret = (new_mode == Mode.RETURN) & (self.mode != Mode.RETURN)
-        starts = qlc | ret
-        if starts.any():
-            target = np.where(qlc, p.lane_width, 0.0)
+        starts = LATERAL[new_mode] & (new_mode != self.mode)
+        if np.count_nonzero(starts):
+            lat_now = self.lat()
+            target = np.where(new_mode == QLC, p.lane_width, 0.0)
             self.m_start = np.where(starts, lat_now, self.m_start)
             self.m_target = np.where(starts, target, self.m_target)
             self.m_elapsed = np.where(starts, 0.0, self.m_elapsed)
-            self.m_duration = np.where(starts, p.t_qlc * np.abs(target - lat_now) / p.lane_width, self.m_duration)
+            self.m_duration = np.where(
+                starts, p.t_qlc * np.abs(target - lat_now) / p.lane_width, self.m_duration
+            )
             self.m_active = self.m_active | starts
         self.mode = new_mode
 
     def advance(self, p: ModelParameters) -> tuple[np.ndarray, np.ndarray]:
-        """Step one decision period in T_l sub-steps; returns sub-step x and lat, ``(B, substeps)``."""
-        acc = p.acceleration[self.mode]
-        xs = np.empty((len(self), p.substeps))
-        lats = np.empty((len(self), p.substeps))
-        for k in range(p.substeps):
-            self.x, self.v, _ = longitudinal_step(self.x, self.v, acc, p.dt)
-            self.m_elapsed = np.where(self.m_active, self.m_elapsed + p.dt, self.m_elapsed)
-            xs[:, k] = self.x
-            lats[:, k] = self.lat()
+        """Step one decision period in T_l sub-steps; returns sub-step x and lat, ``(substeps, B)``.
+
+        Bit-identical to ``substeps`` calls of :func:`hmdp_gym.ego.longitudinal_step` (see
+        :func:`constant_acceleration`).
+        """
+        n, dt = p.substeps, p.dt
+        xs, self.v = constant_acceleration(self.x, self.v, p.acceleration[self.mode], n, dt)
+        self.x = xs[-1]
+        held = self.lane * self.lane_width
+        if np.count_nonzero(self.m_active):
+            elapsed = np.empty((n + 1, len(self)))
+            elapsed[0] = self.m_elapsed
+            elapsed[1:] = dt
+            elapsed = np.cumsum(elapsed, axis=0)[1:]  # e + dt, step by step
+            elapsed = np.where(self.m_active, elapsed, self.m_elapsed)
+            lats = self._lat_at(elapsed, held)
+            self.m_elapsed = elapsed[-1]
+        else:
+            lats = np.broadcast_to(held * 1.0, xs.shape)
         self.settle(p)
         return xs, lats
+
+
+def _quintic(s: np.ndarray) -> np.ndarray:
+    """:func:`hmdp_gym.ego.quintic`, the same arithmetic without ``np.clip``'s call overhead."""
+    s = np.minimum(np.maximum(s, 0.0), 1.0)
+    return s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
+
+
+def indices(mask: np.ndarray) -> np.ndarray:
+    """``np.flatnonzero`` of a 1-D boolean mask, without its Python-level wrapper."""
+    return mask.nonzero()[0]
+
+
+def constant_acceleration(x, v, acc, n: int, dt: float, every_speed: bool = False):
+    """n steps of :func:`hmdp_gym.ego.longitudinal_step` at acceleration ``acc`` (B,), bit for bit.
+
+    Returns x after each step ``(n, B)`` and the final speed ``(B,)`` (with ``every_speed``, the
+    speed after each step, ``(n, B)``). The steps are running sums (``v + a·dt``, then
+    ``(x + v·dt) + ½a·dt²``), which ``np.cumsum`` adds in the same order; a hypothesis that comes
+    to a standstill within the n steps gets the stopping step in closed form (``t = v / -a``),
+    one that would exceed MAX_SPEED is stepped.
+    """
+    b = len(x)
+    speeds = np.empty((n + 1, b))
+    speeds[0] = v
+    speeds[1:] = acc * dt
+    speeds = np.cumsum(speeds, axis=0)  # v + a·dt, step by step
+    path = np.empty((2 * n + 1, b))
+    path[0] = x
+    path[1::2] = speeds[:-1] * dt
+    path[2::2] = 0.5 * acc * dt**2
+    xs = np.cumsum(path, axis=0)[2::2]  # (x + v·dt) + ½a·dt², step by step
+    vs = speeds[1:]
+    if speeds[-1].min() < 0.0:  # some stop within the n steps: frozen from the stopping step on
+        negative = vs < 0.0  # (n, B); only braking hypotheses go below zero
+        stopping = negative.any(axis=0)
+        first = np.argmax(negative, axis=0)  # the step in which the speed reaches zero
+        cols = indices(stopping)
+        i = first[cols]
+        a = acc[cols]
+        v_before = speeds[i, cols]
+        x_before = np.where(i > 0, xs[np.maximum(i - 1, 0), cols], x[cols])
+        t_move = v_before / -a
+        x_stop = x_before + v_before * t_move + 0.5 * a * t_move**2
+        frozen = np.arange(n)[:, None] >= i[None, :]
+        xs[:, cols] = np.where(frozen, x_stop[None, :], xs[:, cols])
+        vs = np.where(negative.cumsum(axis=0) > 0, 0.0, vs)
+    if np.count_nonzero(acc > 0.0):
+        capped = indices((acc > 0.0) & ((MAX_SPEED - speeds[:-1]) / dt < acc).any(axis=0))
+        if len(capped):
+            vs = vs.copy()
+            xi, vi, ai = x[capped], v[capped], acc[capped]
+            for k in range(n):
+                xi, vi, _ = longitudinal_step(xi, vi, ai, dt)
+                xs[k, capped], vs[k, capped] = xi, vi
+    return (xs, vs) if every_speed else (xs, vs[-1].copy())
 
 
 class OthersPrediction:
@@ -202,7 +290,8 @@ class OthersPrediction:
 
     ``low[k, j]`` and ``high[k, j]`` bound vehicle j's centre at time k·T_l [m]; they coincide for
     the constant-acceleration model. ``lane`` (n,) and ``ahead`` (n,) (ahead of the ego now) are
-    fixed: vehicles keep their lanes.
+    fixed: vehicles keep their lanes. ``low_t`` / ``high_t`` are the same bounds vehicle-major,
+    ``(n, steps + 1)``.
     """
 
     def __init__(
@@ -229,6 +318,8 @@ class OthersPrediction:
             self.a_low, self.a_high = a_low[0], a_high[0]
             self.low, self.v_low = _double_integrator(x0, v0, a_low, times, interval_duration)
             self.high, self.v_high = _double_integrator(x0, v0, a_high, times, interval_duration)
+        self.low_t = np.ascontiguousarray(self.low.T)
+        self.high_t = self.low_t if self.high is self.low else np.ascontiguousarray(self.high.T)
 
     def distance(self, k: int | np.ndarray, ego_x: np.ndarray) -> np.ndarray:
         """Smallest possible |x_j - x_ego| at grid index k; ego_x ``(B,)`` or ``(B, K)``."""
@@ -243,6 +334,41 @@ class OthersPrediction:
     def gap_ahead(self, k: np.ndarray, ego_x: np.ndarray) -> np.ndarray:
         """Worst-case bumper gap to each vehicle, as a leader, ``(B, K, n)``."""
         return self.low[k][None] - ego_x[:, :, None] - LENGTH
+
+    def lane_view(self, lane: int) -> LaneView:
+        """The vehicles of one lane, vehicle-major (cached)."""
+        views = self.__dict__.setdefault("_views", {})
+        if lane not in views:
+            views[lane] = LaneView(self, np.flatnonzero(self.lane == lane))
+        return views[lane]
+
+
+class LaneView:
+    """The predictions of the vehicles of one lane, vehicle-major: ``low[j, k]``, ``(m, steps + 1)``."""
+
+    def __init__(self, others: OthersPrediction, index: np.ndarray) -> None:
+        self.index = index
+        self.m = len(index)
+        self.low = others.low_t[index]
+        self.high = self.low if others.high_t is others.low_t else others.high_t[index]
+        self.v_low = np.ascontiguousarray(others.v_low.T[index])
+        self.v_high = (
+            self.v_low if others.v_high is others.v_low else np.ascontiguousarray(others.v_high.T[index])
+        )
+        self.a_low = others.a_low[index]
+        self.a_high = others.a_high[index]
+        self.ahead = others.ahead[index]
+
+    def distance(self, k: int | np.ndarray, ego_x: np.ndarray) -> np.ndarray:
+        """Smallest possible |x_j - x_ego| at grid index k (an int, or one per hypothesis ``(B,)``),
+        ``(m, B)`` from ego_x ``(B,)``."""
+        ego = ego_x[None, :]
+        return np.maximum(np.maximum(at_step(self.low, k) - ego, ego - at_step(self.high, k)), 0.0)
+
+
+def at_step(table: np.ndarray, k: int | np.ndarray) -> np.ndarray:
+    """Column k of a vehicle-major table ``(m, steps + 1)``: ``(m, 1)``, or ``(m, B)`` for k ``(B,)``."""
+    return table[:, k, None] if np.ndim(k) == 0 else table[:, k]
 
 
 def _double_integrator(x0, v0, a, times, accelerate_for: float) -> tuple[np.ndarray, np.ndarray]:
@@ -274,13 +400,20 @@ class Constraints:
         self.right = others.lane == 0
         self.left = others.lane == 1
         self.right_ahead = self.right & others.ahead
+        self.left_view = others.lane_view(1)
+        # Vehicle-major helpers for C1 and C3.
+        self._right_column = self.right[:, None, None]  # (n, 1, 1)
+        self._behind = ~others.ahead[:, None]  # (n, 1)
+        self._lane_column = others.lane[:, None]
+        self._lead = np.flatnonzero(self.right_ahead)
 
     def qlc_blocked(self, k: int, ego_x: np.ndarray) -> np.ndarray:
         """C2 at grid index k: (B,) True where a target-lane vehicle is within d_safe."""
-        if not self.left.any():
+        view = self.left_view
+        if view.m == 0:
             return np.zeros(len(ego_x), dtype=bool)
-        gap = self.others.distance(k, ego_x)[:, self.left] - LENGTH
-        return (gap <= self.p.d_safe).any(axis=1)
+        gap = view.distance(k, ego_x) - LENGTH
+        return np.logical_or.reduce(gap <= self.p.d_safe, axis=0)
 
     def followers(self, settled_lane: np.ndarray) -> np.ndarray:
         """Vehicles behind the ego in the lane it holds without moving laterally, ``(B, n)``.
@@ -289,43 +422,76 @@ class Constraints:
         fault (the env's ``collision_at_fault`` uses the same rule), and no action of the ego
         could prevent it under a worst-case prediction of the follower.
         """
-        return (~self.others.ahead & (self.others.lane[None, :] == settled_lane[:, None]))
+        return ~self.others.ahead & (self.others.lane[None, :] == settled_lane[:, None])
+
+    def _gaps(self, k0: int, xs: np.ndarray) -> np.ndarray:
+        """Bumper gap lower bound to every vehicle at sub-steps k0+1 .. k0+K, ``(n, K, B)``."""
+        steps = slice(k0 + 1, k0 + 1 + len(xs))
+        low, high = self.others.low_t[:, steps, None], self.others.high_t[:, steps, None]
+        return np.maximum(np.maximum(low - xs, xs - high), 0.0) - LENGTH
+
+    def _watched(self, lats: np.ndarray, settled_lane: np.ndarray) -> np.ndarray:
+        """The vehicles C3 watches at each sub-step, ``(n, K, B)``: lane overlapped, not a follower.
+
+        :param settled_lane: ``(B,)``, or ``(K, B)`` when it changes between sub-steps
+        """
+        p = self.p
+        half = 0.5 * p.vehicle_width
+        in_right = lats - half < 0.5 * p.lane_width  # (K, B)
+        in_left = lats + half > 0.5 * p.lane_width
+        overlapped = np.where(self._right_column, in_right, in_left)
+        settled = settled_lane if settled_lane.ndim == 2 else settled_lane[None, :]
+        follower = self._behind[:, :, None] & (self._lane_column[:, :, None] == settled)  # (n, 1|K, B)
+        return overlapped & ~follower
+
+    def violations(self, k0: int, xs: np.ndarray, lats: np.ndarray, settled_lane: np.ndarray) -> np.ndarray:
+        """C1 or C3 violated at each sub-step k0+1 .. k0+K: ``(K, B)`` bool; xs, lats ``(K, B)``.
+
+        :param settled_lane: per hypothesis, the lane held without lateral motion over the
+            period, or -1 while changing lanes, ``(B,)`` (or ``(K, B)``, per sub-step)
+        """
+        p = self.p
+        if self.others.n == 0:
+            return np.zeros(xs.shape, dtype=bool)
+        close = self._watched(lats, settled_lane) & (self._gaps(k0, xs) < p.collision_margin)
+        bad = np.logical_or.reduce(close, axis=0)
+        if len(self._lead):
+            steps = slice(k0 + 1, k0 + 1 + len(xs))
+            low = self.others.low_t[self._lead, steps, None]
+            high = self.others.high_t[self._lead, steps, None]
+            lead_gap = low - xs - LENGTH
+            near = (lats < 0.5 * p.lane_width) & (high >= xs) & (lead_gap < p.d_safe)
+            bad |= np.logical_or.reduce(near, axis=0)
+        return bad
 
     def violated(self, k0: int, xs: np.ndarray, lats: np.ndarray, settled_lane: np.ndarray) -> np.ndarray:
-        """C1 or C3 violated over sub-steps k0+1 .. k0+K: (B,) bool; xs, lats ``(B, K)``.
+        """C1 or C3 violated over sub-steps k0+1 .. k0+K: (B,) bool; xs, lats ``(K, B)``.
 
         :param settled_lane: per hypothesis, the lane held without lateral motion over the
             period, or -1 while changing lanes, ``(B,)``
         """
         p = self.p
+        b = xs.shape[1]
         if self.others.n == 0:
-            return np.zeros(len(xs), dtype=bool)
-        k = k0 + 1 + np.arange(xs.shape[1])
-        gap = self.others.distance(k, xs) - LENGTH  # (B, K, n)
-        relevant = self.overlapped(lats) & ~self.followers(settled_lane)[:, None, :]
-        bad = (relevant & (gap < p.collision_margin)).any(axis=(1, 2))
-        if self.right_ahead.any():
-            centre_in_right = lats < 0.5 * p.lane_width
-            lead_gap = self.others.gap_ahead(k, xs)[:, :, self.right_ahead]
-            still_ahead = self.others.high[k][None][:, :, self.right_ahead] >= xs[:, :, None]
-            bad |= (centre_in_right[:, :, None] & still_ahead & (lead_gap < p.d_safe)).any(axis=(1, 2))
+            return np.zeros(b, dtype=bool)
+        close = self._watched(lats, settled_lane) & (self._gaps(k0, xs) < p.collision_margin)
+        bad = np.logical_or.reduce(close.reshape(-1, b), axis=0)
+        if len(self._lead):
+            steps = slice(k0 + 1, k0 + 1 + len(xs))
+            low = self.others.low_t[self._lead, steps, None]
+            high = self.others.high_t[self._lead, steps, None]
+            lead_gap = low - xs - LENGTH
+            near = (lats < 0.5 * p.lane_width) & (high >= xs) & (lead_gap < p.d_safe)
+            bad |= np.logical_or.reduce(near.reshape(-1, b), axis=0)
         return bad
-
-    def overlapped(self, lats: np.ndarray) -> np.ndarray:
-        """Whether the ego's body overlaps each vehicle's lane, ``(B, K, n)`` from lats ``(B, K)``."""
-        half = 0.5 * self.p.vehicle_width
-        in_right = lats - half < 0.5 * self.p.lane_width
-        in_left = lats + half > 0.5 * self.p.lane_width
-        return np.where(self.right[None, None, :], in_right[:, :, None], in_left[:, :, None])
 
     def clearance(self, k0: int, xs: np.ndarray, lats: np.ndarray, settled_lane: np.ndarray) -> np.ndarray:
         """Smallest bumper gap [m] to a vehicle that C3 watches over the period, ``(B,)``."""
+        b = xs.shape[1]
         if self.others.n == 0:
-            return np.full(len(xs), np.inf)
-        k = k0 + 1 + np.arange(xs.shape[1])
-        gap = self.others.distance(k, xs) - LENGTH
-        relevant = self.overlapped(lats) & ~self.followers(settled_lane)[:, None, :]
-        return np.where(relevant, gap, np.inf).min(axis=(1, 2))
+            return np.full(b, np.inf)
+        gap = np.where(self._watched(lats, settled_lane), self._gaps(k0, xs), np.inf)
+        return np.minimum.reduce(gap.reshape(-1, b), axis=0)
 
 
 def action_labels(modes: list[int], start: int) -> list[str]:

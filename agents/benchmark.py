@@ -42,7 +42,9 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
 import time
+import traceback
 import warnings
 from collections import defaultdict
 from collections.abc import Callable, Iterable, Sequence
@@ -72,7 +74,7 @@ EPISODES_FILE = "episodes.jsonl"
 RUN_FILE = "run.json"
 RL_AGENTS = ("dqn", "ppo", "maskable-ppo")  # expensive to load: one instance per process
 Z_95 = 1.959963984540054  # standard normal quantile of 0.975
-RESUME_KEYS = ("seed", "low_level", "full_duration")  # arguments a resumed run must share
+RESUME_KEYS = ("seed", "low_level", "full_duration", "model")  # arguments a resumed run must share
 RANDOM_SUITE_SETTINGS = tuple(scenarios.traffic_settings())
 
 
@@ -132,7 +134,7 @@ def env_config(task: EpisodeTask) -> dict:
     return config
 
 
-_AGENT_CACHE: dict[tuple[str, str], Any] = {}
+_AGENT_CACHE: dict[tuple[str, str | None], Any] = {}
 
 
 def _set_single_thread() -> None:
@@ -162,8 +164,7 @@ def run_episode(task: EpisodeTask, on_low_level_step: Callable[[gym.Env], None] 
     render_mode = "rgb_array" if on_low_level_step is not None else None
     config = env_config(task)
     env = gym.make(hmdp_gym.ENV_ID, config=config, render_mode=render_mode)
-    if on_low_level_step is not None:
-        _hook_low_level(env, on_low_level_step)
+    per_decision = on_low_level_step is not None and not _hook_low_level(env, on_low_level_step)
     agent = _agent_for(task, env)
     obs, info = env.reset(seed=task.seed)
     agent.reset(seed=task.seed)
@@ -178,6 +179,8 @@ def run_episode(task: EpisodeTask, on_low_level_step: Callable[[gym.Env], None] 
         diagnostics = agent.diagnostics or {}
         decision_times.append(float(diagnostics.get("decision_time_s", elapsed)))
         obs, _, terminated, truncated, info = env.step(action)
+        if per_decision:
+            on_low_level_step(env.unwrapped)
         entry = {"time": info["time"], "mode": info["mode"], "hmdp_action": info["hmdp_action"]}
         if info["invalid_action"]:
             entry["invalid_action"] = True
@@ -206,18 +209,22 @@ def run_episode(task: EpisodeTask, on_low_level_step: Callable[[gym.Env], None] 
     return record
 
 
-def _hook_low_level(env: gym.Env, callback: Callable[[gym.Env], None]) -> None:
-    """Call ``callback`` after each low-level step of the env (a frame every T_l for videos)."""
+def _hook_low_level(env: gym.Env, callback: Callable[[gym.Env], None]) -> bool:
+    """Call ``callback`` after each low-level step of the env (a video frame every T_l).
+
+    Returns False if the env has no low-level step to hook (then: a frame per decision).
+    """
     base = env.unwrapped
     original = getattr(base, "_low_level_step", None)
-    if not callable(original):  # pragma: no cover - a frame per decision instead
-        return
+    if not callable(original):  # pragma: no cover - depends on the env's internals
+        return False
 
     def step_and_call() -> None:
         original()
         callback(base)
 
     base._low_level_step = step_and_call
+    return True
 
 
 def comparable(record: dict) -> dict:
@@ -333,6 +340,12 @@ def _mean(values: Iterable[float | None]) -> float | None:
     return float(np.mean(values)) if values else None
 
 
+def _std(values: Iterable[float | None]) -> float | None:
+    """Sample standard deviation of the finite values (None for fewer than two)."""
+    values = _finite(values)
+    return float(np.std(values, ddof=1)) if len(values) > 1 else None
+
+
 def _min(values: Iterable[float | None]) -> float | None:
     values = _finite(values)
     return min(values) if values else None
@@ -396,11 +409,20 @@ def summarise(records: Sequence[dict], by: Sequence[str] = ("agent", "suite")) -
         )
         for role in ROLES:
             row[f"min_gap_{role}_worst"] = _min(m[f"min_gap_{role}"] for m in metrics)
+        spread = {
+            "time_to_goal": [m["time_to_goal"] for m in metrics if m["success"]],
+            "min_gap": [episode_min_gap(m) for m in metrics],
+            "min_ttc": [m["min_ttc"] for m in metrics],
+            **{key: [m[key] for m in metrics] for key in SPREAD_METRICS},
+        }
+        for key, values in spread.items():
+            row[f"{key}_std"] = _std(values)
         rows.append(row)
     return rows
 
 
 TIMING_COLUMNS = ("decision_time_mean_ms", "decision_time_p99_ms")
+SPREAD_METRICS = ("rss_seconds", "aborts", "max_jerk", "max_lateral_acceleration", "mean_speed", "cost")
 
 
 def _group_order(group: tuple, by: Sequence[str]) -> tuple:
@@ -425,6 +447,11 @@ def _fmt(value: float | None, digits: int = 2) -> str:
     return f"{value:.{digits}f}"
 
 
+def _pm(mean: float | None, std: float | None, digits: int = 2) -> str:
+    """``mean ± std`` (the std left out when undefined)."""
+    return _fmt(mean, digits) if std is None else f"{_fmt(mean, digits)} ± {_fmt(std, digits)}"
+
+
 def _rate(rate: float, low: float, high: float) -> str:
     return f"{100 * rate:.1f}% [{100 * low:.1f}, {100 * high:.1f}]"
 
@@ -433,6 +460,14 @@ MD_HEADER = (
     "| agent | suite | episodes | collisions (at fault) | collision rate [95% CI] | success [95% CI] "
     "| time to goal [s] | min gap [m] mean / worst | min TTC [s] median / worst | RSS [s] | aborts "
     "| max jerk [m/s³] | cost J | decision [ms] mean / p99 |"
+)
+MD_NOTE = (
+    'Collision rates carry a 95% Wilson interval; "at fault" excludes rear-end hits on an ego lying wholly '
+    "in the hitter's lane. Time to goal: mean ± standard deviation over successful episodes. Min gap: "
+    "bumper-to-bumper gap to any of Or, Og, Ob while the ego's body overlaps its lane (negative: overlap). "
+    "Min TTC: median over episodes (∞: never closing on anything) and worst. RSS: seconds below the RSS safe "
+    "distance. Aborts: Returns per episode. Max jerk, cost J: means (± std). Decision time: wall clock per "
+    "decision on this machine. summary.csv has every column, with standard deviations."
 )
 
 
@@ -444,9 +479,10 @@ def markdown_table(rows: Sequence[dict]) -> str:
             f"| {r['agent']} | {r['suite']} | {r['episodes']} | {r['collisions']} ({r['collisions_at_fault']}) "
             f"| {_rate(r['collision_rate'], r['collision_rate_low'], r['collision_rate_high'])} "
             f"| {_rate(r['success_rate'], r['success_rate_low'], r['success_rate_high'])} "
-            f"| {_fmt(r['time_to_goal_mean'])} | {_fmt(r['min_gap_mean'], 1)} / {_fmt(r['min_gap_worst'], 1)} "
+            f"| {_pm(r['time_to_goal_mean'], r['time_to_goal_std'])} "
+            f"| {_fmt(r['min_gap_mean'], 1)} / {_fmt(r['min_gap_worst'], 1)} "
             f"| {_fmt(r['min_ttc_median'])} / {_fmt(r['min_ttc_worst'])} | {_fmt(r['rss_seconds_mean'])} "
-            f"| {_fmt(r['aborts_mean'])} | {_fmt(r['max_jerk_mean'], 1)} | {_fmt(r['cost_mean'], 1)} "
+            f"| {_fmt(r['aborts_mean'])} | {_fmt(r['max_jerk_mean'], 1)} | {_pm(r['cost_mean'], r['cost_std'], 1)} "
             f"| {_fmt(r['decision_time_mean_ms'])} / {_fmt(r['decision_time_p99_ms'])} |"
         )
     return "\n".join(lines)
@@ -493,11 +529,7 @@ def write_markdown(path: Path, rows: Sequence[dict], setting_rows: Sequence[dict
         f"{meta['arguments']['seed']}; episodes end {'at the scenario duration' if meta['arguments']['full_duration'] else 'at the goal'}.",
         f"Suites: {suites}.",
         "",
-        'Collision rates carry a 95% Wilson interval; "at fault" excludes rear-end hits on an ego lying wholly '
-        "in the hitter's lane. Time to goal: mean over successful episodes. Min gap: bumper-to-bumper gap to "
-        "any of Or, Og, Ob while the ego's body overlaps its lane. Min TTC: median over episodes (∞: never "
-        "closing on anything) and worst. RSS: seconds below the RSS safe distance. Max jerk, cost J: means. "
-        "Decision time: wall clock per decision, this machine.",
+        MD_NOTE,
         "",
         markdown_table(rows),
         "",
@@ -677,14 +709,10 @@ def record_video(task: EpisodeTask, path: Path) -> dict:
 
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     frames: list[np.ndarray] = []
-    fps: list[float] = []
-
-    def grab(env: gym.Env) -> None:
-        frames.append(_even(env.render()))
-        fps[:] = [float(env.config["simulation_frequency"])]
-
-    record = run_episode(task, on_low_level_step=grab)
-    imageio.mimwrite(path, frames, fps=fps[0], macro_block_size=1)
+    record = run_episode(task, on_low_level_step=lambda env: frames.append(_even(env.render())))
+    duration = record["metrics"]["duration"]
+    fps = (len(frames) - 1) / duration if duration > 0 and len(frames) > 1 else 1.0  # real time
+    imageio.mimwrite(path, frames, fps=fps, macro_block_size=1)
     return record
 
 
@@ -700,11 +728,43 @@ THREAD_VARIABLES = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NU
 
 
 def _worker_init() -> None:
+    """Set up a worker process: quiet warnings, and exit once the benchmark process is gone.
+
+    The benchmark process is ``multiprocessing.parent_process()`` (also under forkserver, where
+    the OS parent is the fork server, which lives on while its children do).
+    """
+    import multiprocessing.connection
+
     warnings.filterwarnings("ignore")
+    parent = multiprocessing.parent_process()
+    if parent is None:  # pragma: no cover - not started by multiprocessing
+        return
+
+    def watch() -> None:  # a killed benchmark would otherwise leave its workers blocked for ever
+        multiprocessing.connection.wait([parent.sentinel])
+        os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watchdog", daemon=True).start()
+
+
+PRELOAD = ("agents.benchmark", "hmdp_gym.lane_change_env", "agents.hmdp_mpc", "agents.rule_based")
+"""Modules a forkserver imports once for all workers (numpy, gymnasium, highway-env, OSQP, ...)."""
+
+
+def _context(multiprocessing):
+    """A fresh-interpreter start method: forkserver with the heavy imports preloaded (Linux), else spawn.
+
+    Never plain fork: the benchmark process may hold threads (tqdm, torch) that fork would copy.
+    """
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        context = multiprocessing.get_context("forkserver")
+        context.set_forkserver_preload(list(PRELOAD))
+        return context
+    return multiprocessing.get_context("spawn")  # pragma: no cover - not Linux
 
 
 def _run_process(tasks: Sequence[EpisodeTask], workers: int, on_result: Callable[[dict], None]) -> None:
-    """Run the tasks in this process (1 worker) or in ``workers`` spawned processes."""
+    """Run the tasks in this process (1 worker) or in ``workers`` worker processes."""
     if workers <= 1:
         for task in tasks:
             on_result(run_task(task))
@@ -712,9 +772,9 @@ def _run_process(tasks: Sequence[EpisodeTask], workers: int, on_result: Callable
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-    context = multiprocessing.get_context("spawn")
+    context = _context(multiprocessing)
     saved = {name: os.environ.get(name) for name in THREAD_VARIABLES}
-    os.environ.update(THREAD_VARIABLES)  # inherited by the spawned workers before they import numpy
+    os.environ.update(THREAD_VARIABLES)  # inherited by the workers before they import numpy
     executor = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_worker_init)
     queue = iter(tasks)
     try:
@@ -763,7 +823,7 @@ def _run_ray(
 
 
 def _ray_episode(task: EpisodeTask) -> dict:
-    _worker_init()
+    warnings.filterwarnings("ignore")  # Ray manages its workers' lives
     return run_task(task)
 
 
@@ -1042,11 +1102,12 @@ def _validate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Setu
             previous = None
         if previous is not None:
             for key in RESUME_KEYS:
-                if previous.get(key) != getattr(args, key):
+                before, now = previous.get(key), getattr(args, key)
+                if key == "model":
+                    before, now = sorted(before or []), sorted(now or [])
+                if before != now:
                     option = "--" + key.replace("_", "-")
-                    parser.error(
-                        f"--resume: the run in {str(out)!r} used {option} {previous.get(key)!r}, not {getattr(args, key)!r}"
-                    )
+                    parser.error(f"--resume: the run in {str(out)!r} used {option} {before!r}, not {now!r}")
     models: dict[str, str] = {}
     for item in args.model or []:
         name, _, path = item.partition("=")
@@ -1120,6 +1181,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "seed": args.seed,
             "low_level": args.low_level,
             "full_duration": args.full_duration,
+            "model": args.model,
         },
         "suites": setup.suites,
         "scenario_files": setup.files,
@@ -1170,6 +1232,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                 file=sys.stderr,
             )
             return 130
+        except EpisodeError as error:
+            progress.close()
+            traceback.print_exception(error)
+            print(
+                f"\nerror: {error}\n{len(done & planned)} of {len(tasks)} episodes are in {episodes_file}; "
+                "fix the cause and rerun with --resume",
+                file=sys.stderr,
+            )
+            return 1
     progress.close()
     wall = time.perf_counter() - start
     records = [r for r in read_episodes(episodes_file) if r["key"] in planned]

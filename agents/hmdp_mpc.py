@@ -6,9 +6,14 @@ models of :mod:`agents.abstract_model`, subject to the safety constraints at eve
 step; the first mode of the best sequence is requested. J̄ is the cost-to-go of the baseline
 policy π̄ (the rule-based agent, :func:`agents.rule_based.baseline_modes`) rolled out on the same
 model until the goal; a rollout that breaks a constraint or misses the goal within
-``rollout_steps`` gives J̄ = ∞. Leaves are rolled out in increasing order of their running cost
-and the search stops once no leaf can beat the best (J̄ >= 0): branch and bound, still exact.
-Ties go to the sequence that reaches the goal sooner.
+``rollout_steps`` gives J̄ = ∞. All leaves are rolled out together, one period at a time, and a
+rollout stops as soon as its cost so far plus an admissible lower bound on the rest (the lane
+change still to be driven, at c3 per period) exceeds the best value found: branch and bound,
+still exact. Two shortcuts leave every value as stepping would give it: a rollout in a QLC
+from the right lane is finished in closed form (π̄ never reverses one), and when only a few
+rollouts are left, all waiting in the right lane, the periods before the first of them switches
+mode are evaluated at once. Ties go to the sequence that reaches the goal sooner, then to the
+lower running cost, then to the first in the order of expansion.
 
 If no sequence reaches the goal (J̄ = ∞ everywhere: the HMDP is infeasible), the planner falls
 back in two tiers and says so in ``diagnostics["fallback"]``: first the cheapest horizon plan that
@@ -26,12 +31,20 @@ import gymnasium as gym
 import numpy as np
 
 from agents.abstract_model import (
+    ACCELERATION,
+    BRAKING,
+    COMPLETE_TOLERANCE,
+    CRUISE,
     PREDICTIONS,
+    QLC,
+    RETURN,
     Constraints,
     EgoBatch,
     ModelParameters,
     OthersPrediction,
     action_labels,
+    constant_acceleration,
+    indices,
     parameters_from_config,
 )
 from agents.base import Agent
@@ -41,7 +54,8 @@ from hmdp_gym.hmdp import Mode
 from hmdp_gym.observation import Scene, decode
 
 LENGTH = 5.0  # vehicle length [m]
-CHUNK = 64  # leaves rolled out per branch-and-bound batch
+WINDOW = 20  # periods a waiting rollout is jumped ahead at most at once
+WINDOW_ROWS = 16  # jump ahead only when this few rollouts are left (else one of them switches soon)
 # Tie-break of the last-resort fallback, by first mode: Braking, Return, Cruise, QLC, Acceleration.
 FALLBACK_PREFERENCE = np.array([2, 0, 3, 4, 1])
 
@@ -55,7 +69,8 @@ class Plan:
     goal_step: float
     feasible: bool
     fallback: bool
-    leaves: int
+    leaves: int  # leaves rolled out
+    pruned: int = 0  # of which stopped early by the bound
 
 
 class HMDPMPCAgent(Agent):
@@ -126,6 +141,7 @@ class HMDPMPCAgent(Agent):
             "modes": [Mode(m).label for m in plan.modes],
             "goal_step": plan.goal_step,
             "leaves": plan.leaves,
+            "pruned": plan.pruned,
             "decision_time_s": elapsed,
         }
         return int(plan.modes[0])
@@ -150,7 +166,7 @@ class HMDPMPCAgent(Agent):
 
     # ------------------------------------------------------------------ search
     def _stage_cost(self, batch: EgoBatch) -> np.ndarray:
-        goal = (batch.mode == Mode.CRUISE) & batch.at_target(self.params)
+        goal = (batch.mode == CRUISE) & batch.at_target(self.params)
         return np.where(goal, self._goal_cost, self._cost[batch.mode])
 
     def _expand(self, root: EgoBatch, others: OthersPrediction, constraints: Constraints, prune: bool):
@@ -172,7 +188,7 @@ class HMDPMPCAgent(Agent):
             k = i * p.substeps
             mask = batch.allowed(p)
             if prune:
-                mask[:, Mode.QLC] &= ~constraints.qlc_blocked(k, batch.x)
+                mask[:, QLC] &= ~constraints.qlc_blocked(k, batch.x)
             parent, child_mode = np.nonzero(mask)
             children = batch.take(parent)
             children.switch(child_mode, p)
@@ -198,100 +214,246 @@ class HMDPMPCAgent(Agent):
         return batch, sequences, (first_bad, clearance), goal_step
 
     def _is_goal(self, batch: EgoBatch) -> np.ndarray:
-        return (batch.mode == Mode.CRUISE) & batch.at_target(self.params)
+        return (batch.mode == CRUISE) & batch.at_target(self.params)
 
     def _best(self, leaves, sequences, running, goal_step, others, constraints) -> Plan | None:
-        """Branch and bound over the leaves: roll out π̄ in order of running cost."""
-        order = np.lexsort((np.arange(len(running)), running))
-        best_value, best_goal, best_index = np.inf, np.inf, -1
-        evaluated = 0
-        for start in range(0, len(order), CHUNK):
-            chunk = order[start : start + CHUNK]
-            if running[chunk[0]] > best_value:
-                break
-            terminal, terminal_goal = self._rollout(leaves.take(chunk), others, constraints)
-            evaluated += len(chunk)
-            value = running[chunk] + terminal
-            goal = np.minimum(goal_step[chunk], terminal_goal)
-            for j in range(len(chunk)):  # small: keep the tie rules explicit
-                if value[j] < best_value or (value[j] == best_value and goal[j] < best_goal):
-                    best_value, best_goal, best_index = value[j], goal[j], chunk[j]
-        if best_index < 0 or not np.isfinite(best_value):
+        """The leaf of least value (then the earliest goal, the least running cost, the first).
+
+        All leaves are rolled out together; a rollout stops as soon as its cost so far plus a
+        lower bound on the rest (:meth:`_cost_to_go_bound`) exceeds the best value found, so it
+        could neither win nor tie (branch and bound, exact).
+        """
+        value, goal, pruned = self._rollout(leaves, running, goal_step, others, constraints)
+        if not np.count_nonzero(np.isfinite(value)):
             return None
+        best = np.lexsort((np.arange(len(value)), running, goal, value))[0]
         return Plan(
-            modes=sequences[best_index].tolist(),
-            value=float(best_value),
-            goal_step=float(best_goal),
+            modes=sequences[best].tolist(),
+            value=float(value[best]),
+            goal_step=float(goal[best]),
             feasible=True,
             fallback=False,
-            leaves=evaluated,
+            leaves=len(value),
+            pruned=pruned,
         )
 
-    def _rollout(self, batch: EgoBatch, others: OthersPrediction, constraints: Constraints):
-        """J̄ of each state by π̄ until the goal: (cost (E,), goal step (E,)); inf if unsafe."""
+    def _rollout(
+        self, leaves: EgoBatch, running, goal_step, others: OthersPrediction, constraints: Constraints
+    ):
+        """Value ``running + J̄`` of each leaf by rolling out π̄ until the goal, ``(L,)``; inf if
+        unsafe, capped or pruned (value above the best). Also the goal step and the pruned count."""
         p = self.params
-        total = np.zeros(len(batch))
-        goal_at = np.full(len(batch), np.inf)
-        ids = np.arange(len(batch))
-        reached = self._is_goal(batch)
+        count = len(leaves)
+        total = np.zeros(count)
+        goal_at = np.full(count, np.inf)
+        reached = self._is_goal(leaves)
         goal_at[reached] = self.horizon
-        batch, ids = batch.take(~reached), ids[~reached]
+        best = running[reached].min() if np.count_nonzero(reached) else np.inf
+        ids = indices(~reached)
+        batch = leaves.take(ids)
+        base = running[ids]  # running cost + J̄ so far, per live rollout
+        pruned = 0
         k = self.horizon * p.substeps
-        for step in range(self.rollout_steps):
+        step, steady = 0, False
+        while step < self.rollout_steps:
             if len(ids) == 0:
                 break
-            total[ids] += self._cost[batch.mode]
+            if steady and len(ids) <= WINDOW_ROWS:  # few rollouts, all waiting: jump ahead
+                jump, unsafe = self._wait(batch, step, k, others, constraints)
+                if jump:
+                    if np.count_nonzero(unsafe):
+                        total[ids[unsafe]] = np.inf
+                        keep = indices(~unsafe)
+                        ids, base, batch = ids.take(keep), base.take(keep), batch.take(keep)
+                    for _ in range(jump):  # the mode's cost per period, summed in order
+                        cost = self._cost[batch.mode]
+                        total[ids] += cost
+                        base = base + cost
+                    step, k = step + jump, k + jump * p.substeps
+                    steady = False
+                    continue
+            if np.isfinite(best):  # bound: prune what can no longer win or tie
+                hopeless = base + self._cost_to_go_bound(batch) > best + 1e-9 * max(1.0, abs(best))
+                if np.count_nonzero(hopeless):
+                    pruned += np.count_nonzero(hopeless)
+                    total[ids[hopeless]] = np.inf
+                    keep = indices(~hopeless)
+                    ids, base, batch = ids.take(keep), base.take(keep), batch.take(keep)
+                    if len(ids) == 0:
+                        break
+            cost = self._cost[batch.mode]
+            total[ids] += cost
+            base = base + cost
             modes = baseline_modes(batch, k, others, p, respect_d_safe=True)
-            unsafe = (modes == Mode.QLC) & constraints.qlc_blocked(k, batch.x)
+            unsafe = (modes == QLC) & constraints.qlc_blocked(k, batch.x)
+            steady = np.array_equal(modes, batch.mode)
             batch.switch(modes, p)
             xs, lats, settled = _advance(batch, p)
             unsafe |= constraints.violated(k, xs, lats, settled)
-            total[ids[unsafe]] = np.inf
             reached = self._is_goal(batch) & ~unsafe
-            goal_at[ids[reached]] = self.horizon + step + 1
-            keep = ~unsafe & ~reached
-            batch, ids = batch.take(keep), ids[keep]
+            done = unsafe | reached
+            if np.count_nonzero(done):
+                total[ids[unsafe]] = np.inf
+                goal_at[ids[reached]] = self.horizon + step + 1
+                if np.count_nonzero(reached):
+                    best = min(best, (running[ids[reached]] + total[ids[reached]]).min())
+                keep = indices(~done)
+                ids, base, batch = ids.take(keep), base.take(keep), batch.take(keep)
             k += p.substeps
+            step += 1
+            # A lane change under way is never reversed by π̄: finish it in closed form.
+            changing = (batch.mode == QLC) & (batch.lane == 0) & batch.m_active
+            if np.count_nonzero(changing):
+                rows = indices(changing)
+                periods, unsafe = self._finish_lane_change(batch.take(rows), step, k, constraints)
+                finished = ids.take(rows)
+                part = total[finished]
+                for j in range(int(periods.max(initial=0)) + 1):  # c3 per period, summed in order
+                    part = np.where(j <= periods, part + self._cost[QLC], part)
+                total[finished] = np.where(unsafe, np.inf, part)
+                goal_at[finished] = np.where(unsafe, np.inf, self.horizon + step + periods + 1)
+                if not np.all(unsafe):
+                    best = min(best, (running[finished] + total[finished]).min())
+                keep = indices(~changing)
+                ids, base, batch = ids.take(keep), base.take(keep), batch.take(keep)
         total[ids] = np.inf  # never reached the goal within the cap
-        return total, goal_at
+        return running + total, np.minimum(goal_step, goal_at), pruned
+
+    def _wait(self, batch: EgoBatch, step: int, k: int, others: OthersPrediction, constraints: Constraints):
+        """Rollouts waiting in the right lane (Braking or Acceleration), from rollout step ``step``:
+        the periods over which π̄ keeps every one of them in its mode, evaluated at once.
+
+        The mode is assumed held for up to WINDOW periods; π̄ is evaluated at each of their
+        starts (one stacked call) and the window is cut before the first period in which any
+        hypothesis would switch. Returns that number of periods J (0: nothing gained) and
+        which hypotheses break C1/C3 within them, ``(B,)``.
+        """
+        p = self.params
+        n, b = p.substeps, len(batch)
+        waiting = (
+            (batch.lane == 0) & ~batch.m_active & ((batch.mode == BRAKING) | (batch.mode == ACCELERATION))
+        )
+        span = min(WINDOW, self.rollout_steps - step)
+        if span < 2 or np.count_nonzero(waiting) < b:
+            return 0, None
+        xs, vs = constant_acceleration(
+            batch.x, batch.v, p.acceleration[batch.mode], span * n, p.dt, every_speed=True
+        )
+        starts_x = np.vstack([batch.x[None, :], xs[n - 1 :: n][: span - 1]]).ravel()  # (span·B,)
+        starts_v = np.vstack([batch.v[None, :], vs[n - 1 :: n][: span - 1]]).ravel()
+        zeros = np.zeros(span * b)
+        stacked = EgoBatch(
+            batch.lane_width, x=starts_x, v=starts_v, mode=np.tile(batch.mode, span),
+            lane=np.zeros(span * b, dtype=np.int64), m_active=np.zeros(span * b, dtype=bool),
+            m_start=zeros, m_target=zeros, m_elapsed=zeros, m_duration=zeros,
+        )  # fmt: skip
+        grid = np.repeat(k + n * np.arange(span), b)
+        switches = (baseline_modes(stacked, grid, others, p, respect_d_safe=True) != stacked.mode).reshape(
+            span, b
+        )
+        changed = switches.any(axis=1)
+        jump = int(np.argmax(changed)) if changed.any() else span
+        if jump == 0:
+            return 0, None
+        held = xs[: jump * n]
+        bad = constraints.violations(k, held, np.zeros_like(held), np.zeros(b, dtype=np.int64))
+        batch.x, batch.v = held[-1].copy(), vs[jump * n - 1].copy()
+        return jump, bad.any(axis=0)
+
+    def _finish_lane_change(self, batch: EgoBatch, step: int, k: int, constraints: Constraints):
+        """π̄ from rollout step ``step`` (grid index k) for hypotheses in a QLC from the right lane.
+
+        The rule holds the QLC until its lateral path is complete (R more periods, C2 checked at
+        each of their decisions), then recovers to Cruise for one period, reaching the goal. All
+        R + 1 periods are evaluated at once, exactly as stepping would (constant speed, the
+        manoeuvre clock summed per T_l). Returns R ``(B,)`` and whether the rollout is unsafe or
+        misses the cap ``(B,)``.
+        """
+        p = self.params
+        n, b = p.substeps, len(batch)
+        left = self.rollout_steps - step  # periods before the cap
+        estimate = np.ceil((batch.m_duration - batch.m_elapsed) / p.period + 1e-6)
+        span = int(min(estimate.max(initial=0.0) + 2.0, left))  # periods computed
+        if span < 1:
+            return np.zeros(b, dtype=np.int64), np.ones(b, dtype=bool)
+        elapsed = np.empty((span * n + 1, b))
+        elapsed[0] = batch.m_elapsed
+        elapsed[1:] = p.dt
+        elapsed = np.cumsum(elapsed, axis=0)[1:]  # (span·n, B)
+        complete = elapsed[n - 1 :: n] >= batch.m_duration - COMPLETE_TOLERANCE  # at each period's end
+        periods = np.where(complete.any(axis=0), np.argmax(complete, axis=0) + 1, span)  # R
+        capped = periods + 1 > left  # the goal after period R is past the cap
+        xs, _ = constant_acceleration(batch.x, batch.v, np.zeros(b), span * n, p.dt)
+        lats = batch._lat_at(elapsed, batch.lane * batch.lane_width)
+        period_of = np.arange(span * n)[:, None] // n  # (span·n, 1)
+        settled = np.where(period_of == periods, 1, -1)  # the final Cruise period holds the left lane
+        bad = constraints.violations(k, xs, lats, settled) & (period_of <= periods)
+        unsafe = capped | bad.any(axis=0)
+        # C2 at each decision that holds the QLC (periods 0 .. R-1), from the x it starts at.
+        starts = np.vstack([batch.x[None, :], xs[n - 1 :: n][: span - 1]])  # (span, B)
+        for j in range(int(min(periods.max(initial=0), span))):
+            unsafe |= (j < periods) & constraints.qlc_blocked(k + j * n, starts[j])
+        return periods, unsafe
+
+    def _cost_to_go_bound(self, batch: EgoBatch) -> np.ndarray:
+        """Admissible lower bound on J̄ of each state (B,), this period's cost included.
+
+        The goal needs the lane change complete: from the right lane, a QLC must run its whole
+        duration (from the current reference at the earliest, which a Return only lowers), and
+        every period it takes costs c3. States already in or at the left lane get their mode's
+        cost only.
+        """
+        p = self.params
+        cost = self._cost[batch.mode]
+        qlc = batch.mode == QLC
+        remaining = np.where(
+            qlc & batch.m_active,
+            batch.m_duration - batch.m_elapsed,
+            p.t_qlc * np.abs(p.lane_width - batch.lat()) / p.lane_width,
+        )
+        periods = np.maximum(np.ceil(remaining / p.period - 1e-6), 0.0)
+        c3 = self._cost[QLC]
+        bound = np.where(qlc, c3 * (periods + 1.0), cost + c3 * periods)
+        return np.where(batch.lane == 1, cost, bound)
 
     # ------------------------------------------------------------------ fallback
     def _safe_stop(self, leaves, sequences, running, others, constraints) -> Plan | None:
         """Goal out of reach: the cheapest safe horizon plan from which a safe stop exists.
 
         From each leaf, :func:`stop_modes` brakes to a standstill in a lane (abandoning a lane
-        change in progress); the leaf is kept if that rollout keeps C1 and C3.
+        change in progress); the leaf is kept if that rollout keeps C1 and C3. The first safe
+        leaf in order of running cost is taken.
         """
         p = self.params
-        order = np.lexsort((np.arange(len(running)), running))
-        for start in range(0, len(order), CHUNK):
-            chunk = order[start : start + CHUNK]
-            batch, ids = leaves.take(chunk), np.arange(len(chunk))
-            safe = np.ones(len(chunk), dtype=bool)
-            k = self.horizon * p.substeps
-            for _ in range(self.rollout_steps):
-                stopped = (batch.v <= 0.0) & (batch.settled_lane() >= 0) & (batch.mode == Mode.BRAKING)
+        safe = np.ones(len(leaves), dtype=bool)
+        batch, ids = leaves.take(np.arange(len(leaves))), np.arange(len(leaves))
+        k = self.horizon * p.substeps
+        for _ in range(self.rollout_steps):
+            stopped = (batch.v <= 0.0) & (batch.settled_lane() >= 0) & (batch.mode == BRAKING)
+            if np.count_nonzero(stopped):
                 batch, ids = batch.take(~stopped), ids[~stopped]
-                if len(ids) == 0:
-                    break
-                batch.switch(stop_modes(batch), p)
-                xs, lats, settled = _advance(batch, p)
-                unsafe = constraints.violated(k, xs, lats, settled)
+            if len(ids) == 0:
+                break
+            batch.switch(stop_modes(batch), p)
+            xs, lats, settled = _advance(batch, p)
+            unsafe = constraints.violated(k, xs, lats, settled)
+            if np.count_nonzero(unsafe):
                 safe[ids[unsafe]] = False
                 batch, ids = batch.take(~unsafe), ids[~unsafe]
-                k += p.substeps
-            safe[ids] = False  # not stopped within the cap
-            if safe.any():
-                best = chunk[np.flatnonzero(safe)[0]]
-                return Plan(
-                    modes=sequences[best].tolist(),
-                    value=float("inf"),
-                    goal_step=float("inf"),
-                    feasible=False,
-                    fallback=True,
-                    leaves=start + len(chunk),
-                )
-        return None
+            k += p.substeps
+        safe[ids] = False  # not stopped within the cap
+        if not np.count_nonzero(safe):
+            return None
+        order = np.lexsort((np.arange(len(running)), running))
+        best = order[safe[order]][0]
+        return Plan(
+            modes=sequences[best].tolist(),
+            value=float("inf"),
+            goal_step=float("inf"),
+            feasible=False,
+            fallback=True,
+            leaves=len(leaves),
+        )
 
     def _fallback(self, root: EgoBatch, others: OthersPrediction, constraints: Constraints) -> Plan:
         """No feasible sequence: the allowed first mode with the largest predicted clearance."""
@@ -312,11 +474,11 @@ class HMDPMPCAgent(Agent):
 def stop_modes(batch: EgoBatch) -> np.ndarray:
     """The safe-stop policy: abandon or finish the lateral motion, then brake to a standstill."""
     complete = batch.lateral_complete()
-    moving_laterally = ((batch.mode == Mode.QLC) | (batch.mode == Mode.RETURN)) & ~complete
+    moving_laterally = ((batch.mode == QLC) | (batch.mode == RETURN)) & ~complete
     return np.where(
         moving_laterally,
-        Mode.RETURN,
-        np.where((batch.mode == Mode.QLC) | (batch.mode == Mode.RETURN), Mode.CRUISE, Mode.BRAKING),
+        RETURN,
+        np.where((batch.mode == QLC) | (batch.mode == RETURN), CRUISE, BRAKING),
     ).astype(np.int64)
 
 

@@ -161,8 +161,10 @@ def load_model(path: str | Path, algo: str, observation_space: gym.Space, action
         ) from error
     policy = getattr(data.get("policy_class"), "__name__", str(data.get("policy_class")))
     if policy not in POLICY_CLASSES[algo]:
+        other = [name for name, classes in POLICY_CLASSES.items() if policy in classes]
+        hint = f" (it looks like a {other[0]} model)" if other else ""
         raise ModelLoadError(
-            f"model file {path}: holds a {policy} policy, not a {algo} model (expected {POLICY_CLASSES[algo][0]})"
+            f"model file {path}: not a {algo} model: its policy is {policy}, expected {POLICY_CLASSES[algo][0]}{hint}"
         )
     _check_spaces(path, data, observation_space, action_space)
     try:
@@ -194,6 +196,17 @@ def _check_spaces(path: Path, data: dict, observation_space: gym.Space, action_s
         )
 
 
+def _training_config(model_path: Path) -> dict | None:
+    """The training config saved next to a model (``NAME.json`` or the run's ``config.json``), if any."""
+    for candidate in (model_path.with_suffix(".json"), model_path.parent / "config.json"):
+        if candidate.is_file():
+            try:
+                return json.loads(candidate.read_text())
+            except (OSError, json.JSONDecodeError):
+                return None
+    return None
+
+
 # --------------------------------------------------------------------------- agent
 class RLAgent(Agent):
     """A trained stable-baselines3 model as an :class:`agents.base.Agent`.
@@ -202,6 +215,8 @@ class RLAgent(Agent):
     :param algo: ``"dqn"``, ``"ppo"`` or ``"maskable-ppo"``
     :param model_path: a model zip saved by ``hmdp-train``; None loads the shipped model
     :param deterministic: act greedily (True) or sample from the policy
+
+    ``training_config`` holds the config the model was trained with (the JSON next to it), or None.
     """
 
     def __init__(
@@ -215,6 +230,7 @@ class RLAgent(Agent):
         self.deterministic = bool(deterministic)
         self.model_path = Path(model_path) if model_path is not None else default_model_path(algo)
         self.model = load_model(self.model_path, algo, env.observation_space, env.action_space)
+        self.training_config = _training_config(self.model_path)
         self._init_scale()
 
     @classmethod
@@ -225,6 +241,7 @@ class RLAgent(Agent):
         agent.algo, agent.name, agent.deterministic = algo, algo, bool(deterministic)
         agent.model_path = None
         agent.model = model
+        agent.training_config = None
         agent._init_scale()
         return agent
 
@@ -233,9 +250,13 @@ class RLAgent(Agent):
         self.masked = self.algo == "maskable-ppo"
 
     def reset(self, seed: int | None = None) -> None:
-        """Start an episode; ``seed`` seeds the policy's sampling (used when not deterministic)."""
+        """Start an episode. When not deterministic, ``seed`` seeds the sampling.
+
+        Sampling uses the global torch / numpy RNGs (stable-baselines3's ``set_random_seed``), so
+        a deterministic agent leaves them alone.
+        """
         super().reset(seed)
-        if seed is not None:
+        if seed is not None and not self.deterministic:
             self.model.set_random_seed(seed)
 
     def act(self, obs: np.ndarray, info: dict | None = None) -> int:

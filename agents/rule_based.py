@@ -8,12 +8,26 @@ else Wait (brake) if the ego can stop d_safe behind Or; else Speed up. The same 
 
 from __future__ import annotations
 
+import functools
 import time
 
 import gymnasium as gym
 import numpy as np
 
-from agents.abstract_model import EgoBatch, ModelParameters, OthersPrediction, parameters_from_config
+from agents.abstract_model import (
+    ACCELERATION,
+    ALLOWED,
+    BRAKING,
+    CRUISE,
+    QLC,
+    RETURN,
+    EgoBatch,
+    ModelParameters,
+    OthersPrediction,
+    at_step,
+    indices,
+    parameters_from_config,
+)
 from agents.base import Agent
 from hmdp_gym.ego import quintic
 from hmdp_gym.hmdp import Mode
@@ -28,9 +42,18 @@ def crossing_time(start_lat: np.ndarray, p: ModelParameters) -> np.ndarray:
     """t_c: time into a QLC from ``start_lat`` when the ego's corner crosses the lane line [s]."""
     line = 0.5 * (p.lane_width - p.vehicle_width)  # centre offset at which the corner touches it
     span = np.maximum(p.lane_width - start_lat, 1e-9)
-    fraction = np.clip((line - start_lat) / span, 0.0, 1.0)
+    fraction = np.minimum(np.maximum((line - start_lat) / span, 0.0), 1.0)
     duration = p.t_qlc * span / p.lane_width
     return np.interp(fraction, _Q, _S) * duration
+
+
+@functools.lru_cache(maxsize=8)
+def _centre_windows(p: ModelParameters) -> tuple[float, float]:
+    """(t_c, max(duration, t_c)) of a QLC from the right lane's centre [s]."""
+    lat = np.zeros(1)
+    duration = p.t_qlc * np.maximum(p.lane_width - lat, 0.0) / p.lane_width
+    t_c = crossing_time(lat, p)
+    return float(t_c[0]), float(np.maximum(duration, t_c)[0])
 
 
 def mss(dv: np.ndarray, da: np.ndarray, t0: np.ndarray, t1: np.ndarray) -> np.ndarray:
@@ -51,84 +74,109 @@ def mss(dv: np.ndarray, da: np.ndarray, t0: np.ndarray, t1: np.ndarray) -> np.nd
     return np.maximum(best, 0.0)
 
 
-def _nearest(dx: np.ndarray, in_lane: np.ndarray, ahead: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Index and presence of the nearest vehicle ahead/behind per row; dx ``(B, n)``."""
-    side = (dx >= 0.0) if ahead else (dx < 0.0)
-    candidates = in_lane[None, :] & side
-    key = np.where(candidates, np.abs(dx), np.inf)
-    index = np.argmin(key, axis=1)
-    return index, candidates.any(axis=1)
-
-
 def baseline_modes(
     ego: EgoBatch, k: int, others: OthersPrediction, p: ModelParameters, respect_d_safe: bool
 ) -> np.ndarray:
     """π̄: the rule-based mode for each hypothesis at grid index k, shape ``(B,)``.
 
+    ``k`` is an int, or one grid index per hypothesis ``(B,)``.
+
     ``respect_d_safe`` also waits while a target-lane vehicle is within d_safe (the HMDP's own
     QLC constraint), which the planner's baseline needs so that its rollouts stay feasible.
     """
-    b = len(ego)
-    rows = np.arange(b)
     mode = ego.mode
     lat = ego.lat()
-    allowed = ego.allowed(p)
-    # Positions and speeds: leaders at their lowest, followers at their highest prediction.
-    dx_low = others.low[k][None, :] - ego.x[:, None]
-    dx_high = others.high[k][None, :] - ego.x[:, None]
-    duration = p.t_qlc * np.maximum(p.lane_width - lat, 0.0) / p.lane_width
-    t_c = crossing_time(lat, p)
-    ok = np.ones(b, dtype=bool)
-    zero = np.zeros(b)
-    for lane, ahead, window in ((1, True, "change"), (1, False, "change"), (0, True, "before")):
-        dx = dx_low if ahead else dx_high
-        j, present = _nearest(dx, others.lane == lane, ahead)
-        if not present.any():
-            continue
-        v_j = (others.v_low if ahead else others.v_high)[k][j]
-        a_j = (others.a_low if ahead else others.a_high)[j] if others.n else zero
-        gap = np.abs(dx[rows, j]) - LENGTH
-        if ahead:  # ego follows j
-            dv, da = ego.v - v_j, -a_j
-        else:  # j follows the ego
-            dv, da = v_j - ego.v, a_j
-        t0, t1 = (t_c, np.maximum(duration, t_c)) if window == "change" else (zero, t_c)
-        ok &= ~present | (gap >= mss(dv, da, t0, t1))
-    if respect_d_safe and others.n and (others.lane == 1).any():
-        dist = others.distance(k, ego.x)[:, others.lane == 1] - LENGTH
-        ok &= ~(dist <= p.d_safe).any(axis=1)
-    initiate = ok & allowed[:, Mode.QLC]
-    # Wait if the ego can stop d_safe behind Or, else speed up.
-    j, present = _nearest(dx_low, others.lane == 0, ahead=True)
-    if others.n:
-        gap_or = np.where(present, np.abs(dx_low[rows, j]) - LENGTH, np.inf)
-        v_or = others.v_low[k][j]
-        a_or = np.minimum(others.a_low[j], 0.0)
-        t_stop = ego.v / -p.de
-        or_travel = np.where(a_or < 0.0, np.minimum(v_or * t_stop + 0.5 * a_or * t_stop**2, v_or**2 / np.maximum(-2 * a_or, 1e-9)), v_or * t_stop)
-        can_stop = gap_or + np.maximum(or_travel, 0.0) - ego.v**2 / (-2.0 * p.de) >= p.d_safe
-    else:
-        can_stop = np.ones(b, dtype=bool)
-    longitudinal = np.where(can_stop, Mode.BRAKING, Mode.ACCELERATION)
+    ego.settle(p)
     at_target = ego.at_target(p)
-    complete = ego.lateral_complete()
-    return np.select(
-        [
-            at_target,  # lane change done: cruise (the goal)
-            mode == Mode.QLC,  # never reverse: hold the change, then recover
-            (mode == Mode.RETURN) & initiate,
-            mode == Mode.RETURN,  # carry the return through, then recover
-            initiate,
-        ],
-        [
-            np.full(b, Mode.CRUISE),
-            np.where(complete, Mode.CRUISE, Mode.QLC),
-            np.full(b, Mode.QLC),
-            np.where(complete, Mode.CRUISE, Mode.RETURN),
-            np.full(b, Mode.QLC),
-        ],
-        default=longitudinal,
-    ).astype(np.int64)
+    # Lane change done: cruise (the goal); QLC is never reversed and a Return is carried through,
+    # both recovering once complete.
+    result = np.where(ego.lateral_complete(), CRUISE, mode)
+    need = ~at_target & (mode != QLC)  # may initiate: Return, or a longitudinal mode
+    if np.count_nonzero(need):
+        if np.count_nonzero(need) == len(need):
+            rows, x, v, m, lat_rows = slice(None), ego.x, ego.v, mode, lat
+        else:
+            rows = indices(need)
+            x, v, m, lat_rows = ego.x.take(rows), ego.v.take(rows), mode.take(rows), lat.take(rows)
+            k = k if np.ndim(k) == 0 else k.take(rows)
+        initiate, lead = _initiate(x, v, lat_rows, k, others, p, respect_d_safe)
+        initiate &= ALLOWED[m, QLC]
+        longitudinal = ~initiate & (m != RETURN)
+        choice = np.where(initiate, QLC, result[rows])
+        if np.count_nonzero(longitudinal):
+            # Wait if the ego can stop d_safe behind Or, else speed up.
+            stop = _can_stop(v, lead, p)
+            choice = np.where(longitudinal, np.where(stop, BRAKING, ACCELERATION), choice)
+        result[rows] = choice
+    return np.where(at_target, CRUISE, result).astype(np.int64)
+
+
+def _nearest(view, k, x: np.ndarray, ahead: bool):
+    """The nearest vehicle of a lane ahead of (low bound >= x) or behind (high bound < x) each
+    ego position x ``(B,)``: (index into the lane (B,), distance centre to centre [m] (B,), inf
+    where there is none)."""
+    if ahead:
+        dx = at_step(view.low, k) - x[None, :]
+        key = np.where(dx >= 0.0, dx, np.inf)
+    else:
+        dx = at_step(view.high, k) - x[None, :]
+        key = np.where(dx < 0.0, -dx, np.inf)
+    j = np.argmin(key, axis=0)
+    return j, np.minimum.reduce(key, axis=0)
+
+
+def _initiate(x, v, lat, k, others: OthersPrediction, p: ModelParameters, respect_d_safe: bool):
+    """Whether the MSS to Og, Ob and Or (and with ``respect_d_safe`` the QLC constraint) allow a
+    lane change now, ``(B,)``; also (present, gap, speed, acceleration) of Or for the Wait rule."""
+    if np.count_nonzero(lat):
+        duration = p.t_qlc * np.maximum(p.lane_width - lat, 0.0) / p.lane_width
+        t_c = crossing_time(lat, p)
+        t_end = np.maximum(duration, t_c)
+    else:  # all in the right lane's centre, the common case: the windows are constants
+        t_c0, t_end0 = _centre_windows(p)
+        t_c, t_end = np.full(len(x), t_c0), np.full(len(x), t_end0)
+    left, right = others.lane_view(1), others.lane_view(0)
+    dv, da, t0, t1, gaps = [], [], [], [], []
+    if left.m:  # Og: the ego follows it over the change window
+        j, dist = _nearest(left, k, x, ahead=True)
+        a_j = left.a_low[j]
+        dv.append(v - left.v_low[j, k]), da.append(-a_j), t0.append(t_c), t1.append(t_end), gaps.append(dist)
+        j, dist = _nearest(left, k, x, ahead=False)  # Ob: follows the ego
+        a_j = left.a_high[j]
+        dv.append(left.v_high[j, k] - v), da.append(a_j), t0.append(t_c), t1.append(t_end), gaps.append(dist)
+    lead = None
+    if right.m:  # Or: the ego follows it until its corner crosses the line
+        j, dist = _nearest(right, k, x, ahead=True)
+        a_j = right.a_low[j]
+        v_j = right.v_low[j, k]
+        dv.append(v - v_j), da.append(-a_j), t0.append(np.zeros_like(t_c)), t1.append(t_c), gaps.append(dist)
+        lead = (dist, v_j, a_j)
+    ok = np.ones(len(x), dtype=bool)
+    if gaps:
+        with np.errstate(invalid="ignore"):
+            gap = np.array(gaps) - LENGTH  # inf where there is no such vehicle
+            spacing = mss(np.array(dv), np.array(da), np.array(t0), np.array(t1))
+            ok = np.logical_and.reduce(~np.isfinite(gap) | (gap >= spacing), axis=0)
+    if respect_d_safe and left.m:
+        ok &= ~np.logical_or.reduce(left.distance(k, x) - LENGTH <= p.d_safe, axis=0)
+    return ok, lead
+
+
+def _can_stop(v: np.ndarray, lead, p: ModelParameters) -> np.ndarray:
+    """Whether the ego can brake to a stop d_safe behind Or (True if there is no Or), ``(B,)``."""
+    if lead is None:
+        return np.ones(len(v), dtype=bool)
+    dist, v_or, a_j = lead
+    gap_or = dist - LENGTH
+    a_or = np.minimum(a_j, 0.0)
+    t_stop = v / -p.de
+    with np.errstate(divide="ignore", invalid="ignore"):
+        or_travel = np.where(
+            a_or < 0.0,
+            np.minimum(v_or * t_stop + 0.5 * a_or * t_stop**2, v_or**2 / np.maximum(-2 * a_or, 1e-9)),
+            v_or * t_stop,
+        )
+    return gap_or + np.maximum(or_travel, 0.0) - v**2 / (-2.0 * p.de) >= p.d_safe
 
 
 class RuleBasedAgent(Agent):

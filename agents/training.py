@@ -28,6 +28,7 @@ import re
 import shutil
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +36,7 @@ import gymnasium as gym
 import numpy as np
 
 import hmdp_gym
-from agents.rl import ALGOS, RLAgent, ScaledObservation, algo_class
+from agents.rl import ALGOS, ModelLoadError, RLAgent, ScaledObservation, algo_class
 
 ENV_ID = hmdp_gym.ENV_ID
 VALIDATION_SEED_BASE = 1_000_000  # validation episodes during training: seeds 1_000_000 + i
@@ -49,7 +50,7 @@ DEFAULT_HYPERPARAMS: dict[str, dict[str, Any]] = {
         "buffer_size": 15_000,
         "learning_starts": 200,
         "batch_size": 32,
-        "gamma": 0.8,
+        "gamma": 0.99,
         "train_freq": 1,
         "gradient_steps": 1,
         "target_update_interval": 50,
@@ -59,10 +60,10 @@ DEFAULT_HYPERPARAMS: dict[str, dict[str, Any]] = {
     },
     "ppo": {
         "learning_rate": 5e-4,
-        "n_steps": 512,
+        "n_steps": 256,
         "batch_size": 64,
         "n_epochs": 10,
-        "gamma": 0.8,
+        "gamma": 0.95,
         "gae_lambda": 0.95,
         "ent_coef": 0.01,
         "policy_kwargs": {"net_arch": [256, 256]},
@@ -78,7 +79,7 @@ DEFAULTS = {
     "traffic_settings": None,
     "low_level": "mpc",
     "eval_freq": 10_000,
-    "eval_episodes": 50,
+    "eval_episodes": 100,
     "checkpoint_freq": 10_000,
     "keep_checkpoints": 2,
 }
@@ -274,6 +275,14 @@ def _callbacks():
     return CheckpointCallback, ValidationCallback, EpisodeStatsCallback
 
 
+def _load_average() -> list[float] | None:
+    """1, 5 and 15 min load averages (other processes share the CPU), where the OS reports them."""
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except (AttributeError, OSError):
+        return None
+
+
 def _say(message: str) -> None:
     print(message, flush=True)
 
@@ -383,7 +392,18 @@ def versions() -> dict[str, str]:
             found[name] = md.version(name)
         except md.PackageNotFoundError:
             found[name] = "not installed"
+    found["hmdp_gym_sources_sha256"] = env_source_digest()
     return found
+
+
+def env_source_digest() -> str:
+    """SHA-256 over the ``hmdp_gym`` sources: tells whether the env changed since a model was trained."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    for path in sorted(Path(hmdp_gym.__file__).parent.glob("*.py")):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()
 
 
 def export_model(src: Path, dst: Path, algo: str) -> Path:
@@ -407,7 +427,6 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hmdp-train",
         description="Train a DQN, PPO or MaskablePPO baseline on hmdp-lane-change-v0 (stable-baselines3).",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     add = parser.add_argument
     add("--algo", choices=ALGOS, help="algorithm (required unless --resume reads it from DIR/config.json)")
@@ -522,7 +541,9 @@ def resolve_run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> di
                     f"--{key.replace('_', '-')}: the run in {out} used {run.get(key)!r}, got {given[key]!r}"
                 )
         if args.hp and _hyperparams(run["algo"], args.hp, parser) != saved["hyperparams"]:
-            parser.error(f"--hp: differs from the hyperparameters of the run in {out}; a resumed run keeps its own")
+            parser.error(
+                f"--hp: differs from the hyperparameters of the run in {out}; a resumed run keeps its own"
+            )
         for key in ("timesteps", "eval_freq", "checkpoint_freq", "keep_checkpoints"):
             if key in given:
                 run[key] = given[key]
@@ -728,6 +749,8 @@ def train(run: dict, out: Path, resume: bool, progress_bar: bool = True, threads
         "n_envs": run["n_envs"],
         "started": time.strftime("%Y-%m-%dT%H:%M:%S"),
         "train_seed": training_seed(run["seed"], start_steps),
+        "cpus": os.cpu_count(),
+        "load_average_start": _load_average(),
     }
     config["segments"].append(segment)
     config["status"] = "running"
@@ -757,6 +780,7 @@ def train(run: dict, out: Path, resume: bool, progress_bar: bool = True, threads
     else:
         _say(f"Nothing to train: the checkpoint is at {start_steps} >= --timesteps {run['timesteps']}")
     learn_s = time.perf_counter() - wall_start
+    validation_in_learn_s = validation.eval_time_s
     steps = int(model.num_timesteps) - start_steps
     # Final validation, checkpoint and model.
     validation.model = model
@@ -780,10 +804,11 @@ def train(run: dict, out: Path, resume: bool, progress_bar: bool = True, threads
             "wall_s": round(wall_s, 2),
             "env_steps_per_s": round(steps / learn_s, 1) if learn_s > 0 else None,
             "env_steps_per_s_excluding_validation": round(
-                steps / max(learn_s - validation.eval_time_s, 1e-9), 1
+                steps / max(learn_s - validation_in_learn_s, 1e-9), 1
             )
             if steps
             else None,
+            "load_average_end": _load_average(),
         }
     )
     config["status"] = "done"
@@ -823,6 +848,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.export is not None and args.export.suffix != ".zip":
         parser.error(f"--export: expected a path ending in .zip, got {args.export}")
     run = resolve_run(args, parser)
+    warnings.filterwarnings("ignore", message="rich is experimental")  # tqdm's note on SB3's progress bar
     train(run, args.out, resume=args.resume, progress_bar=not args.no_progress_bar, threads=args.threads)
     if args.export is not None:
         export_run(args.out, args.export, run["algo"])
@@ -839,7 +865,7 @@ def evaluate_main(argv: list[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(
         prog="eval_rl",
-        description=evaluate_main.__doc__.splitlines()[0],
+        description="Success and collision rates of agents over the same seeded episodes (seeds 0..N-1).",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     parser.add_argument(
@@ -847,9 +873,11 @@ def evaluate_main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--episodes", type=int, default=200, help="episodes per agent (seeds 0..N-1)")
     parser.add_argument("--seed-start", type=int, default=0, help="first seed")
-    parser.add_argument("--scenario", default="random")
+    parser.add_argument(
+        "--scenario", default="random", help='"random", "paper", "nominal" or a scenario JSON file'
+    )
     parser.add_argument("--traffic-settings", default=None, help='comma-separated settings or "all"')
-    parser.add_argument("--low-level", choices=("mpc", "ideal"), default="mpc")
+    parser.add_argument("--low-level", choices=("mpc", "ideal"), default="mpc", help="the env's low level")
     parser.add_argument(
         "--model",
         action="append",
@@ -883,6 +911,7 @@ def evaluate_main(argv: list[str] | None = None) -> int:
         parser.error(str(error))
     seeds = list(range(args.seed_start, args.seed_start + args.episodes))
     report: dict[str, Any] = {"env_config": env_config, "seeds": [seeds[0], seeds[-1]], "agents": {}}
+    failed = False
     print(
         f"{'agent':<14}{'success':>9}{'95% CI':>15}{'collision':>11}{'95% CI':>15}{'return':>9}{'invalid':>9}{'ms/dec':>8}{'wall s':>8}"
     )
@@ -890,9 +919,10 @@ def evaluate_main(argv: list[str] | None = None) -> int:
         try:
             kwargs = {"model_path": models[name]} if name in models else {}
             agent = make_agent(name, env, **kwargs)
-        except ImportError as error:
-            print(f"{name:<14} not available: {error}")
+        except (ImportError, ModelLoadError) as error:
+            print(f"{name:<14} not available: {error}", flush=True)
             report["agents"][name] = {"error": str(error)}
+            failed = True
             continue
         start = time.perf_counter()
         results = run_episodes(agent, env, seeds)
@@ -910,7 +940,7 @@ def evaluate_main(argv: list[str] | None = None) -> int:
         report["agents"][name] = {"summary": stats, "episodes": results}
     if args.json is not None:
         write_json(args.json, report)
-    return 0
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

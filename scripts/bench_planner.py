@@ -3,7 +3,8 @@
 Each agent drives its own episode of ``hmdp-lane-change-v0`` with ``{"scenario": "random"}`` for
 seeds 0..N-1 (``low_level="ideal"`` by default: the low level does not change what a decision
 costs, only how long the episodes take to simulate); every ``agent.act`` call is timed with
-``time.perf_counter``. In the same run, the script times what a planner that searches on copies of
+``time.perf_counter`` (wall clock) and ``time.process_time`` (this process's CPU time, which a
+busy shared machine inflates less). In the same run, the script times what a planner that searches on copies of
 the simulator (rl-agents' OPD) pays per node expansion: one ``copy.deepcopy(env.unwrapped)`` of a
 reset highway-env ``highway-fast-v0`` plus one ``step`` of the copy. The table gives each agent's
 median and p99 decision time and how many times cheaper its median is than one node expansion.
@@ -35,17 +36,19 @@ AGENTS = (  # (label, make_agent name, kwargs)
 MS = 1e3  # [ms/s]
 
 
-def episode_decision_times(agent_name: str, kwargs: dict, seed: int, low_level: str) -> list[float]:
-    """Run one random episode with the agent; returns the wall time of every decision [s]."""
+def episode_decision_times(
+    agent_name: str, kwargs: dict, seed: int, low_level: str
+) -> list[tuple[float, float]]:
+    """Run one random episode with the agent; returns (wall, CPU) time of every decision [s]."""
     env = gym.make("hmdp-lane-change-v0", config={"scenario": "random", "low_level": low_level})
     agent = make_agent(agent_name, env, **kwargs)
     obs, info = env.reset(seed=seed)
     agent.reset(seed=seed)
     times, done = [], False
     while not done:
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         action = agent.act(obs, info)
-        times.append(time.perf_counter() - start)
+        times.append((time.perf_counter() - start, time.process_time() - cpu))
         obs, _, terminated, truncated, info = env.step(action)
         done = terminated or truncated
     env.close()
@@ -73,7 +76,10 @@ def node_expansion_times(repetitions: int, seed: int = 0) -> tuple[np.ndarray, n
 def table(rows: list[tuple[str, ...]], header: tuple[str, ...]) -> str:
     """A markdown table, columns padded."""
     widths = [max(len(r[i]) for r in (header, *rows)) for i in range(len(header))]
-    line = lambda r: "| " + " | ".join(c.ljust(w) for c, w in zip(r, widths)) + " |"  # noqa: E731
+
+    def line(row: tuple[str, ...]) -> str:
+        return "| " + " | ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)) + " |"
+
     rule = "|" + "|".join("-" * (w + 2) for w in widths) + "|"
     return "\n".join([line(header), rule, *map(line, rows)])
 
@@ -85,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repetitions", type=int, default=200, help="highway-fast-v0 node expansions timed")
     args = parser.parse_args(argv)
 
-    times: dict[str, list[float]] = {label: [] for label, _, _ in AGENTS}
+    times: dict[str, list[tuple[float, float]]] = {label: [] for label, _, _ in AGENTS}
     for seed in tqdm(range(args.episodes), desc="episodes", unit="ep"):
         for label, name, kwargs in AGENTS:  # interleaved, so load changes hit all agents alike
             times[label] += episode_decision_times(name, kwargs, seed, args.low_level)
@@ -94,19 +100,26 @@ def main(argv: list[str] | None = None) -> int:
 
     rows = []
     for label, _, _ in AGENTS:
-        t = np.asarray(times[label])
+        wall, cpu = np.asarray(times[label]).T
         rows.append(
-            (label, str(len(t)), f"{np.median(t) * MS:.3f}", f"{np.percentile(t, 99) * MS:.3f}",
-             f"{t.mean() * MS:.3f}", f"{node / np.median(t):.0f}x")
-        )
+            (label, str(len(wall)), f"{np.median(wall) * MS:.3f}", f"{np.percentile(wall, 99) * MS:.3f}",
+             f"{wall.mean() * MS:.3f}", f"{np.median(cpu) * MS:.3f}", f"{np.percentile(cpu, 99) * MS:.3f}",
+             f"{node / np.median(wall):.1f}x")
+        )  # fmt: skip
+    total = copies + steps
     rows.append(
         ("highway-fast-v0 deepcopy + step (1 node)", str(args.repetitions), f"{node * MS:.3f}",
-         f"{np.percentile(copies + steps, 99) * MS:.3f}", f"{np.mean(copies + steps) * MS:.3f}", "1x")
+         f"{np.percentile(total, 99) * MS:.3f}", f"{total.mean() * MS:.3f}", "-", "-", "1x")
+    )  # fmt: skip
+    header = ("decision maker", "decisions", "median [ms]", "p99 [ms]", "mean [ms]", "CPU median [ms]",
+              "CPU p99 [ms]", "node / median")  # fmt: skip
+    print(
+        f"\n{args.episodes} random episodes per agent, low_level={args.low_level!r}, seeds 0..{args.episodes - 1}"
     )
-    header = ("decision maker", "decisions", "median [ms]", "p99 [ms]", "mean [ms]", "node / median")
-    print(f"\n{args.episodes} random episodes per agent, low_level={args.low_level!r}, seeds 0..{args.episodes - 1}")
     print(table(rows, header))
-    print(f"node expansion = deepcopy {np.median(copies) * MS:.3f} ms + step {np.median(steps) * MS:.3f} ms (medians)")
+    print(
+        f"node expansion = deepcopy {np.median(copies) * MS:.3f} ms + step {np.median(steps) * MS:.3f} ms (medians)"
+    )
     return 0
 
 

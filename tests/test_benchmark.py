@@ -184,26 +184,47 @@ def test_workers_do_not_change_the_episodes(reference, tmp_path):
     assert _summary(tmp_path) == _summary(reference)
 
 
+def _descendants(pid: int) -> list[int]:
+    """Child processes of ``pid``, their children, ... (Linux /proc)."""
+    path = Path(f"/proc/{pid}/task/{pid}/children")
+    children = [int(c) for c in path.read_text().split()] if path.exists() else []
+    return children + [d for c in children for d in _descendants(c)]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return Path(f"/proc/{pid}/stat").exists() and Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
+
+
 def test_resume_after_a_kill_gives_the_uninterrupted_result(reference, tmp_path):
     episodes = tmp_path / "episodes.jsonl"
-    command = [sys.executable, str(SCRIPT), *RUN, "--workers", "1", "--no-plots", "--out", str(tmp_path)]
+    command = [sys.executable, str(SCRIPT), *RUN, "--workers", "2", "--no-plots", "--out", str(tmp_path)]
     process = subprocess.Popen(
         command, cwd=REPO, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
     )
+    workers: list[int] = []
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 90
         while time.monotonic() < deadline and process.poll() is None:
             if episodes.exists() and episodes.read_bytes().count(b"\n") >= 3:
                 break
             time.sleep(0.01)
         assert process.poll() is None, process.stderr.read().decode()
-        os.killpg(process.pid, signal.SIGKILL)  # a real signal to the real process (and its group)
+        workers = _descendants(process.pid)  # worker processes, fork server, resource tracker
+        process.send_signal(signal.SIGKILL)  # a real signal to the real process, mid-run
         process.wait(timeout=10)
+        deadline = time.monotonic() + 10
+        while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not [w for w in workers if _alive(w)], "worker processes outlived the killed benchmark"
     finally:
-        if process.poll() is None:
+        if any(_alive(w) for w in workers) or process.poll() is None:
             os.killpg(process.pid, signal.SIGKILL)
         process.stderr.close()
-    assert process.returncode == -signal.SIGKILL
+    assert process.returncode == -signal.SIGKILL and len(workers) >= 3
     written = episodes.read_bytes().count(b"\n")
     assert 3 <= written < N_EPISODES  # killed midway
     with open(episodes, "ab") as handle:  # as if the kill had landed mid-write
@@ -211,7 +232,7 @@ def test_resume_after_a_kill_gives_the_uninterrupted_result(reference, tmp_path)
     with pytest.raises(SystemExit) as error:  # a rerun must say whether it continues or restarts
         main([*RUN, "--workers", "1", "--no-plots", "--out", str(tmp_path)])
     assert error.value.code == 2
-    assert main([*RUN, "--workers", "2", "--no-plots", "--resume", "--out", str(tmp_path)]) == 0
+    assert main([*RUN, "--workers", "1", "--no-plots", "--resume", "--out", str(tmp_path)]) == 0
     lines = episodes.read_text().splitlines()
     assert len(lines) == N_EPISODES and len({json.loads(line)["key"] for line in lines}) == N_EPISODES
     assert _records(tmp_path) == _records(reference)  # episode for episode, wall-clock fields aside
@@ -268,6 +289,8 @@ def _bad_file(tmp_path: Path) -> str:
         (["--suite", "{bad}"], "scenario.vehicles[1].lane"),
         (["--suite", "{missing}"], "--suite:"),
         (["--address", "auto"], "--address"),
+        (["--model", "dqn={missing}"], "--model: dqn: model file"),
+        (["--model", "alphago=x.zip"], "--model: expected NAME=PATH"),
     ],
 )
 def test_bad_arguments_fail_at_once(args, named, tmp_path, capsys, no_episodes):
@@ -292,6 +315,31 @@ def test_explicit_agent_without_a_model_fails_at_once(tmp_path, capsys, no_episo
     if error.value.code == 0:  # pragma: no cover - the shipped model exists
         return
     assert error.value.code == 2 and "--agents: dqn:" in capsys.readouterr().err
+
+
+def test_a_failing_episode_stops_the_run_with_its_key_and_keeps_the_others(tmp_path, monkeypatch, capsys):
+    real = benchmark.run_episode
+
+    def flaky(task, on_low_level_step=None):
+        if task.index == 1:
+            raise ValueError("planner exploded")
+        return real(task, on_low_level_step)
+
+    monkeypatch.setattr(benchmark, "run_episode", flaky)
+    args = [
+        "--agents",
+        "rule-based",
+        "--settings",
+        "dense-calm-slow",
+        "--episodes",
+        "3",
+        "--low-level",
+        "ideal",
+    ]
+    assert main([*args, "--workers", "1", "--no-progress", "--no-plots", "--out", str(tmp_path)]) == 1
+    err = capsys.readouterr().err
+    assert "episode rule-based|random|dense-calm-slow|1 (seed" in err and "planner exploded" in err
+    assert [r["index"] for r in _records(tmp_path)] == [0]  # what finished is kept for --resume
 
 
 def test_scenario_files_and_the_paper_suite_run_once_per_agent(tmp_path):

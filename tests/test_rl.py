@@ -25,18 +25,8 @@ from agents.training import main, run_episodes, summarize  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 TRAIN_SCRIPT = REPO / "scripts" / "train_rl.py"
-SHORT_RUN = [
-    "--timesteps",
-    "1200",
-    "--n-envs",
-    "1",
-    "--eval-freq",
-    "600",
-    "--eval-episodes",
-    "2",
-    "--checkpoint-freq",
-    "600",
-]
+# The tests' short run: 1000 steps, one env, validation and checkpoints every 500 steps.
+SHORT_RUN = "--timesteps 1000 --n-envs 1 --eval-freq 500 --eval-episodes 2 --checkpoint-freq 500".split()
 SHORT_HP = {
     "dqn": ["--hp", "learning_starts=100"],
     "ppo": ["--hp", "n_steps=256"],
@@ -192,9 +182,9 @@ def test_mask_from_observation_matches_the_env(env):
 
 def test_shipped_maskable_ppo_never_emits_a_masked_action(env):
     agent = make_agent("maskable-ppo", env)
-    stats = summarize(run_episodes(agent, env, list(range(20))))
+    stats = summarize(run_episodes(agent, env, list(range(50))))
     assert stats["masked_actions"] == 0 and stats["invalid_rate"] == 0.0
-    for seed in range(20, 23):  # without info the mask comes from the observation
+    for seed in range(50, 55):  # without info the mask comes from the observation
         obs, info = env.reset(seed=seed)
         done = False
         while not done:
@@ -251,6 +241,7 @@ def test_incompatible_models_are_named(tmp_path):
     assert "incompatible observation space" in message and "vehicles_count=8" in message
     env = gym.make(hmdp_gym.ENV_ID)
     assert "not a dqn model" in _load_error(env, "dqn", default_model_path("ppo"))
+    assert "looks like a maskable-ppo model" in _load_error(env, "ppo", default_model_path("maskable-ppo"))
 
     from stable_baselines3 import DQN
 
