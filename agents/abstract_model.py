@@ -26,7 +26,7 @@ from functools import cached_property
 
 import numpy as np
 
-from hmdp_gym.ego import MAX_SPEED, longitudinal_step
+from hmdp_gym.ego import ELAPSED_DECIMALS, MAX_SPEED, longitudinal_step
 from hmdp_gym.hmdp import GUARDED_RECOVER, TRANSITIONS, Action, Mode, mode_acceleration
 from hmdp_gym.observation import Scene
 
@@ -161,7 +161,7 @@ class EgoBatch:
         """Reference lateral position [m] at manoeuvre time ``elapsed``, ``(B,)`` or ``(K, B)``."""
         positive = self.m_duration > 0.0
         duration = np.where(positive, self.m_duration, 1.0)
-        s = np.where(positive, elapsed / duration, 1.0)
+        s = np.where(positive, np.round(elapsed, ELAPSED_DECIMALS) / duration, 1.0)
         moving = self.m_start + (self.m_target - self.m_start) * _quintic(s)
         return np.where(self.m_active, moving, held)
 
@@ -219,7 +219,7 @@ class EgoBatch:
             elapsed = np.empty((n + 1, len(self)))
             elapsed[0] = self.m_elapsed
             elapsed[1:] = dt
-            elapsed = np.cumsum(elapsed, axis=0)[1:]  # e + dt, step by step
+            elapsed = np.round(np.cumsum(elapsed, axis=0)[1:], ELAPSED_DECIMALS)  # e + dt, step by step
             elapsed = np.where(self.m_active, elapsed, self.m_elapsed)
             lats = self._lat_at(elapsed, held)
             self.m_elapsed = elapsed[-1]

@@ -175,7 +175,7 @@ class HMDPMPCAgent(Agent):
         Returns the leaves (EgoBatch at step N), their sequences ``(L, N)``, running costs
         ``Σ_{i<N} J(s(i))`` and the first step at which each reached the goal (inf if none).
         Without pruning, the running cost is replaced by ``(first_bad, clearance)``: the first
-        period in which a constraint breaks (inf if none) and the smallest clearance [m] seen.
+        period with a predicted collision (inf if none) and the smallest clearance [m] seen.
         """
         p = self.params
         batch = root
@@ -183,7 +183,7 @@ class HMDPMPCAgent(Agent):
         running = self._stage_cost(root)
         goal_step = np.where(self._is_goal(root), 0.0, np.inf)
         clearance = np.full(1, np.inf)
-        first_bad = np.full(1, np.inf)  # first period with a broken constraint
+        first_bad = np.full(1, np.inf)  # first period with a predicted collision
         for i in range(self.horizon):
             k = i * p.substeps
             mask = batch.allowed(p)
@@ -200,9 +200,10 @@ class HMDPMPCAgent(Agent):
                 children = children.take(keep)
                 sequences, running, goal_step = sequences[keep], running[keep], goal_step[keep]
             else:
-                clearance = np.minimum(clearance, constraints.clearance(k, xs, lats, settled))
-                bad = constraints.violated(k, xs, lats, settled)
-                first_bad = np.where(np.isinf(first_bad[parent]) & bad, float(i), first_bad[parent])
+                period_clearance = constraints.clearance(k, xs, lats, settled)
+                clearance = np.minimum(clearance, period_clearance)
+                touching = period_clearance < 0.0  # the last resort ranks collisions, not C1/C2
+                first_bad = np.where(np.isinf(first_bad[parent]) & touching, float(i), first_bad[parent])
             goal_step = np.where(np.isinf(goal_step) & self._is_goal(children), i + 1.0, goal_step)
             if i + 1 < self.horizon:
                 running = running + self._stage_cost(children)

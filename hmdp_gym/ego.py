@@ -82,6 +82,20 @@ def longitudinal_step(x, v, acc, dt):
     return x_next, v_next, (v_next - v) / dt
 
 
+ELAPSED_DECIMALS = 9  # manoeuvre time is rounded to 1 ns [s]
+
+
+def manoeuvre_time(t, start):
+    """Time into a manoeuvre [s], rounded to ELAPSED_DECIMALS.
+
+    Rounding makes the env (which accumulates its clock step by step) and the planner (which adds
+    T_l to an elapsed time it read from the observation) agree to the last bit, so a constraint
+    evaluated on a knife edge (e.g. the lane line reached exactly at half the lane change) comes
+    out the same on both sides.
+    """
+    return np.round(np.asarray(t, dtype=float) - start, ELAPSED_DECIMALS)
+
+
 @dataclass
 class LateralManoeuvre:
     """A quintic path from ``start_lat`` to ``target_lat`` begun at ``start_time`` [m, m, s]."""
@@ -95,19 +109,19 @@ class LateralManoeuvre:
         """Reference lateral position at absolute time t [m]."""
         if self.duration <= 0.0:
             return np.full_like(np.asarray(t, dtype=float), self.target_lat)
-        s = (np.asarray(t, dtype=float) - self.start_time) / self.duration
+        s = manoeuvre_time(t, self.start_time) / self.duration
         return self.start_lat + (self.target_lat - self.start_lat) * quintic(s)
 
     def lat_rate(self, t: float | np.ndarray) -> float | np.ndarray:
         """Reference lateral speed at absolute time t [m/s]."""
         if self.duration <= 0.0:
             return np.zeros_like(np.asarray(t, dtype=float))
-        s = (np.asarray(t, dtype=float) - self.start_time) / self.duration
+        s = manoeuvre_time(t, self.start_time) / self.duration
         return (self.target_lat - self.start_lat) * quintic_rate(s) / self.duration
 
     def complete(self, t: float) -> bool:
         # A small tolerance absorbs the rounding of t accumulated over low-level steps.
-        return t - self.start_time >= self.duration - 1e-9
+        return float(manoeuvre_time(t, self.start_time)) >= self.duration - 1e-9
 
 
 class ModeReference:

@@ -19,7 +19,7 @@ from gymnasium import spaces
 from highway_env.envs.common.abstract import AbstractEnv
 
 from hmdp_gym import hmdp, observation, scenarios
-from hmdp_gym.ego import MAX_SPEED, ModeReference, bicycle_step, longitudinal_step
+from hmdp_gym.ego import MAX_SPEED, ModeReference, bicycle_step, longitudinal_step, manoeuvre_time
 from hmdp_gym.hmdp import Mode
 from hmdp_gym.metrics import EpisodeMetrics, _lanes_overlapped
 from hmdp_gym.mpc import MPC_DEFAULTS, MPCController, validate_config
@@ -420,7 +420,7 @@ class LaneChangeEnv(AbstractEnv):
         m = self.reference.manoeuvre
         if m is None or self.mode not in (Mode.QLC, Mode.RETURN):
             return (0.0, 0.0, 0.0)
-        return (min(self.time - m.start_time, m.duration), m.duration, m.start_lat)
+        return (min(float(manoeuvre_time(self.time, m.start_time)), m.duration), m.duration, m.start_lat)
 
     def _observe(self) -> np.ndarray:
         others = self._others()

@@ -201,6 +201,7 @@ def test_shipped_models_load_from_the_package_and_act(algo, env):
     assert path.with_suffix(".json").is_file()
     agent = make_agent(algo, env)
     assert agent.model_path == path
+    assert agent.training_config["algo"] == algo and agent.training_config["run"]["scenario"] == "random"
     assert len(_play(agent, env, seed=5)) > 0
 
 
