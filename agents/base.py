@@ -18,7 +18,9 @@ def static_config(env: gym.Env) -> dict:
     """The env's config dict (static parameters: lane width, d_safe, t_qlc, costs, ...)."""
     config = getattr(env.unwrapped, "config", None)
     if not isinstance(config, dict):
-        raise ValueError(f"env: expected an hmdp-lane-change env with a config dict, got {type(env.unwrapped).__name__}")
+        raise ValueError(
+            f"env: expected an hmdp-lane-change env with a config dict, got {type(env.unwrapped).__name__}"
+        )
     return config
 
 

@@ -31,8 +31,15 @@ LENGTH = 5.0  # vehicle length [m]
 SCENARIO_KINDS = ("paper", "random", "nominal")
 LOW_LEVELS = ("mpc", "ideal")
 RENDER_KEYS = (
-    "screen_width", "screen_height", "centering_position", "scaling", "show_trajectories",
-    "render_agent", "offscreen_rendering", "manual_control", "real_time_rendering",
+    "screen_width",
+    "screen_height",
+    "centering_position",
+    "scaling",
+    "show_trajectories",
+    "render_agent",
+    "offscreen_rendering",
+    "manual_control",
+    "real_time_rendering",
 )
 
 
@@ -80,7 +87,9 @@ class LaneChangeEnv(AbstractEnv):
 
     def __init__(self, config: dict | None = None, render_mode: str | None = None) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode: expected one of {self.metadata['render_modes']}, got {render_mode!r}")
+            raise ValueError(
+                f"render_mode: expected one of {self.metadata['render_modes']}, got {render_mode!r}"
+            )
         self._scenario_fixed: Scenario | None = None
         self.scenario: Scenario | None = None
         self.traffic_setting: str | None = None
@@ -117,7 +126,12 @@ class LaneChangeEnv(AbstractEnv):
     def _validate(self, config: dict) -> None:
         def number(key: str, positive: bool = False, nonnegative: bool = False) -> float:
             value = config[key]
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value) or math.isinf(value):
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or math.isnan(value)
+                or math.isinf(value)
+            ):
                 raise ValueError(f"config.{key}: expected a finite number, got {value!r}")
             if positive and value <= 0:
                 raise ValueError(f"config.{key}: must be > 0, got {value!r}")
@@ -125,7 +139,14 @@ class LaneChangeEnv(AbstractEnv):
                 raise ValueError(f"config.{key}: must be >= 0, got {value!r}")
             return float(value)
 
-        for key in ("simulation_frequency", "policy_frequency", "lane_width", "vehicle_width", "t_qlc", "perception_distance"):
+        for key in (
+            "simulation_frequency",
+            "policy_frequency",
+            "lane_width",
+            "vehicle_width",
+            "t_qlc",
+            "perception_distance",
+        ):
             number(key, positive=True)
         number("d_safe", nonnegative=True)
         number("collision_reward")
@@ -141,9 +162,13 @@ class LaneChangeEnv(AbstractEnv):
                 f"config.policy_frequency: simulation_frequency / policy_frequency must be a whole number, got {ratio!r}"
             )
         if config["vehicle_width"] >= config["lane_width"]:
-            raise ValueError(f"config.vehicle_width: must be narrower than the lane ({config['lane_width']} m), got {config['vehicle_width']!r}")
+            raise ValueError(
+                f"config.vehicle_width: must be narrower than the lane ({config['lane_width']} m), got {config['vehicle_width']!r}"
+            )
         if config["low_level"] not in LOW_LEVELS:
-            raise ValueError(f"config.low_level: expected one of {list(LOW_LEVELS)}, got {config['low_level']!r}")
+            raise ValueError(
+                f"config.low_level: expected one of {list(LOW_LEVELS)}, got {config['low_level']!r}"
+            )
         k = config["vehicles_count"]
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
             raise ValueError(f"config.vehicles_count: expected an integer >= 1, got {k!r}")
@@ -151,7 +176,11 @@ class LaneChangeEnv(AbstractEnv):
         for key in ("terminate_on_goal", "record_low_level"):
             if not isinstance(config[key], bool):
                 raise ValueError(f"config.{key}: expected true or false, got {config[key]!r}")
-        config["costs"] = hmdp.validate_costs(config["costs"]) if isinstance(config["costs"], dict) else _bad("costs", config["costs"])
+        config["costs"] = (
+            hmdp.validate_costs(config["costs"])
+            if isinstance(config["costs"], dict)
+            else _bad("costs", config["costs"])
+        )
         if not isinstance(config["mpc"], dict):
             _bad("mpc", config["mpc"])
         config["mpc"] = validate_config(config["mpc"])
@@ -309,7 +338,11 @@ class LaneChangeEnv(AbstractEnv):
         t1 = self.time + dt
         # Simultaneous update, as highway-env's Road.act() then Road.step(): the traffic reacts to
         # the ego's state at t (position, speed and the lanes its body overlaps), not to its next one.
-        ego_x, ego_lat, ego_speed = float(self.ego_state[0]), float(self.ego_state[1]), float(self.ego_state[3])
+        ego_x, ego_lat, ego_speed = (
+            float(self.ego_state[0]),
+            float(self.ego_state[1]),
+            float(self.ego_state[3]),
+        )
         overlapped = _lanes_overlapped(ego_lat, self.config["lane_width"], self.config["vehicle_width"])
         if self.controller is None:
             self._ideal_step(t1)
@@ -320,7 +353,9 @@ class LaneChangeEnv(AbstractEnv):
         self.traffic.mark_same_lane_collisions()
         self.time = t1
         self.reference.update(t1)
-        self.metrics.update_low_level(t1, self.ego_state, self.ego_acceleration, self._others(), self.traffic.lane)
+        self.metrics.update_low_level(
+            t1, self.ego_state, self.ego_acceleration, self._others(), self.traffic.lane
+        )
         if self.config["record_low_level"]:
             self._trace.append(self._low_level_record())
         hit = self._collisions()
@@ -330,7 +365,9 @@ class LaneChangeEnv(AbstractEnv):
             self.metrics.record_collision(self._at_fault(hit))
 
     def _ideal_step(self, t1: float) -> None:
-        x1, v1, acc = longitudinal_step(self.ego_state[0], self.ego_state[3], self.reference.acceleration, self.dt)
+        x1, v1, acc = longitudinal_step(
+            self.ego_state[0], self.ego_state[3], self.reference.acceleration, self.dt
+        )
         self.ego_acceleration = float(acc)
         lat = float(self.reference.lat(t1))
         heading = math.atan2(float(self.reference.lat_rate(t1)), max(float(v1), 1e-6))
@@ -408,9 +445,19 @@ class LaneChangeEnv(AbstractEnv):
         x, lat, heading, speed = (float(v) for v in self.ego_state)
         return {
             "time": round(self.time, 10),
-            "ego": {"x": x, "y": lat, "heading": heading, "speed": speed, "acceleration": float(self.ego_acceleration)},
+            "ego": {
+                "x": x,
+                "y": lat,
+                "heading": heading,
+                "speed": speed,
+                "acceleration": float(self.ego_acceleration),
+            },
             "vehicles": {
-                name: {"x": float(self.traffic.x[i]), "speed": float(self.traffic.speed[i]), "lane": LANES[int(self.traffic.lane[i])]}
+                name: {
+                    "x": float(self.traffic.x[i]),
+                    "speed": float(self.traffic.speed[i]),
+                    "lane": LANES[int(self.traffic.lane[i])],
+                }
                 for i, name in enumerate(self.traffic.names)
             },
         }
@@ -484,20 +531,29 @@ def _validate_render_config(config: dict) -> None:
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
             raise ValueError(f"config.{key}: expected an integer number of pixels >= 1, got {value!r}")
     scaling = config["scaling"]
-    if isinstance(scaling, bool) or not isinstance(scaling, (int, float)) or not math.isfinite(scaling) or scaling <= 0:
+    if (
+        isinstance(scaling, bool)
+        or not isinstance(scaling, (int, float))
+        or not math.isfinite(scaling)
+        or scaling <= 0
+    ):
         raise ValueError(f"config.scaling: expected a finite number of pixels per metre > 0, got {scaling!r}")
     centering = config["centering_position"]
     if (
         not isinstance(centering, (list, tuple))
         or len(centering) != 2
-        or any(isinstance(c, bool) or not isinstance(c, (int, float)) or not math.isfinite(c) for c in centering)
+        or any(
+            isinstance(c, bool) or not isinstance(c, (int, float)) or not math.isfinite(c) for c in centering
+        )
     ):
         raise ValueError(f"config.centering_position: expected two finite numbers, got {centering!r}")
     for key in ("show_trajectories", "render_agent", "manual_control", "real_time_rendering"):
         if not isinstance(config[key], bool):
             raise ValueError(f"config.{key}: expected true or false, got {config[key]!r}")
     if config["offscreen_rendering"] is not None and not isinstance(config["offscreen_rendering"], bool):
-        raise ValueError(f"config.offscreen_rendering: expected null, true or false, got {config['offscreen_rendering']!r}")
+        raise ValueError(
+            f"config.offscreen_rendering: expected null, true or false, got {config['offscreen_rendering']!r}"
+        )
 
 
 def _bad(key: str, value: Any) -> None:
@@ -520,8 +576,14 @@ def _rectangles_intersect(dx: float, dy: float, heading: float, length: float, w
     c, s = math.cos(heading), math.sin(heading)
     axes = ((1.0, 0.0), (0.0, 1.0), (c, s), (-s, c))
     half_l, half_w = 0.5 * length, 0.5 * width
-    ego_corners = [(c * a - s * b, s * a + c * b) for a, b in ((half_l, half_w), (half_l, -half_w), (-half_l, half_w), (-half_l, -half_w))]
-    other_corners = [(dx + a, dy + b) for a, b in ((half_l, half_w), (half_l, -half_w), (-half_l, half_w), (-half_l, -half_w))]
+    ego_corners = [
+        (c * a - s * b, s * a + c * b)
+        for a, b in ((half_l, half_w), (half_l, -half_w), (-half_l, half_w), (-half_l, -half_w))
+    ]
+    other_corners = [
+        (dx + a, dy + b)
+        for a, b in ((half_l, half_w), (half_l, -half_w), (-half_l, half_w), (-half_l, -half_w))
+    ]
     for ax, ay in axes:
         p1 = [ax * x + ay * y for x, y in ego_corners]
         p2 = [ax * x + ay * y for x, y in other_corners]

@@ -256,9 +256,7 @@ class MPCController:
         self._acceleration_weight_2 = 2.0 * c["weight_acceleration"]
         self._first_rate_weights_2 = 2.0 * rate_weights[:2]
         diff = np.eye(nu) - np.eye(nu, k=-2)  # rows u_k - u_{k-1}; u_{-1} enters q
-        self._input_hessian = 2.0 * (
-            np.diag(input_weights) + diff.T @ (rate_weights[:, None] * diff)
-        )
+        self._input_hessian = 2.0 * (np.diag(input_weights) + diff.T @ (rate_weights[:, None] * diff))
         self._reference = np.empty((n, 3))  # lat*, ψ*, v* per step
 
         # P (upper triangle, CSC): dense over the inputs, diagonal over the slacks.
@@ -267,9 +265,7 @@ class MPCController:
         self._triu = (rows[order], cols[order])
         n_triu = len(order)
         p_indices = np.concatenate([self._triu[0], nu + np.arange(ns)])
-        p_indptr = np.concatenate(
-            [[0], np.cumsum(np.arange(1, nu + 1)), n_triu + np.arange(1, ns + 1)]
-        )
+        p_indptr = np.concatenate([[0], np.cumsum(np.arange(1, nu + 1)), n_triu + np.arange(1, ns + 1)])
         self._p_pattern = (p_indices.astype(np.int64), p_indptr.astype(np.int64))
         self._px = np.empty(n_triu + ns)
         self._px_inputs = self._px[:n_triu]
@@ -282,9 +278,7 @@ class MPCController:
             [np.concatenate([[j], nu + np.arange(ns)]) for j in range(nu)]
             + [np.array([nu + s, nu + ns + s]) for s in range(ns)]
         )
-        a_indptr = np.concatenate(
-            [per_input * np.arange(nu + 1), per_input * nu + 2 * np.arange(1, ns + 1)]
-        )
+        a_indptr = np.concatenate([per_input * np.arange(nu + 1), per_input * nu + 2 * np.arange(1, ns + 1)])
         self._a_pattern = (a_indices.astype(np.int64), a_indptr.astype(np.int64))
         self._ax = np.ones(len(a_indices))
         self._ax_ellipse = self._ax[: per_input * nu].reshape(nu, per_input)[:, 1:]  # a view
@@ -324,9 +318,7 @@ class MPCController:
         )
         self._solver.setup(p, self._q, a, self._lower, self._upper, **settings)
 
-    def _set_tracking_cost(
-        self, sens: np.ndarray, offset: np.ndarray, ref_accel: np.ndarray
-    ) -> None:
+    def _set_tracking_cost(self, sens: np.ndarray, offset: np.ndarray, ref_accel: np.ndarray) -> None:
         """Fill the input block of P and q from the tracking, input and input-rate costs."""
         gain = sens[:, 1:4, :].reshape(-1, self.n_inputs)  # (lat, ψ, v) at steps 1..N
         error = offset[:, 1:4].ravel() - self._reference.ravel()
@@ -422,9 +414,7 @@ class MPCController:
         reference[:, 2] = ref_speed
         reference[:, 1] = np.arctan2(ref_lat_rate, reference[:, 2])
         ref_accel = self._reference_acceleration()
-        bound = steering_bound(
-            state[3], self.config["max_steering"], self.config["max_lateral_acceleration"]
-        )
+        bound = steering_bound(state[3], self.config["max_steering"], self.config["max_lateral_acceleration"])
         self._lower_inputs[:, 0] = -bound
         self._upper_inputs[:, 0] = bound
 

@@ -24,8 +24,16 @@ import numpy as np
 
 from hmdp_gym.hmdp import N_MODES, Mode
 
-EGO_FEATURES = ("lat", "speed", "acceleration", *(f"mode_{m.name.lower()}" for m in Mode),
-                "lc_elapsed", "lc_duration", "lc_start_lat", "ref_lane")
+EGO_FEATURES = (
+    "lat",
+    "speed",
+    "acceleration",
+    *(f"mode_{m.name.lower()}" for m in Mode),
+    "lc_elapsed",
+    "lc_duration",
+    "lc_start_lat",
+    "ref_lane",
+)
 VEHICLE_FEATURES = ("presence", "dx", "dy", "dv", "acceleration")
 N_EGO = len(EGO_FEATURES)
 N_VEHICLE = len(VEHICLE_FEATURES)
@@ -134,7 +142,9 @@ def decode(obs: np.ndarray) -> Scene:
     """Observation vector -> :class:`Scene`. Raises ValueError on a malformed or non-finite one."""
     obs = np.asarray(obs, dtype=float)
     if obs.ndim != 1 or (obs.size - N_EGO) % N_VEHICLE or obs.size < N_EGO:
-        raise ValueError(f"observation: expected a flat vector of {N_EGO} + {N_VEHICLE}·K values, got shape {obs.shape}")
+        raise ValueError(
+            f"observation: expected a flat vector of {N_EGO} + {N_VEHICLE}·K values, got shape {obs.shape}"
+        )
     bad = np.flatnonzero(~np.isfinite(obs))
     if bad.size:
         raise ValueError(f"observation[{bad[0]}]: expected a finite number, got {obs[bad[0]]!r}")

@@ -34,7 +34,9 @@ def _build_road(env: LaneChangeEnv) -> None:
         network.add_lane(
             "a",
             "b",
-            StraightLane([ROAD_START, y], [ROAD_START + ROAD_LENGTH, y], width=width, line_types=lines[lane_id]),
+            StraightLane(
+                [ROAD_START, y], [ROAD_START + ROAD_LENGTH, y], width=width, line_types=lines[lane_id]
+            ),
         )
     env.road = Road(network=network, np_random=env.np_random, record_history=env.config["show_trajectories"])
     ego = Vehicle(env.road, [0.0, 0.0])

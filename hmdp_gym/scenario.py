@@ -209,9 +209,7 @@ def parse_scenario(data: Any, path: str = "scenario", name: str = "custom") -> S
 
 def _check_overlaps(ego_x: float, vehicles: list[VehicleSpec], path: str) -> None:
     """Vehicles in one lane closer than a vehicle length, centre to centre, overlap at t = 0."""
-    bodies = [("ego", 0, ego_x)] + [
-        (f"{path}.vehicles[{i}]", v.lane, v.x) for i, v in enumerate(vehicles)
-    ]
+    bodies = [("ego", 0, ego_x)] + [(f"{path}.vehicles[{i}]", v.lane, v.x) for i, v in enumerate(vehicles)]
     for i, (name_i, lane_i, x_i) in enumerate(bodies):
         for name_j, lane_j, x_j in bodies[:i]:
             if lane_i == lane_j and abs(x_i - x_j) < VEHICLE_LENGTH:
@@ -246,7 +244,13 @@ def scenario_to_dict(scenario: Scenario) -> dict:
         "name": scenario.name,
         "ego": {"lane": "right", "x": scenario.ego_x, "speed": scenario.ego_speed},
         "vehicles": [
-            {"name": v.name, "lane": LANES[v.lane], "x": v.x, "speed": speed(v.profile), "behavior": v.behavior}
+            {
+                "name": v.name,
+                "lane": LANES[v.lane],
+                "x": v.x,
+                "speed": speed(v.profile),
+                "behavior": v.behavior,
+            }
             | ({"max_acceleration": v.max_acceleration} if v.behavior == "idm" else {})
             for v in scenario.vehicles
         ],

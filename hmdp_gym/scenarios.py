@@ -61,9 +61,7 @@ def describe_setting(name: str) -> str:
 def _split_setting(name: object, path: str) -> tuple[str, str, str]:
     parts = name.split("-") if isinstance(name, str) else []
     if len(parts) != 3 or parts[0] not in DENSITIES or parts[1] not in SURGES or parts[2] not in OBSTACLES:
-        raise ValueError(
-            f"{path}: unknown traffic setting {name!r}; expected one of {traffic_settings()}"
-        )
+        raise ValueError(f"{path}: unknown traffic setting {name!r}; expected one of {traffic_settings()}")
     return parts[0], parts[1], parts[2]
 
 
@@ -116,12 +114,21 @@ def random_scenario(rng: np.random.Generator, setting: str) -> dict:
     else:
         draw = float(rng.uniform(50, 100))
         or_speed = float(rng.uniform(6, 12))
-        vehicles.append({"name": "Or", "lane": "right", "x": _obstacle_position(draw, ego_speed, or_speed), "speed": or_speed})
+        vehicles.append(
+            {
+                "name": "Or",
+                "lane": "right",
+                "x": _obstacle_position(draw, ego_speed, or_speed),
+                "speed": or_speed,
+            }
+        )
     # Followers in the ego's lane.
     x = 0.0
     for k in range(int(rng.integers(1, 3))):
         x -= LENGTH + float(rng.uniform(25.0, 50.0))
-        vehicles.append({"name": f"F{k}", "lane": "right", "x": x, "speed": ego_speed + float(rng.uniform(-2, 1))})
+        vehicles.append(
+            {"name": f"F{k}", "lane": "right", "x": x, "speed": ego_speed + float(rng.uniform(-2, 1))}
+        )
     # The target-lane platoon, placed around the ego from 160 m behind to 200 m ahead.
     low, high = DENSITIES[density]
     xs = []
@@ -133,12 +140,22 @@ def random_scenario(rng: np.random.Generator, setting: str) -> dict:
     behind = [i for i, xi in enumerate(xs) if xi < 0.0]
     rear = behind[-1] if behind else None
     for i, xi in enumerate(xs):
-        vehicle = {"name": f"L{i}", "lane": "left", "x": xi, "speed": platoon_speed + float(rng.uniform(-1.5, 1.5))}
+        vehicle = {
+            "name": f"L{i}",
+            "lane": "left",
+            "x": xi,
+            "speed": platoon_speed + float(rng.uniform(-1.5, 1.5)),
+        }
         if i == rear and SURGES[surge] is not None:
             vehicle.update(_surge(rng, vehicle["speed"], SURGES[surge]))
             vehicle["name"] = "Ob"
         vehicles.append(vehicle)
-    return {"name": setting, "ego": {"lane": "right", "x": 0.0, "speed": ego_speed}, "vehicles": vehicles, "duration": RANDOM_DURATION}
+    return {
+        "name": setting,
+        "ego": {"lane": "right", "x": 0.0, "speed": ego_speed},
+        "vehicles": vehicles,
+        "duration": RANDOM_DURATION,
+    }
 
 
 def _obstacle_position(drawn: float, ego_speed: float, obstacle_speed: float) -> float:
@@ -156,7 +173,13 @@ def _surge(rng: np.random.Generator, speed: float, surge: dict) -> dict:
     start = float(rng.uniform(0.0, 3.0))
     length = float(rng.uniform(*surge["length"]))
     high = min(speed + surge["delta_speed"], 44.0)
-    profile = [[0.0, speed], [start, speed], [start + 0.1, high], [start + length, high], [start + length + 0.1, speed]]
+    profile = [
+        [0.0, speed],
+        [start, speed],
+        [start + 0.1, high],
+        [start + length, high],
+        [start + length + 0.1, speed],
+    ]
     if start < 1e-6:
         profile = profile[1:]
     return {"speed": [[round(t, 6), v] for t, v in profile], "max_acceleration": surge["max_acceleration"]}
@@ -171,7 +194,15 @@ def nominal_scenario(rng: np.random.Generator) -> dict:
     """
     duration = 15.0
     ego_speed = float(rng.uniform(20.0, 28.0))
-    vehicles = [{"name": "Or", "lane": "right", "x": float(rng.uniform(130.0, 180.0)), "speed": 0.0, "behavior": "profile"}]
+    vehicles = [
+        {
+            "name": "Or",
+            "lane": "right",
+            "x": float(rng.uniform(130.0, 180.0)),
+            "speed": 0.0,
+            "behavior": "profile",
+        }
+    ]
     ob_gap = float(rng.uniform(5.0, 40.0))
     og_gap = float(rng.uniform(5.0, 60.0))
     for name, x, speed in (
@@ -180,5 +211,18 @@ def nominal_scenario(rng: np.random.Generator) -> dict:
     ):
         acc = float(rng.uniform(-0.3, 0.3))
         end = max(speed + acc * duration, 1.0)
-        vehicles.append({"name": name, "lane": "left", "x": x, "speed": [[0.0, speed], [duration, end]], "behavior": "profile"})
-    return {"name": "nominal", "ego": {"lane": "right", "x": 0.0, "speed": ego_speed}, "vehicles": vehicles, "duration": duration}
+        vehicles.append(
+            {
+                "name": name,
+                "lane": "left",
+                "x": x,
+                "speed": [[0.0, speed], [duration, end]],
+                "behavior": "profile",
+            }
+        )
+    return {
+        "name": "nominal",
+        "ego": {"lane": "right", "x": 0.0, "speed": ego_speed},
+        "vehicles": vehicles,
+        "duration": duration,
+    }

@@ -39,7 +39,12 @@ ACTION_IDS = {a.label: a.paper_id for a in Action}
 
 def run(agent_name: str, low_level: str) -> dict:
     """One episode of the paper scenario; decisions, low-level trace and frames at FRAME_TIMES."""
-    config = {"scenario": "paper", "terminate_on_goal": False, "low_level": low_level, "record_low_level": True}
+    config = {
+        "scenario": "paper",
+        "terminate_on_goal": False,
+        "low_level": low_level,
+        "record_low_level": True,
+    }
     env = gym.make("hmdp-lane-change-v0", config=config, render_mode="rgb_array")
     agent = make_agent(agent_name, env)
     obs, info = env.reset(seed=0)
@@ -51,7 +56,9 @@ def run(agent_name: str, low_level: str) -> dict:
         plan = agent.diagnostics.get("plan")
         obs, _, terminated, truncated, info = env.step(action)
         done = terminated or truncated
-        decisions.append({"time": info["time"], "mode": info["mode"], "action": info["hmdp_action"], "plan": plan})
+        decisions.append(
+            {"time": info["time"], "mode": info["mode"], "action": info["hmdp_action"], "plan": plan}
+        )
         trace.extend(info["low_level"])
         if any(abs(info["time"] - t) < 1e-6 for t in FRAME_TIMES):
             frames[round(info["time"], 1)] = env.render()
@@ -96,7 +103,9 @@ def plot_states_actions(runs: dict, out: Path) -> None:
     plt.close(fig)
 
 
-def plot_line(runs: dict, key: str, ylabel: str, title: str, file: Path, lane_width: float | None = None) -> None:
+def plot_line(
+    runs: dict, key: str, ylabel: str, title: str, file: Path, lane_width: float | None = None
+) -> None:
     """Lateral position, or the gap to Ob: solid while the ego's body is over the lane line."""
     fig, ax = plt.subplots(figsize=(7, 3))
     for name, label in reversed(AGENTS.items()):  # HMDP-MPC drawn last, on top
@@ -106,7 +115,9 @@ def plot_line(runs: dict, key: str, ylabel: str, title: str, file: Path, lane_wi
             continue
         (line,) = ax.plot(s["t_gap"], s["gap"], ls=":", lw=1)
         exposed = np.where(s["over_line"], s["gap"], np.nan)
-        ax.plot(s["t_gap"], exposed, color=line.get_color(), lw=2.2, label=f"{label} (body in the target lane)")
+        ax.plot(
+            s["t_gap"], exposed, color=line.get_color(), lw=2.2, label=f"{label} (body in the target lane)"
+        )
     if lane_width is not None:
         ax.axhline(lane_width, color="k", ls=":", lw=0.8)
         ax.axhline(lane_width / 2, color="k", ls="--", lw=0.6)
@@ -147,7 +158,10 @@ def save_strip(frames: dict, file: Path, title: str) -> None:
 
 def timeline_table(runs: dict) -> str:
     d_h, d_r = runs["hmdp-mpc"]["decisions"], runs["rule-based"]["decisions"]
-    rows = ["| t [s] | HMDP-MPC s(t) | HMDP-MPC a(t) | rule-based s(t) | rule-based a(t) |", "|---|---|---|---|---|"]
+    rows = [
+        "| t [s] | HMDP-MPC s(t) | HMDP-MPC a(t) | rule-based s(t) | rule-based a(t) |",
+        "|---|---|---|---|---|",
+    ]
     for h, r in zip(d_h, d_r, strict=False):
         if h["time"] > 5.0:
             break
@@ -177,8 +191,17 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--out: cannot create {str(args.out)!r} ({error.strerror})")
     runs = {name: run(name, args.low_level) for name in tqdm(AGENTS, desc="episodes")}
     plot_states_actions(runs, args.out)
-    plot_line(runs, "y", "lateral position [m]", "Lateral position of the ego", args.out / "lateral.png", lane_width=3.8)
-    plot_line(runs, "gap", "gap ego - Ob [m]", "Gap between the ego and the rear vehicle Ob", args.out / "gap.png")
+    plot_line(
+        runs,
+        "y",
+        "lateral position [m]",
+        "Lateral position of the ego",
+        args.out / "lateral.png",
+        lane_width=3.8,
+    )
+    plot_line(
+        runs, "gap", "gap ego - Ob [m]", "Gap between the ego and the rear vehicle Ob", args.out / "gap.png"
+    )
     plot_ob_speed(runs, args.out / "ob_speed.png")
     save_strip(runs["hmdp-mpc"]["frames"], args.out / "frames_hmdp.png", "HMDP-MPC")
     save_strip(runs["rule-based"]["frames"], args.out / "frames_rule.png", "Rule-based")

@@ -321,9 +321,7 @@ def test_iterate_at_the_iteration_cap_is_applied_if_its_residual_is_small():
     controller = MPCController({"solver_max_iter": 5, "solver_accept_residual": 1.0})
     state = np.array([0.0, 1.0, 0.0, SPEED])
     obstacle = np.array([[14.3, 0.0, 0.0, 0.0]])
-    steering, acceleration = controller.control(
-        state, np.zeros(3), np.zeros(3), np.full(3, SPEED), obstacle
-    )
+    steering, acceleration = controller.control(state, np.zeros(3), np.zeros(3), np.full(3, SPEED), obstacle)
     assert controller.last_status == "maximum iterations reached"
     assert controller.approximate_count == 1 and controller.fallback_count == 0
     assert steering < 0.0 and acceleration < -1.0  # the direction of the converged solution

@@ -8,7 +8,14 @@ from pathlib import Path
 import pytest
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "reproduce_paper.py"
-FIGURES = ("states_actions.png", "lateral.png", "gap.png", "frames_hmdp.png", "frames_rule.png", "ob_speed.png")
+FIGURES = (
+    "states_actions.png",
+    "lateral.png",
+    "gap.png",
+    "frames_hmdp.png",
+    "frames_rule.png",
+    "ob_speed.png",
+)
 
 
 def load_script():
@@ -25,8 +32,11 @@ def test_reproduction_writes_figures_and_the_papers_timeline(tmp_path, monkeypat
         data = (tmp_path / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000, name
     table = (tmp_path / "timeline.md").read_text()
-    for row in ("| 0.4 | QLC | Initiate | QLC | Initiate |", "| 1.2 | Return | Abandon | QLC | Maintain |",
-                "| 2.0 | QLC | Initiate | QLC | Maintain |"):
+    for row in (
+        "| 0.4 | QLC | Initiate | QLC | Initiate |",
+        "| 1.2 | Return | Abandon | QLC | Maintain |",
+        "| 2.0 | QLC | Initiate | QLC | Maintain |",
+    ):
         assert row in table
 
 
