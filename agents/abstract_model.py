@@ -486,11 +486,18 @@ class Constraints:
         return bad
 
     def clearance(self, k0: int, xs: np.ndarray, lats: np.ndarray, settled_lane: np.ndarray) -> np.ndarray:
-        """Smallest bumper gap [m] to a vehicle that C3 watches over the period, ``(B,)``."""
+        """Smallest signed bumper gap [m] to a vehicle that C3 watches over the period, ``(B,)``.
+
+        Signed by the side the vehicle was on at the decision: driving into (or through) a
+        vehicle ahead makes the gap ever more negative, so deeper collisions rank worse.
+        """
         b = xs.shape[1]
         if self.others.n == 0:
             return np.full(b, np.inf)
-        gap = np.where(self._watched(lats, settled_lane), self._gaps(k0, xs), np.inf)
+        steps = slice(k0 + 1, k0 + 1 + len(xs))
+        low, high = self.others.low_t[:, steps, None], self.others.high_t[:, steps, None]
+        signed = np.where(self._behind[:, :, None], xs - high, low - xs) - LENGTH
+        gap = np.where(self._watched(lats, settled_lane), signed, np.inf)
         return np.minimum.reduce(gap.reshape(-1, b), axis=0)
 
 

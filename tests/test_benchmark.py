@@ -309,12 +309,13 @@ def test_bad_arguments_fail_at_once(args, named, tmp_path, capsys, no_episodes):
 
 
 def test_explicit_agent_without_a_model_fails_at_once(tmp_path, capsys, no_episodes):
+    """A named RL agent whose model file is missing stops the run before any episode."""
     pytest.importorskip("stable_baselines3")
+    missing = tmp_path / "missing.zip"
     with pytest.raises(SystemExit) as error:
-        main(["--agents", "dqn", "--out", str(tmp_path), "--no-progress"])
-    if error.value.code == 0:  # pragma: no cover - the shipped model exists
-        return
-    assert error.value.code == 2 and "--agents: dqn:" in capsys.readouterr().err
+        main(["--agents", "dqn", "--model", f"dqn={missing}", "--out", str(tmp_path / "out"), "--no-progress"])
+    assert error.value.code == 2
+    assert f"--model: dqn: model file '{missing}' does not exist" in capsys.readouterr().err
 
 
 def test_a_failing_episode_stops_the_run_with_its_key_and_keeps_the_others(tmp_path, monkeypatch, capsys):

@@ -259,9 +259,10 @@ def test_constraints_match_a_vehicle_by_vehicle_check():
                     overlapped = (lat - half < 0.5 * W) if right else (lat + half > 0.5 * W)
                     follower = not others.ahead[j] and others.lane[j] == settled[i]
                     gap = max(others.low[k, j] - x, x - others.high[k, j], 0.0) - LENGTH
+                    signed = (others.low[k, j] - x if others.ahead[j] else x - others.high[k, j]) - LENGTH
                     if overlapped and not follower:
                         bad |= gap < P.collision_margin
-                        gaps.append(gap)
+                        gaps.append(signed)
                     if right and others.ahead[j] and lat < 0.5 * W and others.high[k, j] >= x:
                         bad |= others.low[k, j] - x - LENGTH < P.d_safe
             assert fast[i] == bad
