@@ -470,20 +470,7 @@ class Constraints:
         :param settled_lane: per hypothesis, the lane held without lateral motion over the
             period, or -1 while changing lanes, ``(B,)``
         """
-        p = self.p
-        b = xs.shape[1]
-        if self.others.n == 0:
-            return np.zeros(b, dtype=bool)
-        close = self._watched(lats, settled_lane) & (self._gaps(k0, xs) < p.collision_margin)
-        bad = np.logical_or.reduce(close.reshape(-1, b), axis=0)
-        if len(self._lead):
-            steps = slice(k0 + 1, k0 + 1 + len(xs))
-            low = self.others.low_t[self._lead, steps, None]
-            high = self.others.high_t[self._lead, steps, None]
-            lead_gap = low - xs - LENGTH
-            near = (lats < 0.5 * p.lane_width) & (high >= xs) & (lead_gap < p.d_safe)
-            bad |= np.logical_or.reduce(near.reshape(-1, b), axis=0)
-        return bad
+        return np.logical_or.reduce(self.violations(k0, xs, lats, settled_lane), axis=0)
 
     def clearance(self, k0: int, xs: np.ndarray, lats: np.ndarray, settled_lane: np.ndarray) -> np.ndarray:
         """Smallest signed bumper gap [m] to a vehicle that C3 watches over the period, ``(B,)``.

@@ -446,15 +446,7 @@ class HMDPMPCAgent(Agent):
         if not np.count_nonzero(safe):
             return None
         order = np.lexsort((np.arange(len(running)), running))
-        best = order[safe[order]][0]
-        return Plan(
-            modes=sequences[best].tolist(),
-            value=float("inf"),
-            goal_step=float("inf"),
-            feasible=False,
-            fallback=True,
-            leaves=len(leaves),
-        )
+        return _fallback_plan(sequences[order[safe[order]][0]], leaves=len(leaves))
 
     def _fallback(self, root: EgoBatch, others: OthersPrediction, constraints: Constraints) -> Plan:
         """No feasible sequence: the allowed first mode with the largest predicted clearance."""
@@ -462,14 +454,19 @@ class HMDPMPCAgent(Agent):
         # Latest first violation, then the largest clearance, then the gentlest first mode.
         preference = FALLBACK_PREFERENCE[sequences[:, 0]]
         best = np.lexsort((np.arange(len(clearance)), preference, -clearance, -first_bad))[0]
-        return Plan(
-            modes=sequences[best].tolist(),
-            value=float("inf"),
-            goal_step=float("inf"),
-            feasible=False,
-            fallback=True,
-            leaves=len(sequences),
-        )
+        return _fallback_plan(sequences[best], leaves=len(sequences))
+
+
+def _fallback_plan(modes: np.ndarray, leaves: int) -> Plan:
+    """A plan that does not reach the goal: V = ∞, infeasible, a fallback."""
+    return Plan(
+        modes=modes.tolist(),
+        value=float("inf"),
+        goal_step=float("inf"),
+        feasible=False,
+        fallback=True,
+        leaves=leaves,
+    )
 
 
 def stop_modes(batch: EgoBatch) -> np.ndarray:
