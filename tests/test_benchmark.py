@@ -313,7 +313,9 @@ def test_explicit_agent_without_a_model_fails_at_once(tmp_path, capsys, no_episo
     pytest.importorskip("stable_baselines3")
     missing = tmp_path / "missing.zip"
     with pytest.raises(SystemExit) as error:
-        main(["--agents", "dqn", "--model", f"dqn={missing}", "--out", str(tmp_path / "out"), "--no-progress"])
+        main(
+            ["--agents", "dqn", "--model", f"dqn={missing}", "--out", str(tmp_path / "out"), "--no-progress"]
+        )
     assert error.value.code == 2
     assert f"--model: dqn: model file '{missing}' does not exist" in capsys.readouterr().err
 
