@@ -64,6 +64,12 @@ def _ramp(t0: float, v0: float, v1: float, rate: float) -> list[list[float]]:
     return [[t0, v0], [t0 + abs(v1 - v0) / rate, v1]]
 
 
+def _pulse(v: float, t0: float, delta: float, rate: float, hold: float) -> list[list[float]]:
+    """Speed ``v``, changed by ``delta`` at ``rate`` from ``t0``, held ``hold`` s, then back [s, m/s]."""
+    t1 = t0 + abs(delta) / rate  # end of the first ramp [s]
+    return [[0.0, v], [t0, v], [t1, v + delta], [t1 + hold, v + delta], [t1 + hold + abs(delta) / rate, v]]
+
+
 def emerging_rear_scenario(rng: np.random.Generator) -> dict:
     """A fast vehicle emerges from behind in the target lane during the lane change."""
     for _ in range(100):
@@ -156,21 +162,8 @@ def closing_gap_scenario(rng: np.random.Generator) -> dict:
         scale = float(np.sqrt((between - final_gap) / ramps))
         d_og, d_ob, ramps = d_og * scale, d_ob * scale, between - final_gap
     hold = max(between - final_gap - ramps, 0.0) / (d_og + d_ob)
-    t_og, t_ob = t_close + d_og / r_og, t_close + d_ob / r_ob  # ends of the first ramps [s]
-    og = [
-        [0.0, v_lane],
-        [t_close, v_lane],
-        [t_og, v_lane - d_og],
-        [t_og + hold, v_lane - d_og],
-        [t_og + hold + d_og / r_og, v_lane],
-    ]
-    ob = [
-        [0.0, v_lane],
-        [t_close, v_lane],
-        [t_ob, v_lane + d_ob],
-        [t_ob + hold, v_lane + d_ob],
-        [t_ob + hold + d_ob / r_ob, v_lane],
-    ]
+    og = _pulse(v_lane, t_close, -d_og, r_og, hold)
+    ob = _pulse(v_lane, t_close, d_ob, r_ob, hold)
     return {
         "name": "closing-gap",
         "description": (
