@@ -20,17 +20,17 @@ def make_agent(name: str, env: gym.Env, **kwargs: Any) -> Agent:
     ``"hmdp-mpc-interval"`` is ``"hmdp-mpc"`` with ``prediction="interval"`` (the robust variant).
     """
     if name in ("hmdp-mpc", "hmdp-mpc-interval"):
-        from agents.hmdp_mpc import HMDPMPCAgent
+        from agents.planning.hmdp_mpc import HMDPMPCAgent
 
         if name == "hmdp-mpc-interval":
             kwargs = {"prediction": "interval", **kwargs}
         return HMDPMPCAgent(env, **kwargs)
     if name == "rule-based":
-        from agents.rule_based import RuleBasedAgent
+        from agents.planning.rule_based import RuleBasedAgent
 
         return RuleBasedAgent(env, **kwargs)
     if name in ("dqn", "ppo", "maskable-ppo"):
-        from agents.rl import RLAgent
+        from agents.rl.agent import RLAgent
 
         return RLAgent(env, algo=name, **kwargs)
     raise ValueError(f"name: unknown agent {name!r}, expected one of {list(AGENT_NAMES)}")

@@ -11,11 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hmdp_gym.constants import COMPLETE_TOLERANCE, ELAPSED_DECIMALS, MAX_SPEED, MIN_SPEED, VEHICLE_LENGTH
 from hmdp_gym.hmdp import Mode, mode_acceleration
-
-LENGTH = 5.0  # vehicle length [m]; highway-env's model steers about half of it
-MIN_SPEED = 0.0  # the ego never reverses [m/s]
-MAX_SPEED = 45.0  # [m/s]
 
 
 def bicycle_step(state: np.ndarray, steering: float, acceleration: float, dt: float) -> np.ndarray:
@@ -31,7 +28,7 @@ def bicycle_step(state: np.ndarray, steering: float, acceleration: float, dt: fl
     beta = np.arctan(0.5 * np.tan(steering))
     x = x + speed * np.cos(heading + beta) * dt
     lat = lat + speed * np.sin(heading + beta) * dt
-    heading = heading + speed * np.sin(beta) / (LENGTH / 2) * dt
+    heading = heading + speed * np.sin(beta) / (VEHICLE_LENGTH / 2) * dt
     speed = min(max(speed + acceleration * dt, MIN_SPEED), MAX_SPEED)
     return np.array([x, lat, heading, speed])
 
@@ -82,9 +79,6 @@ def longitudinal_step(x, v, acc, dt):
     return x_next, v_next, (v_next - v) / dt
 
 
-ELAPSED_DECIMALS = 9  # manoeuvre time is rounded to 1 ns [s]
-
-
 def manoeuvre_time(t, start):
     """Time into a manoeuvre [s], rounded to ELAPSED_DECIMALS.
 
@@ -121,7 +115,7 @@ class LateralManoeuvre:
 
     def complete(self, t: float) -> bool:
         # A small tolerance absorbs the rounding of t accumulated over low-level steps.
-        return float(manoeuvre_time(t, self.start_time)) >= self.duration - 1e-9
+        return float(manoeuvre_time(t, self.start_time)) >= self.duration - COMPLETE_TOLERANCE
 
 
 class ModeReference:

@@ -19,15 +19,15 @@ from gymnasium import spaces
 from highway_env.envs.common.abstract import AbstractEnv
 
 from hmdp_gym import hmdp, observation, scenarios
-from hmdp_gym.ego import MAX_SPEED, ModeReference, bicycle_step, longitudinal_step, manoeuvre_time
+from hmdp_gym.constants import D_SAFE, LANE_WIDTH, MAX_SPEED, T_QLC, VEHICLE_LENGTH, VEHICLE_WIDTH
+from hmdp_gym.ego import ModeReference, bicycle_step, longitudinal_step, manoeuvre_time
 from hmdp_gym.hmdp import Mode
 from hmdp_gym.metrics import EpisodeMetrics, _lanes_overlapped
 from hmdp_gym.mpc import MPC_DEFAULTS, MPCController, validate_config
 from hmdp_gym.roles import role_gaps
-from hmdp_gym.scenario import LANES, Scenario, load_scenario_file, parse_scenario
+from hmdp_gym.scenarios.schema import LANES, Scenario, load_scenario_file, parse_scenario
 from hmdp_gym.traffic import Traffic
 
-LENGTH = 5.0  # vehicle length [m]
 SCENARIO_KINDS = ("paper", "random", "nominal")
 LOW_LEVELS = ("mpc", "ideal")
 RENDER_KEYS = (
@@ -61,12 +61,12 @@ class LaneChangeEnv(AbstractEnv):
             "low_level": "mpc",  # "mpc" (the paper's MPC path planner) | "ideal" (exact reference)
             "simulation_frequency": 10,  # low-level rate 1 / T_l [Hz]
             "policy_frequency": 2.5,  # decision rate 1 / T_h [Hz]
-            "lane_width": 3.8,  # [m]
-            "vehicle_width": 2.5,  # [m]
-            "t_qlc": 2.4,  # duration of a full lane change [s]
+            "lane_width": LANE_WIDTH,  # [m]
+            "vehicle_width": VEHICLE_WIDTH,  # [m]
+            "t_qlc": T_QLC,  # duration of a full lane change [s]
             "de": hmdp.DE,  # Braking acceleration [m/s²]
             "ac": hmdp.AC,  # Acceleration acceleration [m/s²]
-            "d_safe": 15.0,  # safety distance, bumper to bumper [m] (read by planners)
+            "d_safe": D_SAFE,  # safety distance, bumper to bumper [m] (read by planners)
             "costs": dict(hmdp.DEFAULT_COSTS),  # J per mode; c0 is Cruise before the goal
             "collision_reward": -100.0,  # added to the reward on collision
             "terminate_on_goal": True,  # end the episode when the goal state is reached
@@ -254,7 +254,7 @@ class LaneChangeEnv(AbstractEnv):
         self._last_hit: int | None = None
         self.goal_reached = False
         self.controller = self._controller() if cfg["low_level"] == "mpc" else None
-        self.metrics = EpisodeMetrics(cfg["lane_width"], LENGTH, cfg["vehicle_width"], self.dt)
+        self.metrics = EpisodeMetrics(cfg["lane_width"], VEHICLE_LENGTH, cfg["vehicle_width"], self.dt)
         self._render_road_ready = False
         obs = self._observe()
         info = self._info(hmdp_action=None, invalid=False)
@@ -396,11 +396,15 @@ class LaneChangeEnv(AbstractEnv):
         if self.traffic.n == 0:
             return None
         width = self.config["vehicle_width"]
-        reach = LENGTH + width  # no intersection beyond this centre distance on either axis [m]
+        reach = VEHICLE_LENGTH + width  # no intersection beyond this centre distance on either axis [m]
         ego_x, ego_lat, heading = float(self.ego_state[0]), float(self.ego_state[1]), float(self.ego_state[2])
         for i, (x, lat) in enumerate(zip(self.traffic.x.tolist(), self._lane_lat, strict=True)):
             dx, dy = x - ego_x, lat - ego_lat
-            if abs(dx) < reach and abs(dy) < reach and _rectangles_intersect(dx, dy, heading, LENGTH, width):
+            if (
+                abs(dx) < reach
+                and abs(dy) < reach
+                and _rectangles_intersect(dx, dy, heading, VEHICLE_LENGTH, width)
+            ):
                 return i
         return None
 
@@ -484,7 +488,7 @@ class LaneChangeEnv(AbstractEnv):
 
     def _info(self, hmdp_action: hmdp.Action | None, invalid: bool) -> dict:
         lane_w = self.config["lane_width"]
-        gaps = role_gaps(self.traffic.x - self.ego_state[0], self.traffic.lane, LENGTH)
+        gaps = role_gaps(self.traffic.x - self.ego_state[0], self.traffic.lane, VEHICLE_LENGTH)
         return {
             "mode": self.mode.label,
             "hmdp_action": None if hmdp_action is None else hmdp_action.label,

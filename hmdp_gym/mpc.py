@@ -37,7 +37,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from hmdp_gym.ego import LENGTH, MAX_SPEED, MIN_SPEED
+from hmdp_gym.constants import MAX_SPEED, MIN_SPEED, VEHICLE_LENGTH
 
 MPC_DEFAULTS: dict = {
     "horizon": 3,  # N_l, prediction steps
@@ -146,7 +146,7 @@ def linearised_rollout(
     jac_z = np.zeros((n, 4, 4))
     jac_u = np.zeros((n, 4, 2))
     x, lat, heading, speed = state.tolist()
-    half = LENGTH / 2
+    half = VEHICLE_LENGTH / 2
     for k, (steering, acceleration) in enumerate(inputs.tolist()):
         tan_d = math.tan(steering)
         beta = math.atan(0.5 * tan_d)
@@ -201,7 +201,7 @@ def predict_obstacles(obstacles: np.ndarray, times: np.ndarray) -> np.ndarray:
 
 def steering_bound(speed: float, max_steering: float, max_lateral_acceleration: float) -> float:
     """Largest steering angle whose lateral acceleration v² sin β / (L/2) is admissible [rad]."""
-    sin_beta = max_lateral_acceleration * (LENGTH / 2) / max(speed * speed, 1e-9)
+    sin_beta = max_lateral_acceleration * (VEHICLE_LENGTH / 2) / max(speed * speed, 1e-9)
     if sin_beta >= 1.0:
         return max_steering
     return min(max_steering, math.atan(2.0 * math.tan(math.asin(sin_beta))))

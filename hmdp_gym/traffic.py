@@ -15,7 +15,8 @@ import math
 
 import numpy as np
 
-from hmdp_gym.scenario import VEHICLE_LENGTH, Scenario
+from hmdp_gym.constants import VEHICLE_LENGTH
+from hmdp_gym.scenarios.schema import Scenario
 
 # Intelligent Driver Model parameters (highway-env's IDMVehicle, braking bounded; a_max per vehicle).
 IDM_COMFORT_DECEL = 5.0  # comfortable deceleration b [m/s²]

@@ -8,15 +8,15 @@ import pytest
 
 import hmdp_gym
 from agents import make_agent
-from hmdp_gym.adversarial import (
-    LENGTH,
+from hmdp_gym.constants import VEHICLE_LENGTH
+from hmdp_gym.hmdp import Mode
+from hmdp_gym.scenarios.adversarial import (
     MAX_ACCELERATION,
     MAX_SPEED,
     adversarial_kinds,
     adversarial_scenario,
 )
-from hmdp_gym.hmdp import Mode
-from hmdp_gym.scenario import parse_scenario
+from hmdp_gym.scenarios.schema import parse_scenario
 
 SEEDS = range(12)
 D_SAFE = 15.0  # the env's default [m]
@@ -88,7 +88,7 @@ def test_emerging_rear_vehicle_is_far_behind_then_reaches_the_ego_during_the_cha
     for seed in SEEDS:
         data = adversarial_scenario("emerging-rear", seed)
         fast = _vehicle(data, "Ob")
-        gap0 = -fast["x"] - LENGTH
+        gap0 = -fast["x"] - VEHICLE_LENGTH
         advantage = fast["speed"][0][1] - data["ego"]["speed"]
         # Far behind at t = 0: beyond d_safe and beyond the spacing a full lane change needs at
         # the current speeds (what the rule-based MSS checks), and no acceleration yet.
@@ -102,7 +102,7 @@ def test_emerging_rear_vehicle_is_far_behind_then_reaches_the_ego_during_the_cha
         assert t_init <= surge_start <= t_init + 0.6
         assert _profile(fast).acceleration(surge_start + 0.05) >= 9.0
         # Its front reaches the ego's rear within the change window (or it hits the ego first).
-        reached = [s["time"] for s in trace if s["vehicles"]["Ob"]["x"] + LENGTH >= s["ego"]["x"]]
+        reached = [s["time"] for s in trace if s["vehicles"]["Ob"]["x"] + VEHICLE_LENGTH >= s["ego"]["x"]]
         t_reach = reached[0] if reached else decisions[-1]["time"]
         assert reached or metrics["collision"]
         assert t_init < t_reach <= t_init + T_QLC + 0.1, (seed, t_init, t_reach)
@@ -135,7 +135,9 @@ def test_closing_gap_converges_to_less_than_an_ego_length_without_the_two_collid
         og, ob = _vehicle(data, "Og"), _vehicle(data, "Ob")
         p_og, p_ob = _profile(og), _profile(ob)
         ts = np.arange(0.0, 15.0 + 1e-9, 0.05)
-        gap = np.array([og["x"] + p_og.distance(0, t) - ob["x"] - p_ob.distance(0, t) - LENGTH for t in ts])
+        gap = np.array(
+            [og["x"] + p_og.distance(0, t) - ob["x"] - p_ob.distance(0, t) - VEHICLE_LENGTH for t in ts]
+        )
         assert gap[0] >= 37.0  # room for the ego with margins at t = 0
         assert gap.min() >= 5.5  # the two scripted vehicles never touch each other
         assert gap[-1] <= 10.0 + 1e-6  # ... but leave no room for the ego's 5 m body and any margin

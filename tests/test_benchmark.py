@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from agents import benchmark
-from agents.benchmark import (
+from agents.evaluation import benchmark
+from agents.evaluation.benchmark import (
     EpisodesFileError,
     comparable,
     episode_seed,

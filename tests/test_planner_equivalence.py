@@ -1,7 +1,7 @@
 """The planner's vectorised models against straightforward scalar references.
 
-The batched code in :mod:`agents.abstract_model`, :mod:`agents.rule_based` and
-:mod:`agents.hmdp_mpc` is written for speed (whole-array running sums, vehicle-major layouts,
+The batched code in :mod:`agents.planning.abstract_model`, :mod:`agents.planning.rule_based` and
+:mod:`agents.planning.hmdp_mpc` is written for speed (whole-array running sums, vehicle-major layouts,
 branch and bound with early exits). Each test here recomputes the same quantity one hypothesis,
 one vehicle and one T_l step at a time, the obvious way, and demands agreement: bit for bit
 where the fast code claims it, to 1e-9 elsewhere.
@@ -17,17 +17,17 @@ import pytest
 
 import hmdp_gym  # noqa: F401  (registers the env)
 from agents import make_agent
-from agents.abstract_model import (
+from agents.planning.abstract_model import (
     ALLOWED,
-    LENGTH,
     Constraints,
     EgoBatch,
     OthersPrediction,
     parameters_from_config,
 )
-from agents.hmdp_mpc import _advance
-from agents.rule_based import baseline_modes, crossing_time, mss
-from hmdp_gym.ego import MAX_SPEED, ModeReference, longitudinal_step, quintic
+from agents.planning.hmdp_mpc import _advance
+from agents.planning.rule_based import baseline_modes, crossing_time, mss
+from hmdp_gym.constants import MAX_SPEED, VEHICLE_LENGTH
+from hmdp_gym.ego import ModeReference, longitudinal_step, quintic
 from hmdp_gym.hmdp import Mode, allowed_modes
 from hmdp_gym.observation import Scene
 
@@ -178,7 +178,7 @@ def ref_baseline(e: dict, k: int, others: OthersPrediction, respect_d_safe: bool
         if best is None:
             continue
         j, dx = best
-        gap = abs(dx) - LENGTH
+        gap = abs(dx) - VEHICLE_LENGTH
         if ahead:
             v_j, a_j = others.v_low[k, j], others.a_low[j]
             dv, da = v - v_j, -a_j
@@ -192,7 +192,7 @@ def ref_baseline(e: dict, k: int, others: OthersPrediction, respect_d_safe: bool
     if respect_d_safe:
         for j in range(others.n):
             if others.lane[j] == 1:
-                dist = max(others.low[k, j] - x, x - others.high[k, j], 0.0) - LENGTH
+                dist = max(others.low[k, j] - x, x - others.high[k, j], 0.0) - VEHICLE_LENGTH
                 ok &= dist > P.d_safe
     initiate = ok and ALLOWED[e["mode"], Mode.QLC]
     if e["mode"] == Mode.RETURN:
@@ -258,17 +258,20 @@ def test_constraints_match_a_vehicle_by_vehicle_check():
                     right = others.lane[j] == 0
                     overlapped = (lat - half < 0.5 * W) if right else (lat + half > 0.5 * W)
                     follower = not others.ahead[j] and others.lane[j] == settled[i]
-                    gap = max(others.low[k, j] - x, x - others.high[k, j], 0.0) - LENGTH
-                    signed = (others.low[k, j] - x if others.ahead[j] else x - others.high[k, j]) - LENGTH
+                    gap = max(others.low[k, j] - x, x - others.high[k, j], 0.0) - VEHICLE_LENGTH
+                    signed = (
+                        others.low[k, j] - x if others.ahead[j] else x - others.high[k, j]
+                    ) - VEHICLE_LENGTH
                     if overlapped and not follower:
                         bad |= gap < P.collision_margin
                         gaps.append(signed)
                     if right and others.ahead[j] and lat < 0.5 * W and others.high[k, j] >= x:
-                        bad |= others.low[k, j] - x - LENGTH < P.d_safe
+                        bad |= others.low[k, j] - x - VEHICLE_LENGTH < P.d_safe
             assert fast[i] == bad
             assert clear[i] == min(gaps)
             near = [
-                max(others.low[k0, j] - xs[0, i], xs[0, i] - others.high[k0, j], 0.0) - LENGTH <= P.d_safe
+                max(others.low[k0, j] - xs[0, i], xs[0, i] - others.high[k0, j], 0.0) - VEHICLE_LENGTH
+                <= P.d_safe
                 for j in range(others.n)
                 if others.lane[j] == 1
             ]

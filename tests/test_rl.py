@@ -20,8 +20,8 @@ pytest.importorskip("sb3_contrib")
 
 import hmdp_gym  # noqa: E402
 from agents import make_agent  # noqa: E402
-from agents.rl import ALGOS, ModelLoadError, RLAgent, default_model_path, mask_from_observation  # noqa: E402
-from agents.training import main, run_episodes, summarize  # noqa: E402
+from agents.rl.agent import ALGOS, ModelLoadError, RLAgent, default_model_path, mask_from_observation  # noqa: E402
+from agents.training.run import main, run_episodes, summarize  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 TRAIN_SCRIPT = REPO / "scripts" / "train_rl.py"

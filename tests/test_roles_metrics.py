@@ -7,10 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from hmdp_gym.constants import VEHICLE_LENGTH
 from hmdp_gym.metrics import EpisodeMetrics, _rss_safe_distance_scalar, rss_safe_distance
 from hmdp_gym.roles import role_gaps, role_indices
-
-LENGTH = 5.0
 
 
 @settings(max_examples=150, deadline=None)
@@ -30,8 +29,8 @@ def test_roles_match_their_definition(cars):
             continue
         best = min(abs(cars[i][1]) for i in candidates)
         assert found[role] == min(i for i in candidates if abs(cars[i][1]) == best)  # ties: lowest index
-    gaps = role_gaps(dx, lanes, LENGTH)
-    assert all(gaps[r] == (None if found[r] is None else abs(dx[found[r]]) - LENGTH) for r in gaps)
+    gaps = role_gaps(dx, lanes, VEHICLE_LENGTH)
+    assert all(gaps[r] == (None if found[r] is None else abs(dx[found[r]]) - VEHICLE_LENGTH) for r in gaps)
     assert role_indices(dx.tolist(), lanes.tolist()) == found  # lists work too
 
 
@@ -53,7 +52,7 @@ def test_rss_safe_distance_closed_form():
 
 
 def _metrics() -> EpisodeMetrics:
-    return EpisodeMetrics(lane_width=3.8, vehicle_length=LENGTH, vehicle_width=2.5, dt=0.1)
+    return EpisodeMetrics(lane_width=3.8, vehicle_length=VEHICLE_LENGTH, vehicle_width=2.5, dt=0.1)
 
 
 def test_metrics_of_one_low_level_step():
@@ -72,12 +71,13 @@ def test_metrics_of_one_low_level_step():
     m.update_low_level(0.2, np.array([2.5, 1.9, 0.1, 25.0]), 0.0, others, np.array([0, 1, 1]))
     s = m.summary()
     assert (
-        s["min_gap_Ob"] == pytest.approx(42.5 - LENGTH) and s["min_gap_rear_during_change"] == s["min_gap_Ob"]
+        s["min_gap_Ob"] == pytest.approx(42.5 - VEHICLE_LENGTH)
+        and s["min_gap_rear_during_change"] == s["min_gap_Ob"]
     )
-    assert s["min_gap_Og"] == pytest.approx(57.5 - LENGTH)
-    assert s["min_gap_Or"] == pytest.approx(27.5 - LENGTH)
+    assert s["min_gap_Og"] == pytest.approx(57.5 - VEHICLE_LENGTH)
+    assert s["min_gap_Or"] == pytest.approx(27.5 - VEHICLE_LENGTH)
     assert s["min_ttc"] == pytest.approx(
-        min((27.5 - LENGTH) / 5.0, (42.5 - LENGTH) / 5.0, (57.5 - LENGTH) / 15.0)
+        min((27.5 - VEHICLE_LENGTH) / 5.0, (42.5 - VEHICLE_LENGTH) / 5.0, (57.5 - VEHICLE_LENGTH) / 15.0)
     )
     assert s["mean_speed"] == pytest.approx(25.0) and s["duration"] == pytest.approx(0.2)
     assert s["max_lateral_acceleration"] == 0.0  # two samples of lat give one rate, no acceleration yet

@@ -1,4 +1,4 @@
-"""Scenario schema (hmdp_gym.scenario) and the named scenario generators (hmdp_gym.scenarios)."""
+"""Scenario schema (hmdp_gym.scenarios.schema) and the named scenario generators (hmdp_gym.scenarios)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hmdp_gym import scenarios
-from hmdp_gym.scenario import (
+from hmdp_gym.constants import VEHICLE_LENGTH
+from hmdp_gym.scenarios import generators
+from hmdp_gym.scenarios.schema import (
     MAX_SPEED,
     SpeedProfile,
     load_scenario_file,
@@ -205,9 +207,9 @@ def test_random_scenarios_are_valid_and_seeded(setting):
     assert (obstacle_spec.initial_speed == 0.0) == (obstacle == "stopped")
     surging = [v for v in scenario.vehicles if not v.profile.is_constant]
     assert len(surging) == (0 if surge == "calm" else 1)
-    low, high = scenarios.DENSITIES[density]
+    low, high = generators.DENSITIES[density]
     left = sorted(v.x for v in scenario.vehicles if v.lane == 1)
-    gaps = np.diff(left) - scenarios.LENGTH
+    gaps = np.diff(left) - VEHICLE_LENGTH
     assert np.all(gaps >= low - 1e-9) and np.all(gaps <= high + 1e-9)
 
 

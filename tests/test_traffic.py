@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 import hmdp_gym
 from hmdp_gym.hmdp import Mode
-from hmdp_gym.scenario import parse_scenario
+from hmdp_gym.scenarios.schema import parse_scenario
 from hmdp_gym.traffic import IDM_DISTANCE_WANTED, Traffic
 
 DT = 0.1

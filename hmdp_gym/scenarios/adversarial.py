@@ -1,7 +1,7 @@
 """Adversarial scenarios: seeded generators of target-lane traffic that turns against a lane change.
 
 Every generator takes a ``numpy.random.Generator`` and returns a schema dict (see
-:mod:`hmdp_gym.scenario`); timings, positions and speeds are drawn per seed, so the suite is a
+:mod:`hmdp_gym.scenarios.schema`); timings, positions and speeds are drawn per seed, so the suite is a
 family of scenarios, not one. The adversaries are ``"profile"`` vehicles: they follow a scripted,
 piecewise-linear speed profile (|acceleration| <= 10 m/s², speeds 0-45 m/s) and react to nothing.
 
@@ -33,14 +33,11 @@ from collections.abc import Callable
 
 import numpy as np
 
-from hmdp_gym.scenario import SpeedProfile
+from hmdp_gym.constants import D_SAFE, MAX_SPEED, T_QLC, VEHICLE_LENGTH
+from hmdp_gym.scenarios.schema import SpeedProfile
 
-LENGTH = 5.0  # vehicle length [m]
 DURATION = 15.0  # episode length [s]
-MAX_SPEED = 45.0  # highest speed of any vehicle [m/s]
 MAX_ACCELERATION = 10.0  # highest |acceleration| of a scripted vehicle [m/s²]
-T_QLC = 2.4  # the env's default lane-change duration [s]
-D_SAFE = 15.0  # the env's default safety distance [m]
 EGO_SPEED = (18.0, 26.0)  # range of the ego's initial speed [m/s]
 OBSTACLE_X = (110.0, 160.0)  # range of the stopped obstacle's centre [m]
 
@@ -89,7 +86,7 @@ def emerging_rear_scenario(rng: np.random.Generator) -> dict:
             break
     else:  # pragma: no cover - the ranges above make this unreachable
         raise RuntimeError("emerging_rear_scenario: no admissible draw")
-    x_fast = -(LENGTH + gap)
+    x_fast = -(VEHICLE_LENGTH + gap)
     og_gap = float(rng.uniform(40.0, 70.0))
     return {
         "name": "emerging-rear",
@@ -103,7 +100,7 @@ def emerging_rear_scenario(rng: np.random.Generator) -> dict:
             {
                 "name": "Og",
                 "lane": "left",
-                "x": LENGTH + og_gap,
+                "x": VEHICLE_LENGTH + og_gap,
                 "speed": ego_speed + float(rng.uniform(1.0, 3.0)),
                 "behavior": "profile",
             },
@@ -132,11 +129,17 @@ def braking_lead_scenario(rng: np.random.Generator) -> dict:
         "ego": {"lane": "right", "x": 0.0, "speed": ego_speed},
         "vehicles": [
             _obstacle(rng),
-            {"name": "Og", "lane": "left", "x": round(LENGTH + gap, 6), "speed": lead, "behavior": "profile"},
+            {
+                "name": "Og",
+                "lane": "left",
+                "x": round(VEHICLE_LENGTH + gap, 6),
+                "speed": lead,
+                "behavior": "profile",
+            },
             {
                 "name": "Ob",
                 "lane": "left",
-                "x": round(-(LENGTH + rear_gap), 6),
+                "x": round(-(VEHICLE_LENGTH + rear_gap), 6),
                 "speed": ego_speed + float(rng.uniform(-2.0, 1.0)),
             },
         ],
@@ -154,7 +157,7 @@ def closing_gap_scenario(rng: np.random.Generator) -> dict:
     d_og, d_ob = float(rng.uniform(6.0, 10.0)), float(rng.uniform(6.0, 10.0))  # speed changes [m/s]
     r_og, r_ob = float(rng.uniform(6.0, 9.0)), float(rng.uniform(6.0, 9.0))  # their rates [m/s²]
     final_gap = float(rng.uniform(6.0, 10.0))
-    between = gap_ahead + gap_behind + LENGTH  # bumper gap between Og and Ob at t = 0 [m]
+    between = gap_ahead + gap_behind + VEHICLE_LENGTH  # bumper gap between Og and Ob at t = 0 [m]
     # Closure from the two ramps alone (down and back up, up and back down), then a hold of
     # both at their changed speeds that closes the rest at d_og + d_ob m/s.
     ramps = d_og**2 / r_og + d_ob**2 / r_ob
@@ -176,14 +179,14 @@ def closing_gap_scenario(rng: np.random.Generator) -> dict:
             {
                 "name": "Og",
                 "lane": "left",
-                "x": round(LENGTH + gap_ahead, 6),
+                "x": round(VEHICLE_LENGTH + gap_ahead, 6),
                 "speed": _dedupe(og),
                 "behavior": "profile",
             },
             {
                 "name": "Ob",
                 "lane": "left",
-                "x": round(-(LENGTH + gap_behind), 6),
+                "x": round(-(VEHICLE_LENGTH + gap_behind), 6),
                 "speed": _dedupe(ob),
                 "behavior": "profile",
             },

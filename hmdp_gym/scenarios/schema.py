@@ -28,11 +28,11 @@ from typing import Any
 
 import numpy as np
 
+from hmdp_gym.constants import MAX_SPEED, VEHICLE_LENGTH
+
 LANES = ("right", "left")
 """Lane names; the index is the lane's number in the env (0 = right = original lane)."""
 BEHAVIORS = ("idm", "profile")
-MAX_SPEED = 45.0  # highest speed a scenario may ask for [m/s]
-VEHICLE_LENGTH = 5.0  # [m], highway-env's Vehicle.LENGTH
 
 
 @dataclass(frozen=True)

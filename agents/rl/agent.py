@@ -2,7 +2,7 @@
 
 :class:`RLAgent` runs a trained model behind the :class:`agents.base.Agent` interface.
 :class:`ScaledObservation` is the one observation transform shared by training
-(:mod:`agents.training`) and acting, so a model always sees the inputs it was trained on:
+(:mod:`agents.training.run`) and acting, so a model always sees the inputs it was trained on:
 the env's observation divided by :func:`hmdp_gym.observation.feature_scale`, as float32.
 
 MaskablePPO acts with the HMDP's action mask (the modes the transition function f allows);
@@ -23,6 +23,7 @@ from gymnasium import spaces
 
 from agents.base import Agent
 from hmdp_gym import hmdp, observation
+from hmdp_gym.constants import COMPLETE_TOLERANCE
 from hmdp_gym.hmdp import Mode
 
 ALGOS = ("dqn", "ppo", "maskable-ppo")
@@ -33,7 +34,6 @@ POLICY_CLASSES = {
     "ppo": ("ActorCriticPolicy",),
     "maskable-ppo": ("MaskableActorCriticPolicy",),
 }
-LC_TOLERANCE = 1e-9  # [s], the env's tolerance on "lateral path complete"
 
 
 class ModelLoadError(ValueError):
@@ -119,7 +119,7 @@ def mask_from_observation(obs: np.ndarray) -> np.ndarray:
     """
     scene = observation.decode(obs)
     in_manoeuvre = scene.mode in (Mode.QLC, Mode.RETURN)
-    lateral_complete = in_manoeuvre and scene.lc_elapsed >= scene.lc_duration - LC_TOLERANCE
+    lateral_complete = in_manoeuvre and scene.lc_elapsed >= scene.lc_duration - COMPLETE_TOLERANCE
     at_target = scene.ref_lane == 1 and scene.mode != Mode.RETURN
     return hmdp.allowed_modes(scene.mode, lateral_complete=lateral_complete, at_target=at_target)
 

@@ -26,15 +26,14 @@ from functools import cached_property
 
 import numpy as np
 
-from hmdp_gym.ego import ELAPSED_DECIMALS, MAX_SPEED, longitudinal_step
+from hmdp_gym.constants import COMPLETE_TOLERANCE, ELAPSED_DECIMALS, MAX_SPEED, VEHICLE_LENGTH
+from hmdp_gym.ego import longitudinal_step
 from hmdp_gym.hmdp import GUARDED_RECOVER, TRANSITIONS, Action, Mode, mode_acceleration
 from hmdp_gym.observation import Scene
 
-LENGTH = 5.0  # vehicle length [m]
 PREDICTIONS = ("constant-acceleration", "interval")
 # Mode ids as plain ints: an IntEnum member lookup costs a microsecond in the hot loops.
 CRUISE, BRAKING, QLC, ACCELERATION, RETURN = (int(m) for m in Mode)
-COMPLETE_TOLERANCE = 1e-9  # a manoeuvre is complete this close to its duration [s] (as hmdp_gym.ego)
 
 # allowed[m, m'] is True where f has a transition m -> m' (guards applied separately).
 ALLOWED = np.zeros((5, 5), dtype=bool)
@@ -333,7 +332,7 @@ class OthersPrediction:
 
     def gap_ahead(self, k: np.ndarray, ego_x: np.ndarray) -> np.ndarray:
         """Worst-case bumper gap to each vehicle, as a leader, ``(B, K, n)``."""
-        return self.low[k][None] - ego_x[:, :, None] - LENGTH
+        return self.low[k][None] - ego_x[:, :, None] - VEHICLE_LENGTH
 
     def lane_view(self, lane: int) -> LaneView:
         """The vehicles of one lane, vehicle-major (cached)."""
@@ -412,7 +411,7 @@ class Constraints:
         view = self.left_view
         if view.m == 0:
             return np.zeros(len(ego_x), dtype=bool)
-        gap = view.distance(k, ego_x) - LENGTH
+        gap = view.distance(k, ego_x) - VEHICLE_LENGTH
         return np.logical_or.reduce(gap <= self.p.d_safe, axis=0)
 
     def followers(self, settled_lane: np.ndarray) -> np.ndarray:
@@ -428,7 +427,7 @@ class Constraints:
         """Bumper gap lower bound to every vehicle at sub-steps k0+1 .. k0+K, ``(n, K, B)``."""
         steps = slice(k0 + 1, k0 + 1 + len(xs))
         low, high = self.others.low_t[:, steps, None], self.others.high_t[:, steps, None]
-        return np.maximum(np.maximum(low - xs, xs - high), 0.0) - LENGTH
+        return np.maximum(np.maximum(low - xs, xs - high), 0.0) - VEHICLE_LENGTH
 
     def _watched(self, lats: np.ndarray, settled_lane: np.ndarray) -> np.ndarray:
         """The vehicles C3 watches at each sub-step, ``(n, K, B)``: lane overlapped, not a follower.
@@ -459,7 +458,7 @@ class Constraints:
             steps = slice(k0 + 1, k0 + 1 + len(xs))
             low = self.others.low_t[self._lead, steps, None]
             high = self.others.high_t[self._lead, steps, None]
-            lead_gap = low - xs - LENGTH
+            lead_gap = low - xs - VEHICLE_LENGTH
             near = (lats < 0.5 * p.lane_width) & (high >= xs) & (lead_gap < p.d_safe)
             bad |= np.logical_or.reduce(near, axis=0)
         return bad
@@ -483,7 +482,7 @@ class Constraints:
             return np.full(b, np.inf)
         steps = slice(k0 + 1, k0 + 1 + len(xs))
         low, high = self.others.low_t[:, steps, None], self.others.high_t[:, steps, None]
-        signed = np.where(self._behind[:, :, None], xs - high, low - xs) - LENGTH
+        signed = np.where(self._behind[:, :, None], xs - high, low - xs) - VEHICLE_LENGTH
         gap = np.where(self._watched(lats, settled_lane), signed, np.inf)
         return np.minimum.reduce(gap.reshape(-1, b), axis=0)
 

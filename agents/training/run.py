@@ -36,7 +36,7 @@ import gymnasium as gym
 import numpy as np
 
 import hmdp_gym
-from agents.rl import ALGOS, ModelLoadError, RLAgent, ScaledObservation, algo_class
+from agents.rl.agent import ALGOS, ModelLoadError, RLAgent, ScaledObservation, algo_class
 
 ENV_ID = hmdp_gym.ENV_ID
 VALIDATION_SEED_BASE = 1_000_000  # validation episodes during training: seeds 1_000_000 + i

@@ -1,6 +1,6 @@
 """Named scenarios: the paper's case study, seeded random traffic and nominal scenarios.
 
-Every generator returns a schema dict (see :mod:`hmdp_gym.scenario`), so any scenario the
+Every generator returns a schema dict (see :mod:`hmdp_gym.scenarios.schema`), so any scenario the
 package draws can be written to a JSON file and replayed. Randomness comes only from the
 ``numpy.random.Generator`` passed in, which the env seeds from ``reset(seed=...)``.
 
@@ -26,6 +26,8 @@ import itertools
 
 import numpy as np
 
+from hmdp_gym.constants import VEHICLE_LENGTH
+
 DENSITIES = {"sparse": (55.0, 90.0), "medium": (35.0, 55.0), "dense": (22.0, 35.0)}  # gaps [m]
 SURGES = {
     "calm": None,
@@ -33,7 +35,6 @@ SURGES = {
     "sudden": {"delta_speed": 15.0, "max_acceleration": 8.0, "length": (1.0, 2.0)},
 }
 OBSTACLES = ("stopped", "slow")
-LENGTH = 5.0  # vehicle length [m]
 RANDOM_DURATION = 15.0  # [s]
 BRAKING = 4.0  # deceleration the obstacle's distance allows for, |de| [m/s²]
 STOP_GAP = 20.0  # bumper gap left after such a stop: d_safe (15 m) plus 5 m [m]
@@ -125,7 +126,7 @@ def random_scenario(rng: np.random.Generator, setting: str) -> dict:
     # Followers in the ego's lane.
     x = 0.0
     for k in range(int(rng.integers(1, 3))):
-        x -= LENGTH + float(rng.uniform(25.0, 50.0))
+        x -= VEHICLE_LENGTH + float(rng.uniform(25.0, 50.0))
         vehicles.append(
             {"name": f"F{k}", "lane": "right", "x": x, "speed": ego_speed + float(rng.uniform(-2, 1))}
         )
@@ -135,7 +136,7 @@ def random_scenario(rng: np.random.Generator, setting: str) -> dict:
     x = float(rng.uniform(-160.0, -160.0 + high))
     while x < 200.0:
         xs.append(x)
-        x += LENGTH + float(rng.uniform(low, high))
+        x += VEHICLE_LENGTH + float(rng.uniform(low, high))
     platoon_speed = float(rng.uniform(24.0, 31.0))
     behind = [i for i, xi in enumerate(xs) if xi < 0.0]
     rear = behind[-1] if behind else None
@@ -165,7 +166,7 @@ def _obstacle_position(drawn: float, ego_speed: float, obstacle_speed: float) ->
     a collision with the obstacle is never unavoidable by construction.
     """
     closing = max(ego_speed - obstacle_speed, 0.0)
-    needed = LENGTH + closing**2 / (2.0 * BRAKING) + STOP_GAP
+    needed = VEHICLE_LENGTH + closing**2 / (2.0 * BRAKING) + STOP_GAP
     return max(drawn, needed)
 
 
@@ -206,8 +207,8 @@ def nominal_scenario(rng: np.random.Generator) -> dict:
     ob_gap = float(rng.uniform(5.0, 40.0))
     og_gap = float(rng.uniform(5.0, 60.0))
     for name, x, speed in (
-        ("Ob", -(LENGTH + ob_gap), ego_speed - float(rng.uniform(0.0, 5.0))),
-        ("Og", LENGTH + og_gap, ego_speed + float(rng.uniform(0.0, 5.0))),
+        ("Ob", -(VEHICLE_LENGTH + ob_gap), ego_speed - float(rng.uniform(0.0, 5.0))),
+        ("Og", VEHICLE_LENGTH + og_gap, ego_speed + float(rng.uniform(0.0, 5.0))),
     ):
         acc = float(rng.uniform(-0.3, 0.3))
         end = max(speed + acc * duration, 1.0)

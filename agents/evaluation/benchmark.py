@@ -57,10 +57,11 @@ import numpy as np
 
 import hmdp_gym
 from agents import AGENT_NAMES, make_agent
-from hmdp_gym import adversarial, scenarios
+from hmdp_gym import scenarios
 from hmdp_gym.hmdp import Mode
 from hmdp_gym.roles import ROLES
-from hmdp_gym.scenario import load_scenario_file
+from hmdp_gym.scenarios import adversarial
+from hmdp_gym.scenarios.schema import load_scenario_file
 
 SUITES = ("paper", "random", "nominal", "adversarial")
 FIXED_SUITES = ("paper", "file")  # deterministic single scenarios: one episode per agent
@@ -747,7 +748,12 @@ def _worker_init() -> None:
     threading.Thread(target=watch, name="parent-watchdog", daemon=True).start()
 
 
-PRELOAD = ("agents.benchmark", "hmdp_gym.lane_change_env", "agents.hmdp_mpc", "agents.rule_based")
+PRELOAD = (
+    "agents.evaluation.benchmark",
+    "hmdp_gym.lane_change_env",
+    "agents.planning.hmdp_mpc",
+    "agents.planning.rule_based",
+)
 """Modules a forkserver imports once for all workers (numpy, gymnasium, highway-env, OSQP, ...)."""
 
 

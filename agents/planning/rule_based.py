@@ -14,7 +14,8 @@ import time
 import gymnasium as gym
 import numpy as np
 
-from agents.abstract_model import (
+from agents.base import Agent
+from agents.planning.abstract_model import (
     ACCELERATION,
     ALLOWED,
     BRAKING,
@@ -28,12 +29,11 @@ from agents.abstract_model import (
     indices,
     parameters_from_config,
 )
-from agents.base import Agent
+from hmdp_gym.constants import VEHICLE_LENGTH
 from hmdp_gym.ego import quintic
 from hmdp_gym.hmdp import Mode
 from hmdp_gym.observation import decode
 
-LENGTH = 5.0  # vehicle length [m]
 _S = np.linspace(0.0, 1.0, 2001)
 _Q = quintic(_S)
 
@@ -154,11 +154,11 @@ def _initiate(x, v, lat, k, others: OthersPrediction, p: ModelParameters, respec
     ok = np.ones(len(x), dtype=bool)
     if gaps:
         with np.errstate(invalid="ignore"):
-            gap = np.array(gaps) - LENGTH  # inf where there is no such vehicle
+            gap = np.array(gaps) - VEHICLE_LENGTH  # inf where there is no such vehicle
             spacing = mss(np.array(dv), np.array(da), np.array(t0), np.array(t1))
             ok = np.logical_and.reduce(~np.isfinite(gap) | (gap >= spacing), axis=0)
     if respect_d_safe and left.m:
-        ok &= ~np.logical_or.reduce(left.distance(k, x) - LENGTH <= p.d_safe, axis=0)
+        ok &= ~np.logical_or.reduce(left.distance(k, x) - VEHICLE_LENGTH <= p.d_safe, axis=0)
     return ok, lead
 
 
@@ -167,7 +167,7 @@ def _can_stop(v: np.ndarray, lead, p: ModelParameters) -> np.ndarray:
     if lead is None:
         return np.ones(len(v), dtype=bool)
     dist, v_or, a_j = lead
-    gap_or = dist - LENGTH
+    gap_or = dist - VEHICLE_LENGTH
     a_or = np.minimum(a_j, 0.0)
     t_stop = v / -p.de
     with np.errstate(divide="ignore", invalid="ignore"):

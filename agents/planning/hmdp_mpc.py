@@ -2,7 +2,7 @@
 
 At every decision the planner minimises ``Σ_{i<N_h} J(s(i)) + J̄(s(N_h))`` over the mode sequences
 the transition function f allows (at most 5^N_h, all expanded at once in numpy), on the abstract
-models of :mod:`agents.abstract_model`, subject to the safety constraints at every predicted
+models of :mod:`agents.planning.abstract_model`, subject to the safety constraints at every predicted
 step; the first mode of the best sequence is requested. J̄ is the cost-to-go of the baseline
 policy π̄ (the rule-based agent, :func:`agents.rule_based.baseline_modes`) rolled out on the same
 model until the goal; a rollout that breaks a constraint or misses the goal within
@@ -30,10 +30,10 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
-from agents.abstract_model import (
+from agents.base import Agent
+from agents.planning.abstract_model import (
     ACCELERATION,
     BRAKING,
-    COMPLETE_TOLERANCE,
     CRUISE,
     PREDICTIONS,
     QLC,
@@ -47,13 +47,12 @@ from agents.abstract_model import (
     indices,
     parameters_from_config,
 )
-from agents.base import Agent
-from agents.rule_based import baseline_modes
+from agents.planning.rule_based import baseline_modes
 from hmdp_gym import hmdp
+from hmdp_gym.constants import COMPLETE_TOLERANCE
 from hmdp_gym.hmdp import Mode
 from hmdp_gym.observation import Scene, decode
 
-LENGTH = 5.0  # vehicle length [m]
 WINDOW = 20  # periods a waiting rollout is jumped ahead at most at once
 WINDOW_ROWS = 16  # jump ahead only when this few rollouts are left (else one of them switches soon)
 # Tie-break of the last-resort fallback, by first mode: Braking, Return, Cruise, QLC, Acceleration.

@@ -1,0 +1,39 @@
+"""Scenarios: the schema, the named generators and the adversarial families.
+
+* :mod:`hmdp_gym.scenarios.schema`: the scenario dict, checked field by field (errors name the path);
+* :mod:`hmdp_gym.scenarios.generators`: the paper's case study, seeded random traffic (18 named
+  settings) and nominal scenarios;
+* :mod:`hmdp_gym.scenarios.adversarial`: seeded families of scripted traffic that turns against a
+  lane change.
+
+Every generator returns a schema dict, so any scenario the package draws can be written to a JSON
+file and replayed.
+"""
+
+from __future__ import annotations
+
+from hmdp_gym.scenarios.adversarial import adversarial_kinds, adversarial_scenario
+from hmdp_gym.scenarios.generators import (
+    describe_setting,
+    nominal_scenario,
+    paper_scenario,
+    random_scenario,
+    traffic_settings,
+    validate_settings,
+)
+from hmdp_gym.scenarios.schema import Scenario, load_scenario_file, parse_scenario, scenario_to_dict
+
+__all__ = [
+    "Scenario",
+    "adversarial_kinds",
+    "adversarial_scenario",
+    "describe_setting",
+    "load_scenario_file",
+    "nominal_scenario",
+    "paper_scenario",
+    "parse_scenario",
+    "random_scenario",
+    "scenario_to_dict",
+    "traffic_settings",
+    "validate_settings",
+]
