@@ -71,7 +71,7 @@ ACTION_LABELS = {
 N_MODES = len(Mode)
 N_ACTIONS = len(Action)
 
-# The transition function f(s, a) (DESIGN §2). Missing pairs are not allowed.
+# The transition function f(s, a) (README, The HMDP). Missing pairs are not allowed.
 TRANSITIONS: dict[Mode, dict[Action, Mode]] = {
     Mode.CRUISE: {
         Action.SPEED_UP: Mode.ACCELERATION,

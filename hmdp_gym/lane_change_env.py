@@ -3,14 +3,13 @@
 One env step is one high-level decision (T_h = 0.4 s at the default 2.5 Hz policy frequency): the
 agent requests a mode, the HMDP transition function decides whether the request is allowed (the
 mode is kept otherwise, ``info["invalid_action"]``), and the low-level controller executes the
-mode for 4 simulation steps of T_l = 0.1 s. See DESIGN §3 and the README for every config key.
+mode for 4 simulation steps of T_l = 0.1 s. The README lists every config key.
 """
 
 from __future__ import annotations
 
-import copy
 import math
-from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -19,28 +18,25 @@ from gymnasium import spaces
 from highway_env.envs.common.abstract import AbstractEnv
 
 from hmdp_gym import hmdp, observation, scenarios
-from hmdp_gym.constants import D_SAFE, LANE_WIDTH, MAX_SPEED, T_QLC, VEHICLE_LENGTH, VEHICLE_WIDTH
+from hmdp_gym.collision import rectangles_intersect
+from hmdp_gym.config import (
+    UNUSED_BASE_KEYS,
+    env_defaults,
+    merge_config,
+    parse_scenario_config,
+    validate_config,
+)
+from hmdp_gym.constants import MAX_SPEED, VEHICLE_LENGTH
 from hmdp_gym.ego import ModeReference, bicycle_step, longitudinal_step, manoeuvre_time
 from hmdp_gym.hmdp import Mode
 from hmdp_gym.metrics import EpisodeMetrics, _lanes_overlapped
-from hmdp_gym.mpc import MPC_DEFAULTS, MPCController, validate_config
+from hmdp_gym.mpc import MPCController
+from hmdp_gym.rendering import Renderer, Snapshot
 from hmdp_gym.roles import role_gaps
-from hmdp_gym.scenarios.schema import LANES, Scenario, load_scenario_file, parse_scenario
+from hmdp_gym.scenarios.schema import LANES, Scenario, parse_scenario
 from hmdp_gym.traffic import Traffic
 
-SCENARIO_KINDS = ("paper", "random", "nominal")
-LOW_LEVELS = ("mpc", "ideal")
-RENDER_KEYS = (
-    "screen_width",
-    "screen_height",
-    "centering_position",
-    "scaling",
-    "show_trajectories",
-    "render_agent",
-    "offscreen_rendering",
-    "manual_control",
-    "real_time_rendering",
-)
+LowLevelCallback = Callable[["LaneChangeEnv"], None]
 
 
 class LaneChangeEnv(AbstractEnv):
@@ -54,36 +50,11 @@ class LaneChangeEnv(AbstractEnv):
 
     @classmethod
     def default_config(cls) -> dict:
-        return {
-            "scenario": "random",  # "paper" | "random" | "nominal" | path to JSON | schema dict
-            "traffic_settings": None,  # random scenarios: None (all 18), a name or a list of names
-            "duration": None,  # episode length [s]; None takes the scenario's
-            "low_level": "mpc",  # "mpc" (the paper's MPC path planner) | "ideal" (exact reference)
-            "simulation_frequency": 10,  # low-level rate 1 / T_l [Hz]
-            "policy_frequency": 2.5,  # decision rate 1 / T_h [Hz]
-            "lane_width": LANE_WIDTH,  # [m]
-            "vehicle_width": VEHICLE_WIDTH,  # [m]
-            "t_qlc": T_QLC,  # duration of a full lane change [s]
-            "de": hmdp.DE,  # Braking acceleration [m/s²]
-            "ac": hmdp.AC,  # Acceleration acceleration [m/s²]
-            "d_safe": D_SAFE,  # safety distance, bumper to bumper [m] (read by planners)
-            "costs": dict(hmdp.DEFAULT_COSTS),  # J per mode; c0 is Cruise before the goal
-            "collision_reward": -100.0,  # added to the reward on collision
-            "terminate_on_goal": True,  # end the episode when the goal state is reached
-            "vehicles_count": 8,  # K nearest vehicles in the observation
-            "perception_distance": 200.0,  # vehicles farther than this are not observed [m]
-            "record_low_level": False,  # add info["low_level"]: every T_l step of the decision period
-            "mpc": dict(MPC_DEFAULTS),  # low-level MPC settings, see hmdp_gym.mpc
-            "screen_width": 900,  # [px]
-            "screen_height": 150,  # [px]
-            "centering_position": [0.3, 0.5],
-            "scaling": 5.0,  # [px/m]
-            "show_trajectories": False,
-            "render_agent": True,
-            "offscreen_rendering": None,
-            "manual_control": False,
-            "real_time_rendering": False,
-        }
+        config = super().default_config()
+        for key in UNUSED_BASE_KEYS:
+            del config[key]
+        config.update(env_defaults())
+        return config
 
     def __init__(self, config: dict | None = None, render_mode: str | None = None) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -93,123 +64,19 @@ class LaneChangeEnv(AbstractEnv):
         self._scenario_fixed: Scenario | None = None
         self.scenario: Scenario | None = None
         self.traffic_setting: str | None = None
-        self._render_road_ready = False
+        self._renderer = None
+        self._low_level_callback: LowLevelCallback | None = None
         super().__init__(config, render_mode)
 
     # ----------------------------------------------------------------- configuration
     def configure(self, config: dict | None) -> None:
         """Merge ``config`` into the current one; every key and value is checked first."""
-        if config:
-            if not isinstance(config, dict):
-                raise ValueError(f"config: expected a dict, got {type(config).__name__}")
-            merged = copy.deepcopy(self.config)
-            for key, value in config.items():
-                if key not in merged:
-                    raise ValueError(f"config.{key}: unknown config key, expected one of {sorted(merged)}")
-                if key in ("costs", "mpc") and isinstance(value, dict):
-                    merged[key] = {**merged[key], **value}
-                else:
-                    merged[key] = value
-            frequency = config.get("simulation_frequency")
-            mpc_dt_given = isinstance(config.get("mpc"), dict) and "dt" in config["mpc"]
-            if frequency is not None and not mpc_dt_given and isinstance(merged["mpc"], dict):
-                # The MPC plans on the simulation step T_l: follow a new simulation_frequency.
-                if isinstance(frequency, (int, float)) and not isinstance(frequency, bool) and frequency > 0:
-                    merged["mpc"] = {**merged["mpc"], "dt": 1.0 / frequency}
-            self._validate(merged)
-            self.config = merged
-        else:
-            self._validate(self.config)
+        merged = merge_config(self.config, config) if config else self.config
+        validate_config(merged)
+        self._scenario_fixed = parse_scenario_config(merged["scenario"])
+        self.config = merged
         if self.config["offscreen_rendering"] is None:
             self.config["offscreen_rendering"] = self.render_mode != "human"
-
-    def _validate(self, config: dict) -> None:
-        def number(key: str, positive: bool = False, nonnegative: bool = False) -> float:
-            value = config[key]
-            if (
-                isinstance(value, bool)
-                or not isinstance(value, (int, float))
-                or math.isnan(value)
-                or math.isinf(value)
-            ):
-                raise ValueError(f"config.{key}: expected a finite number, got {value!r}")
-            if positive and value <= 0:
-                raise ValueError(f"config.{key}: must be > 0, got {value!r}")
-            if nonnegative and value < 0:
-                raise ValueError(f"config.{key}: must be >= 0, got {value!r}")
-            return float(value)
-
-        for key in (
-            "simulation_frequency",
-            "policy_frequency",
-            "lane_width",
-            "vehicle_width",
-            "t_qlc",
-            "perception_distance",
-        ):
-            number(key, positive=True)
-        number("d_safe", nonnegative=True)
-        number("collision_reward")
-        if number("de") >= 0:
-            raise ValueError(f"config.de: Braking must decelerate (< 0), got {config['de']!r}")
-        if number("ac") <= 0:
-            raise ValueError(f"config.ac: Acceleration must accelerate (> 0), got {config['ac']!r}")
-        if config["duration"] is not None:
-            number("duration", positive=True)
-        ratio = config["simulation_frequency"] / config["policy_frequency"]
-        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-            raise ValueError(
-                f"config.policy_frequency: simulation_frequency / policy_frequency must be a whole number, got {ratio!r}"
-            )
-        if config["vehicle_width"] >= config["lane_width"]:
-            raise ValueError(
-                f"config.vehicle_width: must be narrower than the lane ({config['lane_width']} m), got {config['vehicle_width']!r}"
-            )
-        if config["low_level"] not in LOW_LEVELS:
-            raise ValueError(
-                f"config.low_level: expected one of {list(LOW_LEVELS)}, got {config['low_level']!r}"
-            )
-        k = config["vehicles_count"]
-        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
-            raise ValueError(f"config.vehicles_count: expected an integer >= 1, got {k!r}")
-        config["vehicles_count"] = int(k)
-        for key in ("terminate_on_goal", "record_low_level"):
-            if not isinstance(config[key], bool):
-                raise ValueError(f"config.{key}: expected true or false, got {config[key]!r}")
-        config["costs"] = (
-            hmdp.validate_costs(config["costs"])
-            if isinstance(config["costs"], dict)
-            else _bad("costs", config["costs"])
-        )
-        if not isinstance(config["mpc"], dict):
-            _bad("mpc", config["mpc"])
-        config["mpc"] = validate_config(config["mpc"])
-        if abs(config["mpc"]["dt"] * config["simulation_frequency"] - 1.0) > 1e-9:
-            raise ValueError(
-                f"config.mpc.dt: the MPC plans on the simulation step 1 / simulation_frequency = "
-                f"{1.0 / config['simulation_frequency']!r} s, got {config['mpc']['dt']!r}"
-            )
-        scenarios.validate_settings(config["traffic_settings"], "config.traffic_settings")
-        _validate_render_config(config)
-        self._scenario_fixed = self._parse_scenario_config(config["scenario"])
-
-    @staticmethod
-    def _parse_scenario_config(value: Any) -> Scenario | None:
-        if isinstance(value, dict):
-            return parse_scenario(value, path="config.scenario")
-        if isinstance(value, Path):
-            return load_scenario_file(value)
-        if isinstance(value, str):
-            if value == "paper":
-                return parse_scenario(scenarios.paper_scenario(), name="paper")
-            if value in SCENARIO_KINDS:
-                return None
-            if value.endswith(".json") or Path(value).exists():
-                return load_scenario_file(value)
-        raise ValueError(
-            f"config.scenario: unknown scenario {value!r}; expected one of {list(SCENARIO_KINDS)}, "
-            "a path to a JSON file or a scenario dict"
-        )
 
     def define_spaces(self) -> None:
         size = observation.observation_size(self.config["vehicles_count"])
@@ -255,7 +122,8 @@ class LaneChangeEnv(AbstractEnv):
         self.goal_reached = False
         self.controller = self._controller() if cfg["low_level"] == "mpc" else None
         self.metrics = EpisodeMetrics(cfg["lane_width"], VEHICLE_LENGTH, cfg["vehicle_width"], self.dt)
-        self._render_road_ready = False
+        if self._renderer is not None:
+            self._renderer.reset()
         obs = self._observe()
         info = self._info(hmdp_action=None, invalid=False)
         if self.render_mode == "human":
@@ -363,6 +231,18 @@ class LaneChangeEnv(AbstractEnv):
             self.crashed = True
             self._last_hit = hit
             self.metrics.record_collision(self._at_fault(hit))
+        if self._low_level_callback is not None:
+            self._low_level_callback(self)
+
+    def set_low_level_callback(self, callback: LowLevelCallback | None) -> None:
+        """Call ``callback(env)`` after every low-level step (T_l) from now on; None removes it.
+
+        The callback sees the env after the step, as :meth:`snapshot` and :meth:`render` show it
+        (a video frame every T_l, say); it must not change the env.
+        """
+        if callback is not None and not callable(callback):
+            raise ValueError(f"callback: expected a callable or None, got {callback!r}")
+        self._low_level_callback = callback
 
     def _ideal_step(self, t1: float) -> None:
         x1, v1, acc = longitudinal_step(
@@ -403,7 +283,7 @@ class LaneChangeEnv(AbstractEnv):
             if (
                 abs(dx) < reach
                 and abs(dy) < reach
-                and _rectangles_intersect(dx, dy, heading, VEHICLE_LENGTH, width)
+                and rectangles_intersect(dx, dy, heading, VEHICLE_LENGTH, width)
             ):
                 return i
         return None
@@ -518,50 +398,40 @@ class LaneChangeEnv(AbstractEnv):
         return self.time >= self.episode_duration - 1e-9
 
     # ----------------------------------------------------------------- rendering
+    def snapshot(self) -> Snapshot:
+        """The state of this instant as a frame shows it (a copy: later steps do not change it)."""
+        crashed = self.traffic.crashed.copy()
+        if self.crashed and self._last_hit is not None:
+            crashed[self._last_hit] = True
+        return Snapshot(
+            time=self.time,
+            mode=self.mode.label,
+            ego=tuple(float(v) for v in self.ego_state),
+            ego_crashed=self.crashed,
+            goal_reached=self.goal_reached,
+            names=tuple(self.traffic.names),
+            x=self.traffic.x.copy(),
+            lane=self.traffic.lane.copy(),
+            speed=self.traffic.speed.copy(),
+            crashed=crashed,
+            lane_width=self.config["lane_width"],
+            vehicle_width=self.config["vehicle_width"],
+        )
+
     def render(self) -> np.ndarray | None:
         """Draw the road through highway-env's viewer, with the mode and time on the frame."""
         if self.render_mode is None:
             gym.logger.warn('render() called without a render_mode; use render_mode="rgb_array" or "human"')
             return None
-        from hmdp_gym.rendering import draw_frame
+        if self._renderer is None:
+            self._renderer = Renderer(self.config, self.render_mode)
+        return self._renderer.draw(self.snapshot())
 
-        return draw_frame(self)
-
-
-def _validate_render_config(config: dict) -> None:
-    """Check the highway-env viewer keys; the error names ``config.<key>``."""
-    for key in ("screen_width", "screen_height"):
-        value = config[key]
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-            raise ValueError(f"config.{key}: expected an integer number of pixels >= 1, got {value!r}")
-    scaling = config["scaling"]
-    if (
-        isinstance(scaling, bool)
-        or not isinstance(scaling, (int, float))
-        or not math.isfinite(scaling)
-        or scaling <= 0
-    ):
-        raise ValueError(f"config.scaling: expected a finite number of pixels per metre > 0, got {scaling!r}")
-    centering = config["centering_position"]
-    if (
-        not isinstance(centering, (list, tuple))
-        or len(centering) != 2
-        or any(
-            isinstance(c, bool) or not isinstance(c, (int, float)) or not math.isfinite(c) for c in centering
-        )
-    ):
-        raise ValueError(f"config.centering_position: expected two finite numbers, got {centering!r}")
-    for key in ("show_trajectories", "render_agent", "manual_control", "real_time_rendering"):
-        if not isinstance(config[key], bool):
-            raise ValueError(f"config.{key}: expected true or false, got {config[key]!r}")
-    if config["offscreen_rendering"] is not None and not isinstance(config["offscreen_rendering"], bool):
-        raise ValueError(
-            f"config.offscreen_rendering: expected null, true or false, got {config['offscreen_rendering']!r}"
-        )
-
-
-def _bad(key: str, value: Any) -> None:
-    raise ValueError(f"config.{key}: expected a dict, got {value!r}")
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        super().close()
 
 
 def _as_mode(action: Any) -> Mode:
@@ -573,24 +443,3 @@ def _as_mode(action: Any) -> Mode:
     if not 0 <= int(action) < hmdp.N_MODES:
         raise ValueError(f"action: expected an integer mode in 0..{hmdp.N_MODES - 1}, got {action!r}")
     return Mode(int(action))
-
-
-def _rectangles_intersect(dx: float, dy: float, heading: float, length: float, width: float) -> bool:
-    """Separating-axis test: ego rectangle at the origin rotated by ``heading``, other axis-aligned."""
-    c, s = math.cos(heading), math.sin(heading)
-    axes = ((1.0, 0.0), (0.0, 1.0), (c, s), (-s, c))
-    half_l, half_w = 0.5 * length, 0.5 * width
-    ego_corners = [
-        (c * a - s * b, s * a + c * b)
-        for a, b in ((half_l, half_w), (half_l, -half_w), (-half_l, half_w), (-half_l, -half_w))
-    ]
-    other_corners = [
-        (dx + a, dy + b)
-        for a, b in ((half_l, half_w), (half_l, -half_w), (-half_l, half_w), (-half_l, -half_w))
-    ]
-    for ax, ay in axes:
-        p1 = [ax * x + ay * y for x, y in ego_corners]
-        p2 = [ax * x + ay * y for x, y in other_corners]
-        if max(p1) <= min(p2) or max(p2) <= min(p1):
-            return False
-    return True

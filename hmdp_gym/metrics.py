@@ -1,4 +1,4 @@
-"""Per-episode metrics (DESIGN §5), computed once here for the env's ``info`` and the benchmark.
+"""Per-episode metrics (README, The benchmark: metrics), computed once here for the env's ``info`` and the benchmark.
 
 :class:`EpisodeMetrics` is fed every low-level step by the environment (true simulator state)
 and every decision; :meth:`EpisodeMetrics.summary` returns a flat dict of JSON-able numbers.

@@ -1,6 +1,6 @@
 """Surrounding traffic: vehicles that keep their lanes, simulated together with numpy.
 
-Two behaviours (DESIGN §3): ``"idm"`` vehicles follow the Intelligent Driver Model towards a
+Two behaviours (README, The environment): ``"idm"`` vehicles follow the Intelligent Driver Model towards a
 desired speed (which may follow a profile) and react to their leader, the ego included once its
 body overlaps their lane; ``"profile"`` vehicles follow their speed profile exactly and react to
 nothing. Vehicles never change lane, so the leader search is a sort per lane, not highway-env's

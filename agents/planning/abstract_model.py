@@ -384,7 +384,7 @@ def _double_integrator(x0, v0, a, times, accelerate_for: float) -> tuple[np.ndar
 
 
 class Constraints:
-    """Safety constraints evaluated on predicted states (paper 5.1.3, DESIGN §2).
+    """Safety constraints evaluated on predicted states (paper 5.1.3; README, HMDP-MPC).
 
     * C1: while the ego's centre is in the original lane, the gap to every vehicle ahead in that
       lane is at least d_safe (bumper to bumper);

@@ -13,20 +13,15 @@ from pathlib import Path
 
 import pytest
 
-from agents.evaluation import benchmark
-from agents.evaluation.benchmark import (
-    EpisodesFileError,
-    comparable,
-    episode_seed,
-    main,
-    plan_tasks,
-    read_episodes,
-    summarise,
-    wilson_interval,
-)
+from agents.evaluation import runner
+from agents.evaluation.cli import main
+from agents.evaluation.statistics import summarise, wilson_interval
+from agents.evaluation.store import EpisodesFileError, comparable, read_episodes
+from agents.evaluation.tasks import episode_seed, plan_tasks
+from agents.evaluation.videos import worst_episodes
 from hmdp_gym import scenarios
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[3]
 SCRIPT = REPO / "scripts" / "benchmark.py"
 # Tiny but real: two agents, one random setting and one adversarial kind, two episodes each.
 RUN = [
@@ -127,6 +122,7 @@ def test_episode_seeds_are_agent_independent_and_distinct():
 
 
 # --------------------------------------------------------------------------- outputs
+@pytest.mark.slow
 def test_outputs(reference):
     lines = (reference / "episodes.jsonl").read_text().splitlines()
     assert len(lines) == N_EPISODES
@@ -165,7 +161,7 @@ def test_outputs(reference):
     videos = sorted((reference / "videos").glob("*.mp4"))
     assert [v.name.split("_")[0] for v in videos] == ["hmdp-mpc", "rule-based"]
     imageio = pytest.importorskip("imageio.v3")
-    (worst,) = benchmark.worst_episodes(records, "rule-based", 1)
+    (worst,) = worst_episodes(records, "rule-based", 1)
     assert worst["metrics"]["collision"] or all(
         not r["metrics"]["collision"] for r in records if r["agent"] == "rule-based"
     )
@@ -176,6 +172,7 @@ def test_outputs(reference):
     )  # a frame per T_l
 
 
+@pytest.mark.slow
 def test_workers_do_not_change_the_episodes(reference, tmp_path):
     start = time.perf_counter()
     assert main([*RUN, "--workers", "2", "--no-plots", "--out", str(tmp_path)]) == 0
@@ -199,6 +196,7 @@ def _alive(pid: int) -> bool:
     return Path(f"/proc/{pid}/stat").exists() and Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
 
 
+@pytest.mark.slow
 def test_resume_after_a_kill_gives_the_uninterrupted_result(reference, tmp_path):
     episodes = tmp_path / "episodes.jsonl"
     command = [sys.executable, str(SCRIPT), *RUN, "--workers", "2", "--no-plots", "--out", str(tmp_path)]
@@ -241,6 +239,7 @@ def test_resume_after_a_kill_gives_the_uninterrupted_result(reference, tmp_path)
     assert len(episodes.read_text().splitlines()) == N_EPISODES
 
 
+@pytest.mark.slow
 def test_ray_backend_gives_the_same_episodes(reference, tmp_path):
     pytest.importorskip("ray")
     assert main([*RUN, "--backend", "ray", "--workers", "2", "--no-plots", "--out", str(tmp_path)]) == 0
@@ -264,7 +263,7 @@ def no_episodes(monkeypatch):
     def fail(task):  # pragma: no cover - reached only on a bug
         raise AssertionError(f"an episode ran: {task}")
 
-    monkeypatch.setattr(benchmark, "run_task", fail)
+    monkeypatch.setattr(runner, "run_task", fail)
 
 
 def _bad_file(tmp_path: Path) -> str:
@@ -320,15 +319,16 @@ def test_explicit_agent_without_a_model_fails_at_once(tmp_path, capsys, no_episo
     assert f"--model: dqn: model file '{missing}' does not exist" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_a_failing_episode_stops_the_run_with_its_key_and_keeps_the_others(tmp_path, monkeypatch, capsys):
-    real = benchmark.run_episode
+    real = runner.play
 
-    def flaky(task, on_low_level_step=None):
+    def flaky(task, *args, **kwargs):
         if task.index == 1:
             raise ValueError("planner exploded")
-        return real(task, on_low_level_step)
+        return real(task, *args, **kwargs)
 
-    monkeypatch.setattr(benchmark, "run_episode", flaky)
+    monkeypatch.setattr(runner, "play", flaky)
     args = [
         "--agents",
         "rule-based",
@@ -345,6 +345,7 @@ def test_a_failing_episode_stops_the_run_with_its_key_and_keeps_the_others(tmp_p
     assert [r["index"] for r in _records(tmp_path)] == [0]  # what finished is kept for --resume
 
 
+@pytest.mark.slow
 def test_scenario_files_and_the_paper_suite_run_once_per_agent(tmp_path):
     path = tmp_path / "my_case.json"
     path.write_text(json.dumps(scenarios.paper_scenario()))

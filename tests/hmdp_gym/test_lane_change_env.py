@@ -100,7 +100,7 @@ def test_same_seed_same_episode_across_processes():
     here = [_digest(config, seed, steps) for config, seed, steps in DIGEST_CASES]
     assert here == [_digest(config, seed, steps) for config, seed, steps in DIGEST_CASES]
     code = (
-        "import json, sys; sys.path.insert(0, sys.argv[1]); from test_env import _digest; "
+        "import json, sys; sys.path.insert(0, sys.argv[1]); from test_lane_change_env import _digest; "
         "print(json.dumps([_digest(c, s, n) for c, s, n in json.loads(sys.argv[2])]))"
     )
     child = subprocess.run(

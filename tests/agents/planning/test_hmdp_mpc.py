@@ -10,33 +10,26 @@ from hypothesis import strategies as st
 
 import hmdp_gym  # noqa: F401  (registers the env)
 from agents import make_agent
+from agents.evaluation.rollout import run_episode
 from hmdp_gym import hmdp
 from hmdp_gym.hmdp import Mode
 from hmdp_gym.observation import decode
 from hmdp_gym.scenarios import nominal_scenario, traffic_settings
 
 
-def run_episode(agent_name: str, config: dict, seed: int = 0, **agent_kwargs):
-    """Run one episode; returns (infos, diagnostics per decision, final metrics)."""
+def play(agent_name: str, config: dict, seed: int = 0, **agent_kwargs):
+    """Run one episode; returns (infos, diagnostics per decision, observations), infos and
+    observations from the reset on."""
     env = gym.make("hmdp-lane-change-v0", config=config)
-    agent = make_agent(agent_name, env, **agent_kwargs)
-    obs, info = env.reset(seed=seed)
-    agent.reset(seed=seed)
-    infos, diagnostics, observations = [info], [], [obs]
-    done = False
-    while not done:
-        action = agent.act(obs, info)
-        diagnostics.append(dict(agent.diagnostics))
-        obs, _, terminated, truncated, info = env.step(action)
-        infos.append(info)
-        observations.append(obs)
-        done = terminated or truncated
+    episode = run_episode(env, make_agent(agent_name, env, **agent_kwargs), seed)
     env.close()
-    return infos, diagnostics, observations
+    infos = [episode.reset_info] + [step.info for step in episode.steps]
+    observations = [step.obs for step in episode.steps] + [episode.obs]
+    return infos, [step.diagnostics for step in episode.steps], observations
 
 
 # ----------------------------------------------------------------------------- the paper's case study
-PAPER_TIMELINE = [  # (time [s], s(t), a(t)) in the time convention of DESIGN §3
+PAPER_TIMELINE = [  # (time [s], s(t), a(t)) in the env's time convention (README, info)
     (0.4, "QLC", "Initiate"),
     (0.8, "QLC", "Maintain"),
     (1.2, "Return", "Abandon"),
@@ -48,7 +41,7 @@ PAPER_TIMELINE = [  # (time [s], s(t), a(t)) in the time convention of DESIGN §
 @pytest.fixture(scope="module")
 def paper_runs():
     config = {"scenario": "paper", "terminate_on_goal": False}
-    return {name: run_episode(name, config) for name in ("hmdp-mpc", "rule-based")}
+    return {name: play(name, config) for name in ("hmdp-mpc", "rule-based")}
 
 
 def test_paper_timeline_is_the_papers(paper_runs):
@@ -93,7 +86,7 @@ def test_theorems_hold_on_nominal_scenarios():
     config = {"scenario": "nominal", "low_level": "ideal"}
     costs = dict(hmdp.DEFAULT_COSTS)
     for seed in range(50):
-        infos, diagnostics, observations = run_episode("hmdp-mpc", config, seed=seed)
+        infos, diagnostics, observations = play("hmdp-mpc", config, seed=seed)
         assert diagnostics[0]["feasible"], f"seed {seed}: the generator drew an infeasible start"
         check_theorems(infos, diagnostics, observations, costs)
 
@@ -136,7 +129,7 @@ def test_theorems_property(ego_speed, or_x, ob_gap, og_gap, ob_dv, og_dv, ob_acc
         ],
         "duration": duration,
     }
-    infos, diagnostics, observations = run_episode("hmdp-mpc", {"scenario": scenario, "low_level": "ideal"})
+    infos, diagnostics, observations = play("hmdp-mpc", {"scenario": scenario, "low_level": "ideal"})
     assume(diagnostics[0]["feasible"])  # the theorems start from a feasible first decision
     check_theorems(infos, diagnostics, observations, dict(hmdp.DEFAULT_COSTS))
 
@@ -153,7 +146,7 @@ def test_nominal_generator_is_seeded():
 def test_planner_never_requests_a_masked_mode(prediction):
     config = {"scenario": "random", "low_level": "ideal"}
     for seed in range(12):
-        infos, diagnostics, _ = run_episode("hmdp-mpc", config, seed=seed, prediction=prediction)
+        infos, diagnostics, _ = play("hmdp-mpc", config, seed=seed, prediction=prediction)
         assert not any(info["invalid_action"] for info in infos[1:]), f"seed {seed}"
 
 
@@ -231,5 +224,5 @@ def test_planner_ignores_the_simulator():
 def test_interval_planner_has_no_collision_in_any_traffic_setting(setting):
     """One seeded episode per setting here; the 500-episode figure is the benchmark's."""
     config = {"scenario": "random", "traffic_settings": setting}
-    infos, _, _ = run_episode("hmdp-mpc", config, seed=7, prediction="interval")
+    infos, _, _ = play("hmdp-mpc", config, seed=7, prediction="interval")
     assert not infos[-1]["metrics"]["collision"]

@@ -1,4 +1,4 @@
-"""The HMDP table of DESIGN §2: transition function f, Recover guards, costs, goal and mask."""
+"""The HMDP table of the README: transition function f, Recover guards, costs, goal and mask."""
 
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ from hmdp_gym.hmdp import Action, Mode
 C, B, Q, A, R = Mode.CRUISE, Mode.BRAKING, Mode.QLC, Mode.ACCELERATION, Mode.RETURN
 SPEED_UP, WAIT, INITIATE, RECOVER, ABANDON, MAINTAIN = Action
 
-# DESIGN §2, written out independently of hmdp.TRANSITIONS: row = from, columns in Action order.
-DESIGN_TABLE = {
+# The README's table, written out independently of hmdp.TRANSITIONS: row = from, columns in Action order.
+README_TABLE = {
     C: (A, B, Q, None, None, C),
     B: (A, B, Q, C, None, B),
     Q: (None, None, None, C, R, Q),
@@ -33,7 +33,7 @@ def test_paper_ids_and_labels():
 
 @pytest.mark.parametrize("mode, action", list(itertools.product(Mode, Action)))
 def test_transition_function_is_the_design_table(mode, action):
-    assert hmdp.transition(mode, action) == DESIGN_TABLE[mode][action]
+    assert hmdp.transition(mode, action) == README_TABLE[mode][action]
 
 
 def test_action_for_labels_each_allowed_pair_once():
@@ -42,7 +42,7 @@ def test_action_for_labels_each_allowed_pair_once():
         if source == target:
             assert action == MAINTAIN
             continue
-        matching = [a for a in Action if DESIGN_TABLE[source][a] == target]
+        matching = [a for a in Action if README_TABLE[source][a] == target]
         if matching:
             assert action in matching and hmdp.transition(source, action) == target
         else:
@@ -51,7 +51,7 @@ def test_action_for_labels_each_allowed_pair_once():
 
 def _expected_mask(mode: Mode, lateral_complete: bool, at_target: bool) -> np.ndarray:
     mask = np.zeros(5, dtype=bool)
-    for action, target in enumerate(DESIGN_TABLE[mode]):
+    for action, target in enumerate(README_TABLE[mode]):
         if target is None:
             continue
         if action == RECOVER and mode in (Q, R) and not lateral_complete:

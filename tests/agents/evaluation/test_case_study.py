@@ -1,4 +1,4 @@
-"""scripts/reproduce_paper.py writes the paper's figures and the decision timeline."""
+"""The paper's case study (scripts/reproduce_paper.py) writes the figures and the decision timeline."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "reproduce_paper.py"
+SCRIPT = Path(__file__).resolve().parents[3] / "scripts" / "reproduce_paper.py"
 FIGURES = (
     "states_actions.png",
     "lateral.png",
@@ -25,6 +25,7 @@ def load_script():
     return module
 
 
+@pytest.mark.slow
 def test_reproduction_writes_figures_and_the_papers_timeline(tmp_path, monkeypatch):
     monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
     assert load_script().main(["--out", str(tmp_path)]) == 0

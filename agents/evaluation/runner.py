@@ -1,0 +1,203 @@
+"""Running benchmark tasks: one episode's record, in this process, in worker processes or on Ray.
+
+Workers run one BLAS/torch thread each, so N workers use N cores; results do not depend on the
+number of workers, since every episode's seed comes from its task.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import sys
+import threading
+import warnings
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import gymnasium as gym
+
+import hmdp_gym
+from agents import REGISTRY, make_agent
+from agents.evaluation.rollout import Episode, run_episode
+from agents.evaluation.tasks import EpisodeTask, env_config
+
+_AGENT_CACHE: dict[tuple[str, str | None], Any] = {}
+
+
+def _set_single_thread() -> None:
+    """One BLAS/torch thread per process: workers run side by side, results do not depend on it."""
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(1)
+
+
+def agent_for(task: EpisodeTask, env: gym.Env):
+    """A fresh agent for the episode; model agents (a model load each) are built once per process."""
+    if not REGISTRY[task.agent].needs_model:
+        return make_agent(task.agent, env)
+    cache_key = (task.agent, task.model_path)
+    if cache_key not in _AGENT_CACHE:
+        kwargs = {} if task.model_path is None else {"model_path": task.model_path}
+        _AGENT_CACHE[cache_key] = make_agent(task.agent, env, **kwargs)
+        _set_single_thread()
+    return _AGENT_CACHE[cache_key]
+
+
+def play(
+    task: EpisodeTask,
+    render_mode: str | None = None,
+    on_env: Callable[[gym.Env], Any] | None = None,
+    **rollout: Any,
+) -> tuple[dict, Episode, gym.Env]:
+    """Play a task's episode; its ``episodes.jsonl`` record, the episode and the (open) env.
+
+    :param on_env: called with the env once it is made, before the episode (to hook it)
+    :param rollout: ``on_reset`` and ``on_step`` callbacks of :func:`~agents.evaluation.rollout.run_episode`
+    """
+    config = env_config(task)
+    env = gym.make(hmdp_gym.ENV_ID, config=config, render_mode=render_mode)
+    if on_env is not None:
+        on_env(env)
+    agent = agent_for(task, env)
+    episode = run_episode(env, agent, task.seed, **rollout)
+    record = {
+        "key": task.key,
+        "agent": task.agent,
+        "suite": task.suite,
+        "setting": task.setting,
+        "index": task.index,
+        "seed": task.seed,
+        "low_level": task.low_level,
+        "scenario": episode.info["scenario"],
+        "decisions": len(episode.steps),
+        "metrics": episode.metrics,
+        "timeline": episode.timeline(),
+        "timing": {"decision_time_s": episode.decision_times, "wall_time_s": episode.wall_time_s},
+    }
+    if isinstance(config["scenario"], dict) and "description" in config["scenario"]:
+        record["description"] = config["scenario"]["description"]
+    return record, episode, env
+
+
+class EpisodeError(RuntimeError):
+    """An episode raised: the message names its key and seed."""
+
+
+def run_task(task: EpisodeTask) -> dict:
+    """The ``episodes.jsonl`` record of a task's episode; any error re-raised naming the episode."""
+    try:
+        record, _, env = play(task)
+        env.close()
+        return record
+    except Exception as error:
+        raise EpisodeError(
+            f"episode {task.key} (seed {task.seed}) failed: {type(error).__name__}: {error}"
+        ) from error
+
+
+THREAD_VARIABLES = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+"""Worker environment: one BLAS thread each (set before numpy loads), so N workers use N cores."""
+
+
+def _worker_init() -> None:
+    """Set up a worker process: quiet warnings, and exit once the benchmark process is gone.
+
+    The benchmark process is ``multiprocessing.parent_process()`` (also under forkserver, where
+    the OS parent is the fork server, which lives on while its children do).
+    """
+    import multiprocessing.connection
+
+    warnings.filterwarnings("ignore")
+    parent = multiprocessing.parent_process()
+    if parent is None:  # pragma: no cover - not started by multiprocessing
+        return
+
+    def watch() -> None:  # a killed benchmark would otherwise leave its workers blocked for ever
+        multiprocessing.connection.wait([parent.sentinel])
+        os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watchdog", daemon=True).start()
+
+
+PRELOAD = (
+    "agents.evaluation.runner",
+    "hmdp_gym.lane_change_env",
+    "agents.planning.hmdp_mpc",
+    "agents.planning.rule_based",
+)
+"""Modules a forkserver imports once for all workers (numpy, gymnasium, highway-env, OSQP, ...)."""
+
+
+def _context(multiprocessing):
+    """A fresh-interpreter start method: forkserver with the heavy imports preloaded (Linux), else spawn.
+
+    Never plain fork: the benchmark process may hold threads (tqdm, torch) that fork would copy.
+    """
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        context = multiprocessing.get_context("forkserver")
+        context.set_forkserver_preload(list(PRELOAD))
+        return context
+    return multiprocessing.get_context("spawn")  # pragma: no cover - not Linux
+
+
+def run_process(tasks: Sequence[EpisodeTask], workers: int, on_result: Callable[[dict], None]) -> None:
+    """Run the tasks in this process (1 worker) or in ``workers`` worker processes."""
+    if workers <= 1:
+        for task in tasks:
+            on_result(run_task(task))
+        return
+    import multiprocessing
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    context = _context(multiprocessing)
+    saved = {name: os.environ.get(name) for name in THREAD_VARIABLES}
+    os.environ.update(THREAD_VARIABLES)  # inherited by the workers before they import numpy
+    executor = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_worker_init)
+    queue = iter(tasks)
+    try:
+        # A bounded number in flight: little is lost or left running when the run is stopped.
+        pending = {executor.submit(run_task, task) for task in itertools.islice(queue, 2 * workers)}
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                on_result(future.result())
+                pending |= {executor.submit(run_task, task) for task in itertools.islice(queue, 1)}
+    except BaseException:
+        executor.shutdown(wait=False, cancel_futures=True)
+        raise
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+    executor.shutdown(wait=True)
+
+
+def run_ray(
+    tasks: Sequence[EpisodeTask], workers: int, address: str | None, on_result: Callable[[dict], None]
+) -> None:
+    """Run the tasks as Ray tasks: on a local Ray with ``workers`` CPUs, or on the cluster at ``address``."""
+    import ray
+
+    runtime_env = {"env_vars": dict(THREAD_VARIABLES)}
+    if address is None:
+        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, runtime_env=runtime_env)
+    else:
+        ray.init(address=address, log_to_driver=False, runtime_env=runtime_env)
+        workers = max(1, int(ray.cluster_resources().get("CPU", workers)))
+    try:
+        remote = ray.remote(num_cpus=1)(_ray_episode)
+        queue = iter(tasks)
+        pending = [remote.remote(task) for task in itertools.islice(queue, 2 * workers)]
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            for ref in done:
+                on_result(ray.get(ref))
+                pending.extend(remote.remote(task) for task in itertools.islice(queue, 1))
+    finally:
+        ray.shutdown()
+
+
+def _ray_episode(task: EpisodeTask) -> dict:
+    warnings.filterwarnings("ignore")  # Ray manages its workers' lives
+    return run_task(task)

@@ -1,0 +1,133 @@
+"""What a benchmark runs: suites, their settings, and one seeded task per episode.
+
+Seeds: episode ``i`` of ``setting`` in ``suite`` has the seed ``episode_seed(seed, suite, setting,
+i)``, independent of the agent (every agent meets the same episodes) and of the number of workers.
+The ``paper`` suite and scenario files are fixed scenarios; the env and the agents are
+deterministic, so they run one episode per agent whatever the episode count says (copies would be
+identical and would narrow the intervals falsely).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from hmdp_gym import scenarios
+
+SUITES = ("paper", "random", "nominal", "adversarial")
+FIXED_SUITES = ("paper", "file")  # deterministic single scenarios: one episode per agent
+SETTING_SUITES = ("random", "adversarial")  # suites with named settings to choose from
+EPISODE_SEED_RULE = "sha256(f'{seed}/{suite}/{setting}/{index}')[:4] little-endian"
+
+
+def suite_settings(suite: str) -> list[str]:
+    """The settings of a named suite: traffic settings, adversarial kinds, or the suite itself."""
+    if suite == "random":
+        return scenarios.traffic_settings()
+    if suite == "adversarial":
+        return scenarios.adversarial_kinds()
+    if suite in ("paper", "nominal"):
+        return [suite]
+    raise ValueError(f"suite: unknown suite {suite!r}, expected one of {list(SUITES)}")
+
+
+@dataclass(frozen=True)
+class EpisodeTask:
+    """One episode to run: an agent on one setting of one suite, with its seed.
+
+    :param suite: ``"paper"``, ``"random"``, ``"nominal"``, ``"adversarial"`` or ``"file"``
+    :param setting: the traffic setting, adversarial kind, ``"paper"``, ``"nominal"`` or file stem
+    :param index: episode number within agent x setting
+    :param seed: the env's (and agent's) seed, from :func:`episode_seed`
+    :param scenario_file: the JSON file of a ``"file"`` suite setting
+    :param full_duration: run to the scenario's duration instead of ending at the goal
+    :param model_path: an RL agent's model file (None: the shipped one)
+    """
+
+    agent: str
+    suite: str
+    setting: str
+    index: int
+    seed: int
+    low_level: str = "mpc"
+    scenario_file: str | None = None
+    full_duration: bool = False
+    model_path: str | None = None
+
+    @property
+    def key(self) -> str:
+        """The episode's identity in ``episodes.jsonl``: agent|suite|setting|index."""
+        return episode_key(self.agent, self.suite, self.setting, self.index)
+
+    @property
+    def episode_id(self) -> str:
+        """``suite/setting/index``: the same episode for every agent."""
+        return f"{self.suite}/{self.setting}/{self.index}"
+
+
+def episode_key(agent: str, suite: str, setting: str, index: int) -> str:
+    return f"{agent}|{suite}|{setting}|{index}"
+
+
+def episode_seed(base_seed: int, suite: str, setting: str, index: int) -> int:
+    """Seed of episode ``index`` of ``setting`` in ``suite``: agent-independent, in [0, 2³²)."""
+    digest = hashlib.sha256(f"{base_seed}/{suite}/{setting}/{index}".encode()).digest()
+    return int.from_bytes(digest[:4], "little")
+
+
+def env_config(task: EpisodeTask) -> dict:
+    """The ``hmdp-lane-change-v0`` config of a task's episode."""
+    config: dict[str, Any] = {"low_level": task.low_level, "terminate_on_goal": not task.full_duration}
+    if task.suite == "random":
+        config.update(scenario="random", traffic_settings=[task.setting])
+    elif task.suite in ("paper", "nominal"):
+        config["scenario"] = task.suite
+    elif task.suite == "adversarial":
+        config["scenario"] = scenarios.adversarial_scenario(task.setting, np.random.default_rng(task.seed))
+    elif task.suite == "file":
+        config["scenario"] = task.scenario_file
+    else:
+        raise ValueError(f"suite: unknown suite {task.suite!r}")
+    return config
+
+
+def plan_tasks(
+    agents: Sequence[str],
+    suites: dict[str, list[str]],
+    episodes: int,
+    seed: int,
+    low_level: str = "mpc",
+    files: dict[str, str] | None = None,
+    full_duration: bool = False,
+    models: dict[str, str] | None = None,
+) -> list[EpisodeTask]:
+    """Every (agent, suite, setting, index) to run, ordered so that all agents advance together.
+
+    :param suites: suite -> its settings (``"file"`` -> file stems, paths in ``files``)
+    :param models: RL agent -> model file, for agents not using their shipped model
+    """
+    tasks = []
+    for suite, settings in suites.items():
+        count = 1 if suite in FIXED_SUITES else episodes
+        for setting in settings:
+            for index in range(count):
+                seed_i = episode_seed(seed, suite, setting, index)
+                for agent in agents:
+                    tasks.append(
+                        EpisodeTask(
+                            agent=agent,
+                            suite=suite,
+                            setting=setting,
+                            index=index,
+                            seed=seed_i,
+                            low_level=low_level,
+                            scenario_file=(files or {}).get(setting) if suite == "file" else None,
+                            full_duration=full_duration,
+                            model_path=(models or {}).get(agent),
+                        )
+                    )
+    return tasks

@@ -1,0 +1,137 @@
+"""Loading trained models: the algorithm classes, the shipped models, and errors that name the file."""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+from gymnasium import spaces
+
+from agents.rl.observation import scaled_observation_space, vehicles_count_of
+
+ALGOS = ("dqn", "ppo", "maskable-ppo")
+MODELS_DIR = Path(__file__).resolve().parent / "models"
+# The SB3 policy class each algorithm saves, to tell a PPO zip loaded as DQN from a good one.
+POLICY_CLASSES = {
+    "dqn": ("DQNPolicy",),
+    "ppo": ("ActorCriticPolicy",),
+    "maskable-ppo": ("MaskableActorCriticPolicy",),
+}
+
+
+class ModelLoadError(ValueError):
+    """A model file is missing, not a stable-baselines3 model, or does not fit the env."""
+
+
+def algo_class(algo: str) -> type:
+    """The stable-baselines3 / sb3-contrib class of ``algo`` ("dqn", "ppo", "maskable-ppo")."""
+    if algo not in ALGOS:
+        raise ValueError(f"algo: unknown algorithm {algo!r}, expected one of {list(ALGOS)}")
+    try:
+        if algo == "dqn":
+            from stable_baselines3 import DQN
+
+            return DQN
+        if algo == "ppo":
+            from stable_baselines3 import PPO
+
+            return PPO
+        from sb3_contrib import MaskablePPO
+
+        return MaskablePPO
+    except ImportError as error:  # pragma: no cover - depends on the install
+        raise ImportError(
+            f"algo {algo!r} needs stable-baselines3 and sb3-contrib: pip install 'hmdp-gym[rl]' ({error})"
+        ) from error
+
+
+def default_model_path(algo: str) -> Path:
+    """The shipped model of ``algo``: ``agents/models/{dqn,ppo,maskable_ppo}.zip``."""
+    if algo not in ALGOS:
+        raise ValueError(f"algo: unknown algorithm {algo!r}, expected one of {list(ALGOS)}")
+    return MODELS_DIR / f"{algo.replace('-', '_')}.zip"
+
+
+def load_model(path: str | Path, algo: str, observation_space: gym.Space, action_space: gym.Space) -> Any:
+    """Load a saved model of ``algo`` on the CPU and check it fits the env's spaces.
+
+    :param observation_space: the env's (raw) observation space; the model must expect its scaled form
+    :raises ModelLoadError: missing file, not a stable-baselines3 zip, another algorithm, or
+        spaces that differ; the message names the file and what is wrong
+    """
+    path = Path(path)
+    cls = algo_class(algo)
+    if not path.exists():
+        raise ModelLoadError(f"model file {path}: no such file")
+    if not path.is_file():
+        raise ModelLoadError(f"model file {path}: not a file")
+    if not zipfile.is_zipfile(path):
+        raise ModelLoadError(
+            f"model file {path}: not a zip archive, so not a stable-baselines3 model (corrupted?)"
+        )
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    try:
+        with zipfile.ZipFile(path) as archive:
+            names = set(archive.namelist())
+            if "data" not in names or "policy.pth" not in names:
+                raise ModelLoadError(
+                    f"model file {path}: not a stable-baselines3 model (the zip has no 'data' and 'policy.pth')"
+                )
+            json.loads(archive.read("data").decode())
+        data, _, _ = load_from_zip_file(path, device="cpu")
+    except ModelLoadError:
+        raise
+    except Exception as error:  # a damaged archive fails in zipfile, json or torch
+        raise ModelLoadError(
+            f"model file {path}: corrupted stable-baselines3 model ({type(error).__name__}: {error})"
+        ) from error
+    policy = getattr(data.get("policy_class"), "__name__", str(data.get("policy_class")))
+    if policy not in POLICY_CLASSES[algo]:
+        other = [name for name, classes in POLICY_CLASSES.items() if policy in classes]
+        hint = f" (it looks like a {other[0]} model)" if other else ""
+        raise ModelLoadError(
+            f"model file {path}: not a {algo} model: its policy is {policy}, expected {POLICY_CLASSES[algo][0]}{hint}"
+        )
+    _check_spaces(path, data, observation_space, action_space)
+    try:
+        model = cls.load(path, device="cpu")
+    except Exception as error:
+        raise ModelLoadError(
+            f"model file {path}: cannot be loaded as {algo} ({type(error).__name__}: {error})"
+        ) from error
+    return model
+
+
+def _check_spaces(path: Path, data: dict, observation_space: gym.Space, action_space: gym.Space) -> None:
+    saved_obs, saved_act = data.get("observation_space"), data.get("action_space")
+    if not isinstance(saved_obs, spaces.Box) or not isinstance(saved_act, spaces.Space):
+        raise ModelLoadError(f"model file {path}: its observation or action space could not be read")
+    expected_obs = scaled_observation_space(observation_space)
+    if saved_obs.shape != expected_obs.shape:
+        try:
+            hint = f" (trained with vehicles_count={vehicles_count_of(saved_obs)}, the env has {vehicles_count_of(expected_obs)})"
+        except ValueError:
+            hint = ""
+        raise ModelLoadError(
+            f"model file {path}: incompatible observation space: the model expects shape {saved_obs.shape}, "
+            f"the env gives {expected_obs.shape}{hint}"
+        )
+    if saved_act != action_space:
+        raise ModelLoadError(
+            f"model file {path}: incompatible action space: the model has {saved_act}, the env has {action_space}"
+        )
+
+
+def training_config(model_path: Path) -> dict | None:
+    """The training config saved next to a model (``NAME.json`` or the run's ``config.json``), if any."""
+    for candidate in (model_path.with_suffix(".json"), model_path.parent / "config.json"):
+        if candidate.is_file():
+            try:
+                return json.loads(candidate.read_text())
+            except (OSError, json.JSONDecodeError):
+                return None
+    return None

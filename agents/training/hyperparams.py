@@ -1,0 +1,91 @@
+"""Hyperparameters of the RL baselines: the shipped models' defaults and ``--hp KEY=VALUE`` overrides."""
+
+from __future__ import annotations
+
+import copy
+import inspect
+import json
+from typing import Any
+
+from agents.rl.loading import algo_class
+
+# Hyperparameters of the shipped models; the README (RL baselines) says how they were found.
+DEFAULT_HYPERPARAMS: dict[str, dict[str, Any]] = {
+    "dqn": {
+        "learning_rate": 5e-4,
+        "buffer_size": 15_000,
+        "learning_starts": 200,
+        "batch_size": 32,
+        "gamma": 0.99,
+        "train_freq": 1,
+        "gradient_steps": 1,
+        "target_update_interval": 50,
+        "exploration_fraction": 0.3,
+        "exploration_final_eps": 0.05,
+        "policy_kwargs": {"net_arch": [256, 256]},
+    },
+    "ppo": {
+        "learning_rate": 5e-4,
+        "n_steps": 256,
+        "batch_size": 64,
+        "n_epochs": 10,
+        "gamma": 0.95,
+        "gae_lambda": 0.95,
+        "ent_coef": 0.01,
+        "policy_kwargs": {"net_arch": [256, 256]},
+    },
+}
+DEFAULT_HYPERPARAMS["maskable-ppo"] = copy.deepcopy(DEFAULT_HYPERPARAMS["ppo"])
+
+RUN_DEFAULTS = {
+    "timesteps": 100_000,
+    "seed": 0,
+    "n_envs": 1,
+    "scenario": "random",
+    "traffic_settings": None,
+    "low_level": "mpc",
+    "eval_freq": 10_000,
+    "eval_episodes": 100,
+    "checkpoint_freq": 10_000,
+    "keep_checkpoints": 2,
+}
+
+
+NOT_HYPERPARAMETERS = (
+    "self",
+    "policy",
+    "env",
+    "seed",
+    "device",
+    "tensorboard_log",
+    "verbose",
+    "_init_setup_model",
+)
+"""Constructor arguments of the algorithms that the trainer sets itself."""
+
+
+def hyperparams(algo: str, overrides: list[str]) -> dict:
+    """The defaults of ``algo`` with ``KEY=VALUE`` overrides (VALUE is JSON, else a string).
+
+    :raises ValueError: a malformed item or an unknown key, naming it
+    """
+    hp = copy.deepcopy(DEFAULT_HYPERPARAMS[algo])
+    allowed = set(inspect.signature(algo_class(algo).__init__).parameters) - set(NOT_HYPERPARAMETERS)
+    for item in overrides:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ValueError(f"expected KEY=VALUE, got {item!r}")
+        try:
+            value: Any = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        if key == "net_arch":
+            if not (isinstance(value, list) and all(isinstance(v, int) and v > 0 for v in value)):
+                raise ValueError(f"net_arch: expected a list of positive layer sizes, got {text!r}")
+            hp.setdefault("policy_kwargs", {})["net_arch"] = value
+        elif key not in allowed:
+            raise ValueError(f"{key!r} is not a {algo} hyperparameter; expected one of {sorted(allowed)}")
+        else:
+            hp[key] = value
+    return hp

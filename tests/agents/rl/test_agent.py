@@ -1,0 +1,118 @@
+"""RL agents: the action mask, the shipped models, loading errors that name the file."""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+pytest.importorskip("sb3_contrib")
+
+import hmdp_gym  # noqa: E402
+from agents import make_agent  # noqa: E402
+from agents.evaluation.rollout import run_episode  # noqa: E402
+from agents.rl.loading import ALGOS, ModelLoadError, default_model_path  # noqa: E402
+from agents.rl.observation import mask_from_observation  # noqa: E402
+
+
+def _actions(agent, env, seed: int) -> list[int]:
+    actions = [step.action for step in run_episode(env, agent, seed).steps]
+    assert all(0 <= action < 5 for action in actions)
+    return actions
+
+
+# --------------------------------------------------------------------------- action masks
+def test_mask_from_observation_matches_the_env(env):
+    rng = np.random.default_rng(0)
+    for seed in range(6):
+        obs, info = env.reset(seed=seed)
+        done = False
+        while not done:
+            assert np.array_equal(mask_from_observation(obs), info["action_mask"])
+            assert np.array_equal(info["action_mask"], env.unwrapped.action_masks())
+            action = int(
+                rng.choice(np.flatnonzero(info["action_mask"])) if rng.random() < 0.8 else rng.integers(5)
+            )
+            obs, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+
+
+def test_shipped_maskable_ppo_never_emits_a_masked_action(env):
+    agent = make_agent("maskable-ppo", env)
+    episodes = [run_episode(env, agent, seed) for seed in range(50)]
+    assert sum(e.masked_requests for e in episodes) == 0 and sum(e.invalid_requests for e in episodes) == 0
+    for seed in range(50, 55):  # without info the mask comes from the observation
+        obs, info = env.reset(seed=seed)
+        done = False
+        while not done:
+            action = agent.act(obs, None)
+            assert info["action_mask"][action]
+            obs, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_shipped_models_load_from_the_package_and_act(algo, env):
+    path = default_model_path(algo)
+    assert path.is_file() and path.stat().st_size < 1_000_000
+    assert path.with_suffix(".json").is_file()
+    agent = make_agent(algo, env)
+    assert agent.model_path == path
+    assert agent.training_config["algo"] == algo and agent.training_config["run"]["scenario"] == "random"
+    assert len(_actions(agent, env, seed=5)) > 0
+
+
+# --------------------------------------------------------------------------- loading errors
+def _load_error(env, algo: str, path: Path) -> str:
+    with pytest.raises(ModelLoadError) as error:
+        make_agent(algo, env, model_path=path)
+    assert str(path) in str(error.value)
+    return str(error.value)
+
+
+def test_missing_model_file_is_named(env, tmp_path):
+    assert "no such file" in _load_error(env, "dqn", tmp_path / "absent.zip")
+
+
+def test_corrupted_model_files_are_named(env, tmp_path):
+    garbage = tmp_path / "garbage.zip"
+    garbage.write_bytes(b"this is not a model" * 100)
+    assert "not a zip" in _load_error(env, "ppo", garbage)
+    other_zip = tmp_path / "other.zip"
+    with zipfile.ZipFile(other_zip, "w") as archive:
+        archive.writestr("readme.txt", "hello")
+    assert "not a stable-baselines3 model" in _load_error(env, "dqn", other_zip)
+    truncated = tmp_path / "truncated.zip"
+    truncated.write_bytes(default_model_path("dqn").read_bytes()[:-5000])
+    _load_error(env, "dqn", truncated)
+    damaged = tmp_path / "damaged.zip"
+    with zipfile.ZipFile(default_model_path("ppo")) as src, zipfile.ZipFile(damaged, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            dst.writestr(item, data[: len(data) // 2] if item.filename == "policy.pth" else data)
+    assert "corrupted" in _load_error(env, "ppo", damaged)
+
+
+def test_incompatible_models_are_named(tmp_path):
+    small = gym.make(hmdp_gym.ENV_ID, config={"vehicles_count": 4})
+    message = _load_error(small, "maskable-ppo", default_model_path("maskable-ppo"))
+    assert "incompatible observation space" in message and "vehicles_count=8" in message
+    env = gym.make(hmdp_gym.ENV_ID)
+    assert "not a dqn model" in _load_error(env, "dqn", default_model_path("ppo"))
+    assert "looks like a maskable-ppo model" in _load_error(env, "ppo", default_model_path("maskable-ppo"))
+
+    from stable_baselines3 import DQN
+
+    class ThreeActions(gym.Env):
+        observation_space = gym.spaces.Box(
+            -np.inf, np.inf, shape=env.observation_space.shape, dtype=np.float32
+        )
+        action_space = gym.spaces.Discrete(3)
+
+    wrong = tmp_path / "three_actions.zip"
+    DQN("MlpPolicy", ThreeActions(), device="cpu", learning_starts=0, buffer_size=10).save(wrong)
+    assert "incompatible action space" in _load_error(env, "dqn", wrong)
