@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from hmdp_gym import hmdp, scenarios
-from hmdp_gym.constants import D_SAFE, LANE_WIDTH, T_QLC, VEHICLE_WIDTH
+from hmdp_gym.constants import D_SAFE, EMERGENCY_DECELERATION, LANE_WIDTH, T_QLC, VEHICLE_WIDTH
 from hmdp_gym.mpc import MPC_DEFAULTS
 from hmdp_gym.mpc import validate_config as validate_mpc_config
 from hmdp_gym.scenarios.schema import Scenario, load_scenario_file, parse_scenario
@@ -41,6 +41,8 @@ def env_defaults() -> dict:
         "t_qlc": T_QLC,  # duration of a full lane change [s]
         "de": hmdp.DE,  # Braking acceleration [m/s²]
         "ac": hmdp.AC,  # Acceleration acceleration [m/s²]
+        "emergency_deceleration": EMERGENCY_DECELERATION,  # hardest braking, when needed [m/s²]
+        "emergency_braking": True,  # any mode brakes at that limit when the vehicle ahead leaves no later chance
         "d_safe": D_SAFE,  # safety distance, bumper to bumper [m] (read by planners)
         "costs": dict(hmdp.DEFAULT_COSTS),  # J per mode; c0 is Cruise before the goal
         "collision_reward": -100.0,  # added to the reward on collision
@@ -109,6 +111,10 @@ def validate_config(config: dict) -> None:
     number("collision_reward")
     if number("de") >= 0:
         raise ValueError(f"config.de: Braking must decelerate (< 0), got {config['de']!r}")
+    if number("emergency_deceleration") > config["de"]:
+        raise ValueError(
+            f"config.emergency_deceleration: must be <= de ({config['de']!r}), got {config['emergency_deceleration']!r}"
+        )
     if number("ac") <= 0:
         raise ValueError(f"config.ac: Acceleration must accelerate (> 0), got {config['ac']!r}")
     if config["duration"] is not None:
@@ -128,7 +134,7 @@ def validate_config(config: dict) -> None:
     if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
         raise ValueError(f"config.vehicles_count: expected an integer >= 1, got {k!r}")
     config["vehicles_count"] = int(k)
-    for key in ("terminate_on_goal", "record_low_level"):
+    for key in ("terminate_on_goal", "record_low_level", "emergency_braking"):
         if not isinstance(config[key], bool):
             raise ValueError(f"config.{key}: expected true or false, got {config[key]!r}")
     config["costs"] = (

@@ -16,6 +16,8 @@ MIN_SPEED = 0.0
 """Lowest speed of any vehicle [m/s]: nothing reverses."""
 MAX_SPEED = 45.0
 """Highest speed of any vehicle [m/s]."""
+EMERGENCY_DECELERATION = -8.0
+"""The ego's hardest braking [m/s²]: the low-level MPC's lower acceleration bound."""
 T_QLC = 2.4
 """Duration of a full quick lane change [s]."""
 D_SAFE = 15.0

@@ -18,6 +18,7 @@ from gymnasium import spaces
 from highway_env.envs.common.abstract import AbstractEnv
 
 from hmdp_gym import hmdp, observation, scenarios
+from hmdp_gym.braking import braking_acceleration, emergency_acceleration
 from hmdp_gym.collision import rectangles_intersect
 from hmdp_gym.config import (
     UNUSED_BASE_KEYS,
@@ -244,9 +245,41 @@ class LaneChangeEnv(AbstractEnv):
             raise ValueError(f"callback: expected a callable or None, got {callback!r}")
         self._low_level_callback = callback
 
+    def _commanded_acceleration(self) -> float:
+        """The longitudinal acceleration the low level applies this step [m/s²] (:mod:`hmdp_gym.braking`).
+
+        Braking's is de, or harder when the vehicle ahead in its lane needs it; with
+        ``emergency_braking``, any mode brakes at the limit when the vehicle ahead in a lane the
+        ego's body overlaps leaves no later chance.
+        """
+        cfg = self.config
+        ego_x, ego_lat, speed = float(self.ego_state[0]), float(self.ego_state[1]), float(self.ego_state[3])
+        acceleration = self.reference.acceleration
+        if self.mode == Mode.BRAKING:
+            gap, leader_speed = self._leader(self.traffic.lane == self.reference.lane, ego_x)
+            acceleration = braking_acceleration(
+                speed, gap, leader_speed, cfg["de"], cfg["emergency_deceleration"]
+            )
+        if cfg["emergency_braking"]:
+            right, left = _lanes_overlapped(ego_lat, cfg["lane_width"], cfg["vehicle_width"])
+            lanes = self.traffic.lane
+            gap, leader_speed = self._leader(((lanes == 0) & right) | ((lanes == 1) & left), ego_x)
+            acceleration = emergency_acceleration(
+                acceleration, speed, gap, leader_speed, self.dt, cfg["emergency_deceleration"]
+            )
+        return float(acceleration)
+
+    def _leader(self, candidates: np.ndarray, ego_x: float) -> tuple[float, float]:
+        """Bumper gap [m] and speed [m/s] of the nearest vehicle ahead among ``candidates`` (inf if none)."""
+        ahead = candidates & (self.traffic.x >= ego_x)
+        if not ahead.any():
+            return math.inf, 0.0
+        leader = np.flatnonzero(ahead)[np.argmin(self.traffic.x[ahead])]
+        return float(self.traffic.x[leader] - ego_x - VEHICLE_LENGTH), float(self.traffic.speed[leader])
+
     def _ideal_step(self, t1: float) -> None:
         x1, v1, acc = longitudinal_step(
-            self.ego_state[0], self.ego_state[3], self.reference.acceleration, self.dt
+            self.ego_state[0], self.ego_state[3], self._commanded_acceleration(), self.dt
         )
         self.ego_acceleration = float(acc)
         lat = float(self.reference.lat(t1))
@@ -257,7 +290,7 @@ class LaneChangeEnv(AbstractEnv):
         horizon = self.controller.horizon
         steps = np.arange(horizon + 1)
         times = t1 + self.dt * steps[:-1]
-        acc = self.reference.acceleration
+        acc = self._commanded_acceleration()
         ref_speed = np.minimum(np.maximum(self.ref_speed + acc * self.dt * steps[1:], 0.0), MAX_SPEED)
         steering, acceleration = self.controller.control(
             self.ego_state,

@@ -37,7 +37,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from hmdp_gym.constants import MAX_SPEED, MIN_SPEED, VEHICLE_LENGTH
+from hmdp_gym.constants import EMERGENCY_DECELERATION, MAX_SPEED, MIN_SPEED, VEHICLE_LENGTH
 
 MPC_DEFAULTS: dict = {
     "horizon": 3,  # N_l, prediction steps
@@ -51,7 +51,7 @@ MPC_DEFAULTS: dict = {
     "weight_acceleration_rate": 0.01,  # acceleration change per step [s⁴/m²]
     "max_steering": 0.5,  # front wheel angle bound [rad]
     "max_lateral_acceleration": 8.0,  # tightens the steering bound at speed [m/s²]
-    "min_acceleration": -8.0,  # [m/s²]
+    "min_acceleration": EMERGENCY_DECELERATION,  # [m/s²]
     "max_acceleration": 6.0,  # [m/s²]
     "ellipse_longitudinal": 7.0,  # safety ellipse semi-axis A along the road [m]
     "ellipse_lateral": 3.0,  # safety ellipse semi-axis B across the road [m]

@@ -8,6 +8,8 @@ import pytest
 
 import hmdp_gym
 from agents import make_agent
+from agents.base import Agent
+from agents.evaluation.rollout import run_episode
 from hmdp_gym.constants import VEHICLE_LENGTH
 from hmdp_gym.hmdp import Mode
 from hmdp_gym.scenarios.adversarial import (
@@ -36,21 +38,29 @@ def _profile(vehicle: dict):
     )
 
 
-def _run(data: dict, agent_name: str | None, seed: int) -> tuple[list[dict], dict, list[dict]]:
+class AlwaysBraking(Agent):
+    """Keeps its lane and brakes: the ego that no adversary may hit."""
+
+    def act(self, obs, info=None) -> int:
+        return int(Mode.BRAKING)
+
+
+def _run(
+    data: dict, agent_name: str | None, seed: int, emergency_braking: bool = True
+) -> tuple[list[dict], dict, list[dict]]:
     """Episode of ``data`` under an agent (None: always Braking); (decisions, metrics, low-level trace)."""
-    env = gym.make(hmdp_gym.ENV_ID, config={"scenario": data, "low_level": "ideal", "record_low_level": True})
-    agent = make_agent(agent_name, env) if agent_name else None
-    obs, info = env.reset(seed=seed)
-    decisions, trace = [], [{"time": 0.0, "ego": {"x": 0.0, "y": 0.0}, "vehicles": {}}]
-    done = False
-    while not done:
-        action = agent.act(obs, info) if agent else int(Mode.BRAKING)
-        obs, _, terminated, truncated, info = env.step(action)
-        done = terminated or truncated
-        decisions.append(info)
-        trace.extend(info["low_level"])
+    config = {
+        "scenario": data,
+        "low_level": "ideal",
+        "record_low_level": True,
+        "emergency_braking": emergency_braking,
+    }
+    env = gym.make(hmdp_gym.ENV_ID, config=config)
+    agent = make_agent(agent_name, env) if agent_name else AlwaysBraking(env)
+    episode = run_episode(env, agent, seed)
     env.close()
-    return decisions, info["metrics"], trace[1:]
+    decisions = [step.info for step in episode.steps]
+    return decisions, episode.metrics, [record for info in decisions for record in info["low_level"]]
 
 
 def _initiation_time(decisions: list[dict]) -> float:
@@ -117,7 +127,8 @@ def test_braking_lead_brakes_hard_mid_change():
         t_brake = lead.times[1]
         assert lead.speed(t_brake) - lead.speed(t_brake + 2.0) >= 12.0  # >= 12 m/s lost within 2 s
         assert lead.speed(t_brake) - lead.speed(t_brake + 1.0) >= 8.0
-        decisions, metrics, trace = _run(data, "rule-based", seed)
+        # Without the low level's emergency brake, so that the scenario's bite is seen.
+        decisions, metrics, trace = _run(data, "rule-based", seed, emergency_braking=False)
         t_init = _initiation_time(decisions)
         # The lead starts braking while the ego is between the lanes, mid-change.
         lat = np.interp(t_brake, [s["time"] for s in trace], [s["ego"]["y"] for s in trace])

@@ -1,0 +1,65 @@
+"""The low level's longitudinal safety: Braking that stops in time, and emergency braking in every mode.
+
+The paper's Braking (ζ2) decelerates at de = −4 m/s² and calls it emergency braking: it is the mode
+chosen when a lane change is not possible. A deceleration fixed at de cannot answer a vehicle
+ahead that brakes harder, while the vehicle can brake at 8 m/s²; and in a lane change (QLC,
+Return) the transition function f allows no Braking at all, while the paper's MPC path planner
+keeps elliptic safety constraints to the vehicles around it. So the low level:
+
+* in Braking, decelerates at de unless stopping at de would carry the ego past the point where
+  the vehicle ahead in its lane stops if that vehicle brakes as hard as any vehicle can
+  (:data:`LEADER_MAX_DECELERATION`); then it brakes just hard enough to stop :data:`STOP_MARGIN`
+  behind that point, at most at the emergency limit (:func:`braking_acceleration`);
+* in every mode, brakes at the emergency limit when one more step at the mode's acceleration
+  would leave it unable to stop behind that point of the nearest vehicle ahead in a lane its
+  body overlaps (:func:`emergency_acceleration`): an automatic emergency brake, the last resort.
+
+The env's low level and the planners' abstract models call these functions, so both agree.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+LEADER_MAX_DECELERATION = 10.0
+"""Hardest braking of any vehicle [m/s²]: the scenario schema's bound on scripted profiles."""
+STOP_MARGIN = 2.0
+"""Bumper gap kept to the worst-case stopping point of the vehicle ahead [m]."""
+
+
+def _room(gap, leader_speed):
+    """Distance to the point the vehicle ahead stops at in the worst case, minus the margin [m]."""
+    leader_speed = np.asarray(leader_speed, dtype=float)
+    return np.asarray(gap, dtype=float) - STOP_MARGIN + leader_speed**2 / (2.0 * LEADER_MAX_DECELERATION)
+
+
+def braking_acceleration(speed, gap, leader_speed, de: float, emergency: float):
+    """Acceleration of the Braking mode [m/s²], elementwise on arrays.
+
+    :param speed: the ego's speed [m/s]
+    :param gap: bumper gap to the nearest vehicle ahead in the ego's lane [m] (inf if none)
+    :param leader_speed: that vehicle's speed [m/s]
+    :param de: the nominal deceleration (< 0) [m/s²]
+    :param emergency: the hardest deceleration (<= de) [m/s²]
+    """
+    speed = np.asarray(speed, dtype=float)
+    room = _room(gap, leader_speed)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        needed = np.where(room > 0.0, -(speed * speed) / (2.0 * room), emergency)
+    return np.maximum(emergency, np.minimum(de, needed))
+
+
+def emergency_acceleration(acceleration, speed, gap, leader_speed, dt: float, emergency: float):
+    """The mode's ``acceleration``, or ``emergency`` when the vehicle ahead leaves no later chance.
+
+    Keeping ``acceleration`` for one more step of ``dt`` must leave a stop at ``emergency`` short of
+    the worst-case stopping point of the vehicle ahead (``gap`` [m] bumper to bumper, inf if none,
+    ``leader_speed`` [m/s]); otherwise brake at the limit now. Elementwise on arrays [m/s²].
+    """
+    acceleration = np.asarray(acceleration, dtype=float)
+    speed = np.asarray(speed, dtype=float)
+    after = np.maximum(speed + acceleration * dt, 0.0)
+    room = _room(gap, leader_speed) - 0.5 * (speed + after) * dt
+    with np.errstate(divide="ignore", invalid="ignore"):
+        late = (room <= 0.0) | (after * after > 2.0 * abs(emergency) * room)
+    return np.where(late & (speed > 0.0), np.minimum(acceleration, emergency), acceleration)
