@@ -45,6 +45,10 @@ REGISTRY: dict[str, AgentSpec] = {
         "the same planner predicting others within an acceleration interval",
         {"prediction": "interval"},
     ),
+    "hmdp-mpc-safe": AgentSpec(
+        "agents.planning.hmdp_mpc_safe:HMDPMPCSafeAgent",
+        "HMDP-MPC made fail-safe: every plan keeps a fallback no vehicle can touch under stated bounds",
+    ),
     "rule-based": AgentSpec(
         "agents.planning.rule_based:RuleBasedAgent",
         "the paper's comparison: Zhang's rule with Jula's minimum safety spacing",

@@ -37,7 +37,6 @@ from agents.planning.abstract_model import (
     CRUISE,
     PREDICTIONS,
     QLC,
-    RETURN,
     Constraints,
     EgoBatch,
     ModelParameters,
@@ -47,6 +46,7 @@ from agents.planning.abstract_model import (
     indices,
     parameters_from_config,
 )
+from agents.planning.fallback import stop_modes
 from agents.planning.rule_based import baseline_modes
 from hmdp_gym import hmdp
 from hmdp_gym.constants import COMPLETE_TOLERANCE
@@ -213,6 +213,10 @@ class HMDPMPCAgent(Agent):
             return batch, sequences, running, goal_step
         return batch, sequences, (first_bad, clearance), goal_step
 
+    def _baseline(self, batch: EgoBatch, k, others: OthersPrediction) -> np.ndarray:
+        """π̄, the baseline policy of the rollouts: the rule-based agent with the QLC constraint."""
+        return baseline_modes(batch, k, others, self.params, respect_d_safe=True)
+
     def _is_goal(self, batch: EgoBatch) -> np.ndarray:
         return (batch.mode == CRUISE) & batch.at_target(self.params)
 
@@ -284,7 +288,7 @@ class HMDPMPCAgent(Agent):
             cost = self._cost[batch.mode]
             total[ids] += cost
             base = base + cost
-            modes = baseline_modes(batch, k, others, p, respect_d_safe=True)
+            modes = self._baseline(batch, k, others)
             unsafe = (modes == QLC) & constraints.qlc_blocked(k, batch.x)
             steady = np.array_equal(modes, batch.mode)
             batch.switch(modes, p)
@@ -348,9 +352,7 @@ class HMDPMPCAgent(Agent):
             m_start=zeros, m_target=zeros, m_elapsed=zeros, m_duration=zeros,
         )  # fmt: skip
         grid = np.repeat(k + n * np.arange(span), b)
-        switches = (baseline_modes(stacked, grid, others, p, respect_d_safe=True) != stacked.mode).reshape(
-            span, b
-        )
+        switches = (self._baseline(stacked, grid, others) != stacked.mode).reshape(span, b)
         changed = switches.any(axis=1)
         jump = int(np.argmax(changed)) if changed.any() else span
         if jump == 0:
@@ -466,17 +468,6 @@ def _fallback_plan(modes: np.ndarray, leaves: int) -> Plan:
         fallback=True,
         leaves=leaves,
     )
-
-
-def stop_modes(batch: EgoBatch) -> np.ndarray:
-    """The safe-stop policy: abandon or finish the lateral motion, then brake to a standstill."""
-    complete = batch.lateral_complete()
-    moving_laterally = ((batch.mode == QLC) | (batch.mode == RETURN)) & ~complete
-    return np.where(
-        moving_laterally,
-        RETURN,
-        np.where((batch.mode == QLC) | (batch.mode == RETURN), CRUISE, BRAKING),
-    ).astype(np.int64)
 
 
 def _advance(batch: EgoBatch, p: ModelParameters) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
