@@ -143,6 +143,12 @@ def record() -> dict[str, np.ndarray]:
     }
 
 
+def same_bits(got, expected) -> bool:
+    """Equal to the last bit (``-0.0`` is not ``0.0``, a NaN equals the same NaN)."""
+    got, expected = np.asarray(got, dtype=float), np.asarray(expected, dtype=float)
+    return got.shape == expected.shape and got.tobytes() == expected.tobytes()
+
+
 def split(flat: np.ndarray, counts) -> list[np.ndarray]:
     return np.split(flat, np.cumsum(counts)[:-1])
 
@@ -200,10 +206,10 @@ def test_replayed_calls_give_the_recorded_outputs(golden, index):
         refs = inputs[4:].reshape(3, n)
         result = controller.control(inputs[:4], refs[0], refs[1], refs[2], obstacles)
         got = np.concatenate([result, controller.last_plan.ravel(), controller.last_prediction.ravel()])
-        assert got.tolist() == episode["results"][call].tolist(), f"call {call}"
+        assert same_bits(got, episode["results"][call]), f"call {call}"
         assert status_code(controller.last_status) == episode["status"][call], f"call {call}"
         assert controller.last_iterations == episode["iterations"][call], f"call {call}"
-        assert controller.last_slack == episode["slack"][call], f"call {call}"
+        assert same_bits(controller.last_slack, episode["slack"][call]), f"call {call}"
     counts = [controller.solve_count, controller.fallback_count, controller.approximate_count]
     assert counts == episode["summary"][3:].tolist()
 
@@ -215,9 +221,8 @@ def test_episodes_give_the_recorded_trajectories(golden, index):
     run = run_episode(seed, mpc, episode["actions"])
     assert run["actions"].tolist() == episode["actions"].tolist()
     assert run["summary"].tolist() == episode["summary"].tolist()
-    assert run["trace"].tolist() == episode["trace"].tolist()
-    results = [call["result"].tolist() for call in run["calls"]]
-    assert results == episode["results"].tolist()
+    assert same_bits(run["trace"], episode["trace"])
+    assert same_bits([call["result"] for call in run["calls"]], episode["results"])
     assert [call["status"] for call in run["calls"]] == episode["status"].tolist()
 
 
