@@ -25,8 +25,13 @@ Each call of :meth:`MPCController.control` is one real-time iteration:
    half-plane at the radial projection of the nominal point onto the ellipse.
 
 The sparsity pattern is fixed (``max_obstacles`` constraint slots, unused ones are free rows), so
-OSQP is set up once per episode and every later step is one ``update(q, l, u, Px, Ax)`` and a
-warm-started ``solve()``.
+OSQP is set up once per episode and every later step is one in-place update of q, l, u and of the
+values of P and A, and a warm-started solve. The per-step linearisation, condensing, cost and
+half-plane construction are compiled kernels (``hmdp_gym/mpc_kernels.py``, numba) that reproduce
+the numpy formulation to the last bit; the few matrix-vector products stay with ``np.matmul``.
+OSQP's extension object is driven directly, with the data and settings its Python wrapper would
+pass: the wrapper's bookkeeping cost more than the warm solve itself (about 0.3 ms per set-up and
+25 us per step).
 """
 
 from __future__ import annotations
@@ -37,6 +42,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
+from hmdp_gym import mpc_kernels as kernels
 from hmdp_gym.constants import MAX_SPEED, MIN_SPEED, VEHICLE_LENGTH
 
 MPC_DEFAULTS: dict = {
@@ -65,6 +71,8 @@ MPC_DEFAULTS: dict = {
 }
 
 SAME_LANE_OFFSET = 1.0  # lateral offset below which an obstacle is treated as in line [m]
+HALF_LENGTH = VEHICLE_LENGTH / 2  # distance from the centre of gravity to either axle [m]
+OSQP_INFINITY = osqp.constant("OSQP_INFTY")  # OSQP's bound for "unbounded" [m, rad, m/s²]
 
 ACCEPTED_STATUS = ("solved", "solved inaccurate")
 """OSQP statuses whose solution is applied as it is."""
@@ -141,46 +149,18 @@ def linearised_rollout(
     :return: nominal states z̄_1..z̄_N ``(N, 4)``, Jacobians ∂z_{k+1}/∂z_k ``(N, 4, 4)`` and
         ∂z_{k+1}/∂u_k ``(N, 4, 2)``
     """
+    inputs = np.asarray(inputs, dtype=float)
     n = len(inputs)
-    states = np.empty((n, 4))
-    jac_z = np.zeros((n, 4, 4))
-    jac_u = np.zeros((n, 4, 2))
-    x, lat, heading, speed = state.tolist()
-    half = VEHICLE_LENGTH / 2
-    for k, (steering, acceleration) in enumerate(inputs.tolist()):
-        tan_d = math.tan(steering)
-        beta = math.atan(0.5 * tan_d)
-        dbeta = 0.5 * (1.0 + tan_d * tan_d) / (1.0 + 0.25 * tan_d * tan_d)  # dβ/dδ
-        cos_c, sin_c = math.cos(heading + beta), math.sin(heading + beta)
-        sin_b, cos_b = math.sin(beta), math.cos(beta)
-        vdt = speed * dt
-        jz, ju = jac_z[k], jac_u[k]
-        jz[0, 0] = jz[1, 1] = jz[2, 2] = 1.0
-        jz[0, 2], jz[0, 3] = -vdt * sin_c, dt * cos_c
-        jz[1, 2], jz[1, 3] = vdt * cos_c, dt * sin_c
-        jz[2, 3] = dt * sin_b / half
-        ju[0, 0] = -vdt * sin_c * dbeta
-        ju[1, 0] = vdt * cos_c * dbeta
-        ju[2, 0] = vdt * cos_b * dbeta / half
-        x += vdt * cos_c
-        lat += vdt * sin_c
-        heading += vdt * sin_b / half
-        free = speed + acceleration * dt
-        speed = min(max(free, MIN_SPEED), MAX_SPEED)
-        if speed == free:  # the plant's speed clip has zero slope while it is active
-            jz[3, 3], ju[3, 1] = 1.0, dt
-        states[k] = x, lat, heading, speed
+    states, jac_z, jac_u = np.empty((n, 4)), np.empty((n, 4, 4)), np.empty((n, 4, 2))
+    state = np.asarray(state, dtype=float)
+    kernels.linearised_rollout(state, inputs, dt, HALF_LENGTH, MIN_SPEED, MAX_SPEED, states, jac_z, jac_u)
     return states, jac_z, jac_u
 
 
 def condense(jac_z: np.ndarray, jac_u: np.ndarray) -> np.ndarray:
     """Sensitivities of z_1..z_N to u_0..u_{N-1}, ``δz_{k+1} = S[k] @ δu``, shape ``(N, 4, 2N)``."""
-    n = len(jac_z)
-    sens = np.zeros((n, 4, 2 * n))
-    for k in range(n):
-        if k:
-            np.matmul(jac_z[k], sens[k - 1], out=sens[k])
-        sens[k, :, 2 * k : 2 * k + 2] = jac_u[k]
+    sens = np.empty((len(jac_z), 4, 2 * len(jac_z)))
+    kernels.condense(jac_z, jac_u, sens)
     return sens
 
 
@@ -191,20 +171,17 @@ def predict_obstacles(obstacles: np.ndarray, times: np.ndarray) -> np.ndarray:
     :param times: [s], shape ``(N,)``
     :return: ``x`` along the road [m], shape ``(M, N)`` (lat is held constant)
     """
-    speed = np.maximum(obstacles[:, 2:3], 0.0)
-    accel = obstacles[:, 3:4]
-    # Time to standstill: finite only for braking vehicles (inf / positive is inf, no warning).
-    stop = np.where(accel < 0.0, speed, np.inf) / np.maximum(-accel, 1e-12)
-    t = np.minimum(times, stop)
-    return obstacles[:, 0:1] + t * (speed + 0.5 * accel * t)
+    obstacles, times = np.asarray(obstacles, dtype=float), np.asarray(times, dtype=float)
+    out = np.empty((len(obstacles), len(times)))
+    kernels.predict_obstacles(obstacles, times, out)
+    return out
 
 
 def steering_bound(speed: float, max_steering: float, max_lateral_acceleration: float) -> float:
     """Largest steering angle whose lateral acceleration v² sin β / (L/2) is admissible [rad]."""
-    sin_beta = max_lateral_acceleration * (VEHICLE_LENGTH / 2) / max(speed * speed, 1e-9)
-    if sin_beta >= 1.0:
-        return max_steering
-    return min(max_steering, math.atan(2.0 * math.tan(math.asin(sin_beta))))
+    return kernels.steering_bound(
+        float(speed), float(max_steering), float(max_lateral_acceleration), HALF_LENGTH
+    )
 
 
 class MPCController:
@@ -228,11 +205,13 @@ class MPCController:
         self.n_slacks = self.horizon * self.config["max_obstacles"]
         self.times = self.dt * np.arange(1, self.horizon + 1)
         self._build_qp_data()
+        self._build_workspace()
+        self._build_solver_settings()
         self.reset()
 
     def reset(self) -> None:
         """Forget the previous plan, the last applied input and the solver's warm start."""
-        self._solver: osqp.OSQP | None = None
+        self._solver = None  # OSQP's extension solver, set up at the next call
         self.last_plan: np.ndarray | None = None
         self.last_input = np.zeros(2)
         self.last_prediction: np.ndarray | None = None
@@ -281,13 +260,14 @@ class MPCController:
         a_indptr = np.concatenate([per_input * np.arange(nu + 1), per_input * nu + 2 * np.arange(1, ns + 1)])
         self._a_pattern = (a_indices.astype(np.int64), a_indptr.astype(np.int64))
         self._ax = np.ones(len(a_indices))
-        self._ax_ellipse = self._ax[: per_input * nu].reshape(nu, per_input)[:, 1:]  # a view
-        self._ax_ellipse[:] = 0.0
+        self._ax_inputs = self._ax[: per_input * nu].reshape(nu, per_input)  # a view
+        self._ax_inputs[:, 1:] = 0.0
 
         self._q = np.zeros(nu + ns)  # slacks: purely quadratic, a linear term spoils the tolerance
         self._q_inputs = self._q[:nu]
-        self._lower = np.concatenate([np.zeros(nu), np.full(ns, -np.inf), np.zeros(ns)])
-        self._upper = np.concatenate([np.zeros(nu), np.full(ns, np.inf), np.full(ns, np.inf)])
+        # Unbounded is OSQP's ±infinity, as its wrapper would clip ±inf to.
+        self._lower = np.concatenate([np.zeros(nu), np.full(ns, -OSQP_INFINITY), np.zeros(ns)])
+        self._upper = np.concatenate([np.zeros(nu), np.full(ns, OSQP_INFINITY), np.full(ns, OSQP_INFINITY)])
         self._lower_inputs = self._lower[:nu].reshape(n, 2)  # views, refreshed every call
         self._upper_inputs = self._upper[:nu].reshape(n, 2)
         self._lower_inputs[:, 1] = c["min_acceleration"]
@@ -295,15 +275,31 @@ class MPCController:
         self._lower_ellipse = self._lower[nu : nu + ns]
         self._ellipse_rows_used = 0
         axes = np.array([c["ellipse_longitudinal"], c["ellipse_lateral"]])
-        self._inverse_axes_squared = 1.0 / axes**2
-        self._ref_accel = np.zeros(n)
+        inverse_axes_squared = 1.0 / axes**2
+        self._ellipse_shape = np.concatenate(
+            [inverse_axes_squared, [c["ellipse_longitudinal"], SAME_LANE_OFFSET, -OSQP_INFINITY]]
+        )
 
-    def _setup_solver(self) -> None:
-        nu, ns = self.n_inputs, self.n_slacks
-        size = nu + ns
-        p = sp.csc_matrix((self._px.copy(), *self._p_pattern), shape=(size, size))
-        a = sp.csc_matrix((self._ax.copy(), *self._a_pattern), shape=(nu + 2 * ns, size))
-        self._solver = osqp.OSQP()
+    def _build_workspace(self) -> None:
+        """Buffers the kernels fill at every call, and their scalar parameters."""
+        c, n, nu = self.config, self.horizon, self.n_inputs
+        self._params = np.array(
+            [self.dt, HALF_LENGTH, MIN_SPEED, MAX_SPEED, c["max_steering"], c["max_lateral_acceleration"]]
+        )
+        self._ref_accel = np.zeros(n)  # a*_k [m/s²]
+        self._nominal_u = np.empty((n, 2))
+        self._nominal_z = np.empty((n, 4))
+        self._jac_z = np.empty((n, 4, 4))
+        self._jac_u = np.empty((n, 4, 2))
+        self._sens = np.empty((n, 4, nu))
+        self._error = np.empty(3 * n)
+        self._weighted = np.empty((3 * n, nu))
+
+    def _build_solver_settings(self) -> None:
+        """OSQP's extension module (the default algebra) and the settings every set-up uses."""
+        self._osqp = osqp.OSQP().ext
+        self._settings = self._osqp.OSQPSettings()
+        self._osqp.osqp_set_default_settings(self._settings)
         settings = dict(
             eps_abs=self.config["solver_eps"],
             eps_rel=self.config["solver_eps"],
@@ -316,62 +312,26 @@ class MPCController:
             warm_starting=True,
             verbose=False,
         )
-        self._solver.setup(p, self._q, a, self._lower, self._upper, **settings)
+        for key, value in settings.items():
+            setattr(self._settings, key, value)
 
-    def _set_tracking_cost(self, sens: np.ndarray, offset: np.ndarray, ref_accel: np.ndarray) -> None:
-        """Fill the input block of P and q from the tracking, input and input-rate costs."""
-        gain = sens[:, 1:4, :].reshape(-1, self.n_inputs)  # (lat, ψ, v) at steps 1..N
-        error = offset[:, 1:4].ravel() - self._reference.ravel()
-        weighted = self._tracking_weights_2[:, None] * gain
-        hessian = gain.T @ weighted
-        hessian += self._input_hessian
-        self._px_inputs[:] = hessian[self._triu]
-        gradient = self._q_inputs
-        np.matmul(error, weighted, out=gradient)
-        gradient[1::2] -= self._acceleration_weight_2 * ref_accel
-        gradient[:2] -= self._first_rate_weights_2 * self.last_input
-
-    def _set_ellipse_rows(
-        self, sens: np.ndarray, offset: np.ndarray, nominal: np.ndarray, obstacles: np.ndarray
-    ) -> None:
-        """Fill the ellipse rows ``n·S u + s >= h - n·(offset - p_j)`` of A and l.
-
-        Row ``j·N + k`` holds obstacle j at step k+1; unused rows are emptied and left free.
-        """
-        rows = len(obstacles) * self.horizon
-        if rows < self._ellipse_rows_used:
-            self._ax_ellipse[:, rows:] = 0.0
-            self._lower_ellipse[rows:] = -np.inf
-        self._ellipse_rows_used = rows
-        if not rows:
-            return
-        obs_x = predict_obstacles(obstacles, self.times)  # (M', N)
-        obs_lat = obstacles[:, 1:2]
-        dx = nominal[:, 0] - obs_x
-        dy = nominal[:, 1] - obs_lat
-        gx = dx * self._inverse_axes_squared[0]  # half the gradient of the ellipse function
-        gy = dy * self._inverse_axes_squared[1]
-        norm = np.hypot(gx, gy)
-        centred = norm == 0.0
-        if centred.any():  # exactly on the obstacle's centre: push backwards
-            dx[centred] = -1e-6
-            gx = dx * self._inverse_axes_squared[0]
-            norm = np.hypot(gx, gy)
-        nx, ny = gx / norm, gy / norm
-        # Tangent half-plane at the radial projection p_j + d / r: n·(p - p_j) >= r / |∇|.
-        lower = np.sqrt(dx * gx + dy * gy) / norm
-        # An obstacle (nearly) in line with the ego is kept clear of by braking, not by swerving
-        # into the other lane: its half-plane is the ellipse's vertex tangent, |x - x_j| >= A.
-        in_line = np.abs(dy) < SAME_LANE_OFFSET
-        if in_line.any():
-            nx = np.where(in_line, np.where(dx >= 0.0, 1.0, -1.0), nx)
-            ny = np.where(in_line, 0.0, ny)
-            lower = np.where(in_line, self.config["ellipse_longitudinal"], lower)
-        lower -= nx * (offset[:, 0] - obs_x)
-        lower -= ny * (offset[:, 1] - obs_lat)
-        coef = nx[..., None] * sens[:, 0, :] + ny[..., None] * sens[:, 1, :]  # (M', N, 2N)
-        self._ax_ellipse[:, :rows] = coef.reshape(rows, self.n_inputs).T
-        self._lower_ellipse[:rows] = lower.ravel()
+    def _setup_solver(self) -> None:
+        nu, ns = self.n_inputs, self.n_slacks
+        size, rows = nu + ns, nu + 2 * ns
+        p = sp.csc_matrix((self._px.copy(), *self._p_pattern), shape=(size, size))
+        a = sp.csc_matrix((self._ax.copy(), *self._a_pattern), shape=(rows, size))
+        ext = self._osqp
+        self._solver = osqp.OSQP.raises_error(
+            ext.OSQPSolver,
+            ext.CSC(p),
+            self._q,
+            ext.CSC(a),
+            self._lower,
+            self._upper,
+            rows,
+            size,
+            self._settings,
+        )
 
     def _select_obstacles(self, x: float, obstacles: np.ndarray) -> np.ndarray:
         """The nearest ``max_obstacles`` obstacles within ``ellipse_range`` of ``x`` along the road."""
@@ -380,13 +340,8 @@ class MPCController:
             return obstacles.reshape(0, 4)
         if obstacles.ndim != 2 or obstacles.shape[1] != 4:
             raise ValueError(f"obstacles: expected shape (M, 4), got {obstacles.shape}")
-        distance = np.abs(obstacles[:, 0] - x)
-        keep = distance <= self.config["ellipse_range"]
-        if np.count_nonzero(keep) > self.config["max_obstacles"]:
-            nearest = np.argsort(distance, kind="stable")[: self.config["max_obstacles"]]
-            keep = np.zeros(len(obstacles), dtype=bool)
-            keep[nearest] = distance[nearest] <= self.config["ellipse_range"]
-        return obstacles[keep]
+        c = self.config
+        return obstacles[kernels.nearest_in_range(x, obstacles, c["ellipse_range"], c["max_obstacles"])]
 
     # -- control -----------------------------------------------------------------------------
 
@@ -409,76 +364,100 @@ class MPCController:
         :return: (steering [rad], acceleration [m/s²]) to apply over the next dt
         """
         state = np.asarray(state, dtype=float)
+        obstacles = self._select_obstacles(state[0], obstacles)
         reference = self._reference
         reference[:, 0] = ref_lat
         reference[:, 2] = ref_speed
         reference[:, 1] = np.arctan2(ref_lat_rate, reference[:, 2])
-        ref_accel = self._reference_acceleration()
-        bound = steering_bound(state[3], self.config["max_steering"], self.config["max_lateral_acceleration"])
-        self._lower_inputs[:, 0] = -bound
-        self._upper_inputs[:, 0] = bound
-
-        nominal_u = self._nominal_inputs(ref_accel)
-        nominal_z, jac_z, jac_u = linearised_rollout(state, nominal_u, self.dt)
-        sens = condense(jac_z, jac_u)
+        has_plan = self.last_plan is not None
+        nominal_u, nominal_z, sens = self._nominal_u, self._nominal_z, self._sens
+        kernels.linearise_step(
+            state,
+            reference,
+            self.last_plan if has_plan else nominal_u,
+            has_plan,
+            self._params,
+            self._lower_inputs,
+            self._upper_inputs,
+            self._ref_accel,
+            nominal_u,
+            nominal_z,
+            self._jac_z,
+            self._jac_u,
+            sens,
+        )
         offset = nominal_z - sens @ nominal_u.ravel()  # z_k = offset_k + S_k u
-        self._set_tracking_cost(sens, offset, ref_accel)
-        self._set_ellipse_rows(sens, offset, nominal_z, self._select_obstacles(state[0], obstacles))
+        self._set_cost(sens, offset)
+        self._ellipse_rows_used = kernels.ellipse_rows(
+            sens,
+            offset,
+            nominal_z,
+            obstacles,
+            self.times,
+            self._ellipse_shape,
+            self._ellipse_rows_used,
+            self._ax_inputs,
+            self._lower_ellipse,
+        )
 
         plan = self._solve()
         if plan is None:
             self.fallback_count += 1
-            plan = nominal_u if self.last_plan is not None else self._feedback(state)
+            plan = nominal_u.copy() if has_plan else self._feedback(state)
         self.last_plan = plan
         self.last_prediction = offset + sens @ plan.ravel()
         self.last_input = plan[0].copy()
         return float(plan[0, 0]), float(plan[0, 1])
 
-    def _reference_acceleration(self) -> np.ndarray:
-        """a*_k of the speed reference [m/s²], shape ``(N,)``; the first step repeats the second."""
-        speeds = self._reference[:, 2]
-        accel = self._ref_accel
-        if self.horizon > 1:
-            np.subtract(speeds[1:], speeds[:-1], out=accel[1:])
-            accel[1:] /= self.dt
-            accel[0] = accel[1]
-        return accel
-
-    def _nominal_inputs(self, ref_accel: np.ndarray) -> np.ndarray:
-        """The previous plan shifted by one step, or zero steering and a* at first; ``(N, 2)``."""
-        nominal = np.empty((self.horizon, 2))
-        if self.last_plan is None:
-            nominal[:, 0] = 0.0
-            nominal[:, 1] = ref_accel
-        else:
-            nominal[:-1] = self.last_plan[1:]
-            nominal[-1] = self.last_plan[-1]
-        np.maximum(nominal, self._lower_inputs, out=nominal)
-        return np.minimum(nominal, self._upper_inputs, out=nominal)
+    def _set_cost(self, sens: np.ndarray, offset: np.ndarray) -> None:
+        """Fill the input block of P and q from the tracking, input and input-rate costs."""
+        error, weighted, gradient = self._error, self._weighted, self._q_inputs
+        kernels.tracking_cost(
+            sens,
+            offset,
+            self._reference,
+            self._tracking_weights_2,
+            self._input_hessian,
+            *self._triu,
+            error,
+            weighted,
+            self._px_inputs,
+        )
+        np.matmul(error, weighted, out=gradient)
+        kernels.finish_gradient(
+            gradient,
+            self._ref_accel,
+            self.last_input,
+            self._acceleration_weight_2,
+            self._first_rate_weights_2,
+        )
 
     def _solve(self) -> np.ndarray | None:
         """Update and solve the QP; the planned inputs ``(N, 2)``, or None if OSQP failed."""
         if self._solver is None:
             self._setup_solver()
         else:
-            self._solver.update(q=self._q, l=self._lower, u=self._upper, Px=self._px, Ax=self._ax)
-        result = self._solver.solve(raise_error=False)
+            self._solver.update_data_vec(q=self._q, l=self._lower, u=self._upper)
+            self._solver.update_data_mat(P_x=self._px, P_i=None, A_x=self._ax, A_i=None)
+        self._solver.solve()
+        info = self._solver.info
         self.solve_count += 1
-        self.last_status = result.info.status
-        self.last_iterations = result.info.iter
-        solution = result.x
+        self.last_status = info.status
+        self.last_iterations = info.iter
+        solution = self._solver.solution.x
         if not math.isfinite(solution.sum()):
             self._solver = None  # set up afresh at the next call: no warm start from NaNs
             return None
         if self.last_status not in ACCEPTED_STATUS:
             if self.last_status not in APPROXIMATE_STATUS:
                 return None
-            if result.info.prim_res > self.config["solver_accept_residual"]:
+            if info.prim_res > self.config["solver_accept_residual"]:
                 return None
             self.approximate_count += 1
         self.last_slack = float(solution[self.n_inputs :].max()) if self.n_slacks else 0.0
-        inputs = np.maximum(solution[: self.n_inputs].reshape(self.horizon, 2), self._lower_inputs)
-        return np.minimum(inputs, self._upper_inputs, out=inputs)
+        plan = np.empty((self.horizon, 2))
+        kernels.clip_plan(solution, self._lower_inputs, self._upper_inputs, plan)
+        return plan
 
     def _feedback(self, state: np.ndarray) -> np.ndarray:
         """Fallback without a previous plan: proportional lateral and speed feedback, held [N, 2]."""

@@ -1,0 +1,308 @@
+"""Compiled kernels of the low-level MPC's QP construction (numba, cached on disk).
+
+``hmdp_gym/mpc.py`` calls these once per low-level step instead of a few dozen small numpy
+operations. Each kernel computes, operation for operation, what the numpy code it replaced
+computed, so the controller's outputs are the same to the last bit
+(``tests/hmdp_gym/test_mpc_golden.py``):
+
+* elementary functions come from the same C library (numba's ``math`` calls libm as CPython's
+  does; numba's ``np.hypot`` is numpy's); nothing is contracted into a fused multiply-add
+  unless written so;
+* :func:`np_max` and :func:`np_min` keep numpy's ``maximum`` / ``minimum`` rules (a NaN
+  wins, and so does the second operand of a tie, which decides ``-0.0`` against ``0.0``);
+* a small matrix product is a fused multiply-add chain along the inner dimension, the way the
+  BLAS ``dgemm`` kernels behind ``np.matmul`` compute it; matrix-vector products stay with
+  ``np.matmul`` in the caller, since BLAS ``dgemv`` sums in a kernel-specific order.
+
+Every constant comes in as an argument: numba freezes the globals it reads into its on-disk cache
+and does not notice when another module changes them. The first call in a fresh checkout compiles
+(a few seconds); later processes load the compiled code from ``__pycache__``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, types
+from numba.extending import intrinsic
+
+
+@intrinsic
+def fma(typingctx, a, b, c):
+    """``a * b + c`` rounded once (LLVM's ``llvm.fma``), for float64 arguments."""
+    signature = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, sig, args):
+        return builder.fma(*args)
+
+    return signature, codegen
+
+
+@njit(cache=True)
+def np_max(a: float, b: float) -> float:
+    """``np.maximum(a, b)`` for scalars."""
+    return a if a > b or a != a else b
+
+
+@njit(cache=True)
+def np_min(a: float, b: float) -> float:
+    """``np.minimum(a, b)`` for scalars."""
+    return a if a < b or a != a else b
+
+
+@njit(cache=True)
+def steering_bound(speed, max_steering, max_lateral_acceleration, half_length):
+    """Largest steering angle whose lateral acceleration v² sin β / (L/2) is admissible [rad]."""
+    speed_squared = speed * speed
+    sin_beta = max_lateral_acceleration * half_length / (1e-9 if 1e-9 > speed_squared else speed_squared)
+    if sin_beta >= 1.0:
+        return max_steering
+    bound = math.atan(2.0 * math.tan(math.asin(sin_beta)))
+    return bound if bound < max_steering else max_steering
+
+
+@njit(cache=True)
+def linearised_rollout(state, inputs, dt, half_length, min_speed, max_speed, states, jac_z, jac_u):
+    """Roll the plant's Euler bicycle step out along ``inputs`` and linearise it at every step.
+
+    :param state: ``[x, lat, heading, speed]``
+    :param inputs: nominal ``[steering, acceleration]`` per step, shape ``(N, 2)``
+    :param dt: [s]; ``half_length`` L/2 [m], speed clip ``min_speed``, ``max_speed`` [m/s]
+    :param states: out, z̄_1..z̄_N ``(N, 4)``; ``jac_z`` out, ∂z_{k+1}/∂z_k ``(N, 4, 4)``;
+        ``jac_u`` out, ∂z_{k+1}/∂u_k ``(N, 4, 2)``
+    """
+    jac_z[:] = 0.0
+    jac_u[:] = 0.0
+    x, lat, heading, speed = state[0], state[1], state[2], state[3]
+    for k in range(inputs.shape[0]):
+        steering, acceleration = inputs[k, 0], inputs[k, 1]
+        tan_d = math.tan(steering)
+        beta = math.atan(0.5 * tan_d)
+        dbeta = 0.5 * (1.0 + tan_d * tan_d) / (1.0 + 0.25 * tan_d * tan_d)  # dβ/dδ
+        cos_c, sin_c = math.cos(heading + beta), math.sin(heading + beta)
+        sin_b, cos_b = math.sin(beta), math.cos(beta)
+        vdt = speed * dt
+        jz, ju = jac_z[k], jac_u[k]
+        jz[0, 0] = jz[1, 1] = jz[2, 2] = 1.0
+        jz[0, 2], jz[0, 3] = -vdt * sin_c, dt * cos_c
+        jz[1, 2], jz[1, 3] = vdt * cos_c, dt * sin_c
+        jz[2, 3] = dt * sin_b / half_length
+        ju[0, 0] = -vdt * sin_c * dbeta
+        ju[1, 0] = vdt * cos_c * dbeta
+        ju[2, 0] = vdt * cos_b * dbeta / half_length
+        x += vdt * cos_c
+        lat += vdt * sin_c
+        heading += vdt * sin_b / half_length
+        free = speed + acceleration * dt
+        speed = min_speed if min_speed > free else free  # Python's max(free, min_speed)
+        speed = max_speed if max_speed < speed else speed
+        if speed == free:  # the plant's speed clip has zero slope while it is active
+            jz[3, 3], ju[3, 1] = 1.0, dt
+        states[k, 0], states[k, 1], states[k, 2], states[k, 3] = x, lat, heading, speed
+
+
+@njit(cache=True)
+def condense(jac_z, jac_u, sens):
+    """Sensitivities of z_1..z_N to u_0..u_{N-1}, ``δz_{k+1} = sens[k] @ δu``, out ``(N, 4, 2N)``."""
+    sens[:] = 0.0
+    for k in range(jac_z.shape[0]):
+        if k:
+            for i in range(4):
+                for j in range(sens.shape[2]):
+                    acc = 0.0
+                    for m in range(4):
+                        acc = fma(jac_z[k, i, m], sens[k - 1, m, j], acc)
+                    sens[k, i, j] = acc
+        for i in range(4):
+            sens[k, i, 2 * k] = jac_u[k, i, 0]
+            sens[k, i, 2 * k + 1] = jac_u[k, i, 1]
+
+
+@njit(cache=True)
+def reference_and_nominal(reference, last_plan, has_plan, dt, lower, upper, ref_accel, nominal):
+    """a*_k of the speed reference and the nominal inputs ū of one step.
+
+    :param reference: ``[lat*, ψ*, v*]`` per step ``(N, 3)``
+    :param last_plan: the previous plan ``(N, 2)``, read only if ``has_plan``
+    :param lower, upper: bounds of ``[steering, acceleration]`` per step, ``(N, 2)`` each
+    :param ref_accel: out, a*_k [m/s²] ``(N,)``; the first step repeats the second (left as it
+        is, zero, if N = 1)
+    :param nominal: out, the previous plan shifted by one step (or zero steering and a* at
+        first), clipped to the bounds ``(N, 2)``
+    """
+    n = reference.shape[0]
+    for k in range(1, n):
+        ref_accel[k] = (reference[k, 2] - reference[k - 1, 2]) / dt
+    if n > 1:
+        ref_accel[0] = ref_accel[1]
+    for k in range(n):
+        if has_plan:
+            source = k + 1 if k + 1 < n else n - 1
+            nominal[k, 0], nominal[k, 1] = last_plan[source, 0], last_plan[source, 1]
+        else:
+            nominal[k, 0], nominal[k, 1] = 0.0, ref_accel[k]
+        for i in range(2):
+            nominal[k, i] = np_min(np_max(nominal[k, i], lower[k, i]), upper[k, i])
+
+
+@njit(cache=True)
+def tracking_cost(
+    sens, offset, reference, weights_2, input_hessian, triu_rows, triu_cols, error, weighted, px
+):
+    """The input block of P and the parts of q of the tracking, input and input-rate costs.
+
+    :param sens: ``(N, 4, 2N)``; ``offset``: z_k = offset_k + sens_k u, ``(N, 4)``
+    :param reference: ``(N, 3)``; ``weights_2``: doubled tracking weights per row ``(3N,)``
+    :param input_hessian: the constant input and input-rate part of P ``(2N, 2N)``
+    :param triu_rows, triu_cols: P's upper triangle in CSC order
+    :param error: out, (lat, ψ, v) at steps 1..N minus the reference at u = 0 ``(3N,)``
+    :param weighted: out, ``weights_2 * gain`` ``(3N, 2N)``; q = error @ weighted, then
+        :func:`finish_gradient`
+    :param px: out, P's upper triangle over the inputs, ``gainᵀ weighted + input_hessian``
+    """
+    n, nu = sens.shape[0], sens.shape[2]
+    for k in range(n):
+        for i in range(3):
+            row = 3 * k + i
+            error[row] = offset[k, i + 1] - reference[k, i]
+            for c in range(nu):
+                weighted[row, c] = weights_2[row] * sens[k, i + 1, c]
+    for t in range(triu_rows.shape[0]):
+        a, b = triu_rows[t], triu_cols[t]
+        acc = 0.0
+        for k in range(n):
+            for i in range(3):
+                acc = fma(sens[k, i + 1, a], weighted[3 * k + i, b], acc)
+        px[t] = acc + input_hessian[a, b]
+
+
+@njit(cache=True)
+def finish_gradient(gradient, ref_accel, last_input, acceleration_weight_2, first_rate_weights_2):
+    """q over the inputs: subtract the acceleration reference's and the last input's terms."""
+    for k in range(ref_accel.shape[0]):
+        gradient[2 * k + 1] -= acceleration_weight_2 * ref_accel[k]
+    for i in range(2):
+        gradient[i] -= first_rate_weights_2[i] * last_input[i]
+
+
+@njit(cache=True)
+def predict_obstacles(obstacles, times, out):
+    """Positions of the obstacles at ``times``: double integrators that stop at standstill.
+
+    :param obstacles: ``[x, lat, speed, acceleration]`` now, shape ``(M, 4)``
+    :param times: [s], shape ``(N,)``
+    :param out: ``x`` along the road [m], shape ``(M, N)`` (lat is held constant)
+    """
+    for j in range(obstacles.shape[0]):
+        speed = np_max(obstacles[j, 2], 0.0)
+        accel = obstacles[j, 3]
+        # Time to standstill: finite only for braking vehicles.
+        stop = (speed if accel < 0.0 else np.inf) / np_max(-accel, 1e-12)
+        for k in range(times.shape[0]):
+            t = np_min(times[k], stop)
+            out[j, k] = obstacles[j, 0] + t * (speed + 0.5 * accel * t)
+
+
+@njit(cache=True)
+def nearest_in_range(x, obstacles, ellipse_range, max_obstacles):
+    """Indices (ascending) of the nearest ``max_obstacles`` obstacles within ``ellipse_range`` of x."""
+    distance = np.abs(obstacles[:, 0] - x)
+    keep = distance <= ellipse_range
+    if np.count_nonzero(keep) > max_obstacles:
+        nearest = np.argsort(distance, kind="mergesort")[:max_obstacles]
+        keep[:] = False
+        keep[nearest] = distance[nearest] <= ellipse_range
+    return np.flatnonzero(keep)
+
+
+@njit(cache=True)
+def ellipse_rows(sens, offset, nominal, obstacles, times, shape, rows_used, ax_inputs, lower_ellipse):
+    """Fill the ellipse rows ``n·S u + s >= h - n·(offset - p_j)`` of A and l; return the rows used.
+
+    Row ``j·N + k`` holds obstacle j at step k+1; rows used at the previous step and not now are
+    emptied and left free (lower bound ``shape[4]``, OSQP's -infinity).
+
+    :param sens: ``(N, 4, 2N)``; ``offset``: z_k = offset_k + sens_k u ``(N, 4)``
+    :param nominal: z̄_1..z̄_N ``(N, 4)``, where the ellipses are linearised
+    :param obstacles: the obstacles kept, ``[x, lat, speed, acceleration]`` ``(M, 4)``
+    :param shape: ``[1/A², 1/B², A, same-lane offset, -infinity]`` [1/m², 1/m², m, m, m]
+    :param ax_inputs: A's values over the input columns ``(2N, 1 + rows)``: each column's bound
+        row, then its ellipse rows
+    :param lower_ellipse: l over the ellipse rows
+    """
+    n, nu = sens.shape[0], sens.shape[2]
+    rows = obstacles.shape[0] * n
+    for row in range(rows, rows_used):
+        ax_inputs[:, 1 + row] = 0.0
+        lower_ellipse[row] = shape[4]
+    obs_x = np.empty((obstacles.shape[0], n))
+    predict_obstacles(obstacles, times, obs_x)
+    for j in range(obstacles.shape[0]):
+        obs_lat = obstacles[j, 1]
+        for k in range(n):
+            dx = nominal[k, 0] - obs_x[j, k]
+            dy = nominal[k, 1] - obs_lat
+            gx = dx * shape[0]  # half the gradient of the ellipse function
+            gy = dy * shape[1]
+            norm = np.hypot(gx, gy)
+            if norm == 0.0:  # exactly on the obstacle's centre: push backwards
+                dx = -1e-6
+                gx = dx * shape[0]
+                norm = np.hypot(gx, gy)
+            # Tangent half-plane at the radial projection p_j + d / r: n·(p - p_j) >= r / |∇|.
+            nx, ny = gx / norm, gy / norm
+            lower = math.sqrt(dx * gx + dy * gy) / norm
+            # An obstacle (nearly) in line with the ego is kept clear of by braking, not by
+            # swerving into the other lane: its half-plane is the vertex tangent, |x - x_j| >= A.
+            if abs(dy) < shape[3]:
+                nx, ny, lower = (1.0 if dx >= 0.0 else -1.0), 0.0, shape[2]
+            lower -= nx * (offset[k, 0] - obs_x[j, k])
+            lower -= ny * (offset[k, 1] - obs_lat)
+            row = j * n + k
+            for c in range(nu):
+                ax_inputs[c, 1 + row] = nx * sens[k, 0, c] + ny * sens[k, 1, c]
+            lower_ellipse[row] = lower
+    return rows
+
+
+@njit(cache=True)
+def clip_plan(solution, lower, upper, plan):
+    """The first 2N entries of OSQP's ``solution`` as inputs ``(N, 2)``, clipped to the bounds."""
+    for k in range(plan.shape[0]):
+        for i in range(2):
+            plan[k, i] = np_min(np_max(solution[2 * k + i], lower[k, i]), upper[k, i])
+
+
+@njit(cache=True)
+def linearise_step(
+    state,
+    reference,
+    last_plan,
+    has_plan,
+    params,
+    lower,
+    upper,
+    ref_accel,
+    nominal,
+    states,
+    jac_z,
+    jac_u,
+    sens,
+):
+    """One step's steering bound, nominal inputs, linearised rollout and condensed sensitivities.
+
+    :param params: ``[dt, L/2, min_speed, max_speed, max_steering, max_lateral_acceleration]``
+        [s, m, m/s, m/s, rad, m/s²]
+    :param lower, upper: input bounds ``(N, 2)``; their steering column is set here
+    The other arguments are those of :func:`reference_and_nominal`, :func:`linearised_rollout`
+    (``states``) and :func:`condense`.
+    """
+    dt, half_length = params[0], params[1]
+    bound = steering_bound(state[3], params[4], params[5], half_length)
+    for k in range(lower.shape[0]):
+        lower[k, 0] = -bound
+        upper[k, 0] = bound
+    reference_and_nominal(reference, last_plan, has_plan, dt, lower, upper, ref_accel, nominal)
+    linearised_rollout(state, nominal, dt, half_length, params[2], params[3], states, jac_z, jac_u)
+    condense(jac_z, jac_u, sens)
