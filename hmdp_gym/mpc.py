@@ -316,6 +316,7 @@ class MPCController:
             setattr(self._settings, key, value)
 
     def _setup_solver(self) -> None:
+        """A fresh OSQP solver on the current data: the wrapper's ``setup`` without its checks."""
         nu, ns = self.n_inputs, self.n_slacks
         size, rows = nu + ns, nu + 2 * ns
         p = sp.csc_matrix((self._px.copy(), *self._p_pattern), shape=(size, size))

@@ -147,6 +147,40 @@ def reference_and_nominal(reference, last_plan, has_plan, dt, lower, upper, ref_
 
 
 @njit(cache=True)
+def linearise_step(
+    state,
+    reference,
+    last_plan,
+    has_plan,
+    params,
+    lower,
+    upper,
+    ref_accel,
+    nominal,
+    states,
+    jac_z,
+    jac_u,
+    sens,
+):
+    """One step's steering bound, nominal inputs, linearised rollout and condensed sensitivities.
+
+    :param params: ``[dt, L/2, min_speed, max_speed, max_steering, max_lateral_acceleration]``
+        [s, m, m/s, m/s, rad, m/s²]
+    :param lower, upper: input bounds ``(N, 2)``; their steering column is set here
+    The other arguments are those of :func:`reference_and_nominal`, :func:`linearised_rollout`
+    (``states``) and :func:`condense`.
+    """
+    dt, half_length = params[0], params[1]
+    bound = steering_bound(state[3], params[4], params[5], half_length)
+    for k in range(lower.shape[0]):
+        lower[k, 0] = -bound
+        upper[k, 0] = bound
+    reference_and_nominal(reference, last_plan, has_plan, dt, lower, upper, ref_accel, nominal)
+    linearised_rollout(state, nominal, dt, half_length, params[2], params[3], states, jac_z, jac_u)
+    condense(jac_z, jac_u, sens)
+
+
+@njit(cache=True)
 def tracking_cost(
     sens, offset, reference, weights_2, input_hessian, triu_rows, triu_cols, error, weighted, px
 ):
@@ -272,37 +306,3 @@ def clip_plan(solution, lower, upper, plan):
     for k in range(plan.shape[0]):
         for i in range(2):
             plan[k, i] = np_min(np_max(solution[2 * k + i], lower[k, i]), upper[k, i])
-
-
-@njit(cache=True)
-def linearise_step(
-    state,
-    reference,
-    last_plan,
-    has_plan,
-    params,
-    lower,
-    upper,
-    ref_accel,
-    nominal,
-    states,
-    jac_z,
-    jac_u,
-    sens,
-):
-    """One step's steering bound, nominal inputs, linearised rollout and condensed sensitivities.
-
-    :param params: ``[dt, L/2, min_speed, max_speed, max_steering, max_lateral_acceleration]``
-        [s, m, m/s, m/s, rad, m/s²]
-    :param lower, upper: input bounds ``(N, 2)``; their steering column is set here
-    The other arguments are those of :func:`reference_and_nominal`, :func:`linearised_rollout`
-    (``states``) and :func:`condense`.
-    """
-    dt, half_length = params[0], params[1]
-    bound = steering_bound(state[3], params[4], params[5], half_length)
-    for k in range(lower.shape[0]):
-        lower[k, 0] = -bound
-        upper[k, 0] = bound
-    reference_and_nominal(reference, last_plan, has_plan, dt, lower, upper, ref_accel, nominal)
-    linearised_rollout(state, nominal, dt, half_length, params[2], params[3], states, jac_z, jac_u)
-    condense(jac_z, jac_u, sens)
