@@ -240,14 +240,31 @@ def predict_obstacles(obstacles, times, out):
 
 @njit(cache=True)
 def nearest_in_range(x, obstacles, ellipse_range, max_obstacles):
-    """Indices (ascending) of the nearest ``max_obstacles`` obstacles within ``ellipse_range`` of x."""
-    distance = np.abs(obstacles[:, 0] - x)
-    keep = distance <= ellipse_range
-    if np.count_nonzero(keep) > max_obstacles:
-        nearest = np.argsort(distance, kind="mergesort")[:max_obstacles]
-        keep[:] = False
-        keep[nearest] = distance[nearest] <= ellipse_range
-    return np.flatnonzero(keep)
+    """Indices (ascending) of the nearest ``max_obstacles`` obstacles within ``ellipse_range`` of x.
+
+    Ties in distance go to the lower index, as a stable sort would order them.
+    """
+    m = obstacles.shape[0]
+    distance = np.empty(m)
+    keep = np.empty(m, dtype=np.bool_)
+    kept = 0
+    for i in range(m):
+        distance[i] = abs(obstacles[i, 0] - x)
+        keep[i] = distance[i] <= ellipse_range
+        kept += keep[i]
+    indices = np.empty(min(kept, max_obstacles), dtype=np.int64)
+    count = 0
+    for i in range(m):
+        if keep[i] and kept > max_obstacles:  # too many in range: only the nearest are kept
+            closer = 0
+            for j in range(m):
+                closer += keep[j] and (distance[j] < distance[i] or (distance[j] == distance[i] and j < i))
+            if closer >= max_obstacles:
+                continue
+        if keep[i]:
+            indices[count] = i
+            count += 1
+    return indices
 
 
 @njit(cache=True)

@@ -226,6 +226,16 @@ def test_episodes_give_the_recorded_trajectories(golden, index):
     assert [call["status"] for call in run["calls"]] == episode["status"].tolist()
 
 
+def test_obstacle_selection_breaks_distance_ties_like_a_stable_sort():
+    controller = MPCController({"max_obstacles": 2})
+    obstacles = np.array(
+        [[10.0, 0, 0, 0], [-10.0, 3.8, 0, 0], [60.0, 0, 0, 0], [-10.0, 0, 0, 0], [5.0, 0, 0, 0]]
+    )
+    np.testing.assert_array_equal(controller._select_obstacles(0.0, obstacles), obstacles[[0, 4]])
+    np.testing.assert_array_equal(controller._select_obstacles(0.0, obstacles[:4]), obstacles[[0, 1]])
+    assert controller._select_obstacles(0.0, obstacles[2:3]).shape == (0, 4)
+
+
 if __name__ == "__main__":
     GOLDEN.parent.mkdir(exist_ok=True)
     np.savez_compressed(GOLDEN, **record())
