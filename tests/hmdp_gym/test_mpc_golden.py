@@ -90,13 +90,13 @@ def status_code(status: str) -> int:
     return STATUSES.index(status) if status in STATUSES else len(STATUSES)
 
 
-def make_env(mpc: dict) -> gym.Env:
+def golden_env(mpc: dict) -> gym.Env:
     return gym.make(hmdp_gym.ENV_ID, config={"scenario": "random", "record_low_level": True, "mpc": mpc})
 
 
 def run_episode(seed: int, mpc: dict, actions: np.ndarray | None = None) -> dict:
     """One episode: the policy's actions (or the given ones), MPC calls, ego trace and outcome."""
-    env = make_env(mpc)
+    env = golden_env(mpc)
     env.reset(seed=seed)
     unwrapped = env.unwrapped
     recorder = CallRecorder(unwrapped.controller)
