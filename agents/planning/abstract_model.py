@@ -301,7 +301,12 @@ class OthersPrediction:
         prediction: str = "constant-acceleration",
         acceleration_range: tuple[float, float] = (-6.0, 6.0),
         interval_duration: float = 1.6,
+        hold: float = np.inf,
     ) -> None:
+        """:param hold: constant-acceleration: how long the sensed acceleration is held, then the
+        speed [s] (the paper's model: for ever)"""
+        self.hold = hold if prediction == "constant-acceleration" else interval_duration
+        self.dt = p.dt
         self.lane = scene.lanes(p.lane_width)
         self.ahead = scene.dx >= 0.0
         self.n = len(scene.dx)
@@ -309,7 +314,7 @@ class OthersPrediction:
         x0, v0, a = scene.dx[None, :], scene.others_speed[None, :], scene.others_acceleration[None, :]
         if prediction == "constant-acceleration":
             self.a_low = self.a_high = a[0]
-            self.low, self.v_low = _double_integrator(x0, v0, a, times, np.inf)
+            self.low, self.v_low = _double_integrator(x0, v0, a, times, hold)
             self.high, self.v_high = self.low, self.v_low
         else:
             a_low = np.minimum(a, acceleration_range[0])
@@ -357,6 +362,14 @@ class LaneView:
         self.a_low = others.a_low[index]
         self.a_high = others.a_high[index]
         self.ahead = others.ahead[index]
+        self.hold, self.dt = others.hold, others.dt
+
+    def acceleration_at(self, k) -> np.ndarray:
+        """The predicted (lower) acceleration at grid index k [m/s²]: 0 once it is no longer held,
+        ``(m,)``, or ``(m, B)`` for k ``(B,)``."""
+        held = np.asarray(k) * self.dt < self.hold - 1e-9
+        a = self.a_low if np.ndim(k) == 0 else self.a_low[:, None]
+        return np.where(held, a, 0.0)
 
     def distance(self, k: int | np.ndarray, ego_x: np.ndarray) -> np.ndarray:
         """Smallest possible |x_j - x_ego| at grid index k (an int, or one per hypothesis ``(B,)``),

@@ -28,6 +28,7 @@ from agents.planning.abstract_model import (
 from agents.planning.fallback import Ending
 from agents.planning.rule_based import _Q, _S, _nearest
 from agents.planning.safety import SafetyAssumptions
+from hmdp_gym.braking import STOP_MARGIN
 from hmdp_gym.constants import MAX_SPEED, VEHICLE_LENGTH
 
 
@@ -92,21 +93,39 @@ class GapAcceptance:
         d2, _ = _travel(v1, np.minimum(a_high, -s.response_deceleration), self.tau - first)
         return np.all(gap + v * self.tau - (d1 + d2) >= s.margin, axis=0)
 
-    def accept(self, x, v, k, others: OthersPrediction) -> np.ndarray:
-        """``(B,)``: a QLC begun now at the ego positions ``x`` and speeds ``v`` (grid index k) is safe."""
+    def nominal_clear(self, gap, v, v_j, a_j, ahead: bool) -> np.ndarray:
+        """``(B,)``: at constant speed ``v``, the lane change keeps the margin to the vehicle's
+        nominal path (its sensed acceleration held) until the goal: no braking needed."""
+        other, _ = _travel(v_j, a_j, self.tau[self.before_goal])
+        ego = v * self.tau[self.before_goal]
+        apart = gap + other - ego if ahead else gap + ego - other
+        return np.all(apart >= self.s.margin, axis=0)
+
+    def blockers(self, x, v, k, others: OthersPrediction) -> tuple[np.ndarray, np.ndarray]:
+        """``(B,)`` each: the target-lane vehicle ahead, and the one behind, forbid a QLC begun now at
+        the ego positions ``x`` and speeds ``v`` (grid index k): in the worst case or nominally."""
         left = others.lane_view(1)
-        ok = np.ones(len(x), dtype=bool)
+        blocked = [np.zeros(len(x), dtype=bool), np.zeros(len(x), dtype=bool)]
         if not left.m:
-            return ok
-        for ahead in (True, False):
+            return blocked[0], blocked[1]
+        for side, ahead in enumerate((True, False)):
             j, dist = _nearest(left, k, x, ahead=ahead)
             present = np.isfinite(dist)
             gap = np.where(present, dist - VEHICLE_LENGTH, 0.0)
-            v_j, a_j = left.v_low[j, k], left.a_low[j]
-            check = self.front_clear if ahead else self.rear_clear
-            ok &= ~present | check(gap, v, v_j, a_j)
-        alongside = np.logical_or.reduce(left.distance(k, x) - VEHICLE_LENGTH <= self.s.margin, axis=0)
-        return ok & ~alongside
+            v_j, a_j = left.v_low[j, k], _pick(left.acceleration_at(k), j)
+            worst = self.front_clear if ahead else self.rear_clear
+            ok = worst(gap, v, v_j, a_j) & self.nominal_clear(gap, v, v_j, a_j, ahead)
+            blocked[side] = present & ~ok
+        return blocked[0], blocked[1]
+
+    def accept(self, x, v, k, others: OthersPrediction) -> np.ndarray:
+        """``(B,)``: a QLC begun now at the ego positions ``x`` and speeds ``v`` (grid index k) is safe."""
+        front, rear = self.blockers(x, v, k, others)
+        left = others.lane_view(1)
+        alongside = np.zeros(len(x), dtype=bool)
+        if left.m:
+            alongside = np.logical_or.reduce(left.distance(k, x) - VEHICLE_LENGTH <= self.s.margin, axis=0)
+        return ~front & ~rear & ~alongside
 
     def must_brake(self, x, v, k, others: OthersPrediction) -> np.ndarray:
         """``(B,)``: after one more period at this speed, Braking at de could no longer stop the ego
@@ -118,11 +137,29 @@ class GapAcceptance:
         present = np.isfinite(dist)
         gap = np.where(present, dist - VEHICLE_LENGTH, np.inf)
         v_j = right.v_low[j, k]
-        a_low = np.clip(right.a_low[j] - self.s.surprise, -self.s.max_deceleration, self.s.max_acceleration)
+        a_low = np.clip(
+            _pick(right.acceleration_at(k), j) - self.s.surprise,
+            -self.s.max_deceleration,
+            self.s.max_acceleration,
+        )
         braking = np.maximum(-a_low, 1e-9)
         lead_stop = np.where(a_low < 0.0, v_j**2 / (2.0 * braking), np.inf)
         room = gap - self.s.margin - v * self.p.period + np.minimum(lead_stop, 1e6)
         return present & (v * v / (2.0 * abs(self.p.de)) > room)
+
+
+def comfortable(ego: EgoBatch, k, others: OthersPrediction, p: ModelParameters) -> np.ndarray:
+    """``(B,)``: an ego in the right lane can still stop at de behind the vehicle ahead there (its
+    nominal path), keeping the Braking mode's margin: no emergency braking needed."""
+    right = others.lane_view(0)
+    if not right.m:
+        return np.ones(len(ego), dtype=bool)
+    j, dist = _nearest(right, k, ego.x, ahead=True)
+    present = np.isfinite(dist) & (ego.lat() < 0.5 * p.lane_width)
+    gap = np.where(present, dist - VEHICLE_LENGTH, np.inf)
+    v_j = right.v_low[j, k]
+    room = gap - STOP_MARGIN + v_j * v_j / (2.0 * abs(p.de))
+    return ~present | (ego.v * ego.v / (2.0 * abs(p.de)) <= room)
 
 
 def safe_baseline_modes(
@@ -131,8 +168,9 @@ def safe_baseline_modes(
     """π̄ of ``hmdp-mpc-safe`` for each hypothesis at grid index k, ``(B,)``.
 
     A lane change under way is finished, a Return carried through (both recover once complete);
-    in the right lane: Initiate into an accepted gap, else Wait (brake) if the obstacle ahead or a
-    too close target-lane vehicle ahead requires it, else keep cruising.
+    in the right lane: Initiate into an accepted gap; else Wait (brake) if the obstacle ahead
+    needs it or the target-lane vehicle ahead is what forbids the change (too close, or slower
+    than the ego: braking drops back and matches its speed); else keep cruising.
     """
     mode = ego.mode
     ego.settle(p)
@@ -143,20 +181,14 @@ def safe_baseline_modes(
         rows = np.flatnonzero(settled)
         x, v = ego.x[rows], ego.v[rows]
         kk = k if np.ndim(k) == 0 else k[rows]
+        front, rear = gaps.blockers(x, v, kk, others)
         initiate = gaps.accept(x, v, kk, others) & ALLOWED[mode[rows], QLC]
-        brake = gaps.must_brake(x, v, kk, others) | _front_blocked(x, kk, others, gaps)
+        brake = gaps.must_brake(x, v, kk, others) | front
         result[rows] = np.where(initiate, QLC, np.where(brake, BRAKING, CRUISE))
     result = np.where((mode == RETURN) & ~ego.lateral_complete(), RETURN, result)
     return np.where(at_target, CRUISE, result).astype(np.int64)
 
 
-def _front_blocked(x, k, others: OthersPrediction, gaps: GapAcceptance) -> np.ndarray:
-    """The target-lane vehicle ahead is too close for a lane change behind it: drop back."""
-    left = others.lane_view(1)
-    if not left.m:
-        return np.zeros(len(x), dtype=bool)
-    j, dist = _nearest(left, k, x, ahead=True)
-    present = np.isfinite(dist)
-    gap = np.where(present, dist - VEHICLE_LENGTH, 0.0)
-    v_j = left.v_low[j, k]
-    return present & ~gaps.front_clear(gap, v_j, v_j, left.a_low[j])  # even at its speed
+def _pick(table: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """Row j of a per-vehicle value for each hypothesis: ``table`` ``(m,)`` or ``(m, B)``, j ``(B,)``."""
+    return table[j] if table.ndim == 1 else table[j, np.arange(len(j))]

@@ -40,7 +40,7 @@ from agents.planning.abstract_model import (
     OthersPrediction,
 )
 from agents.planning.fallback import AFTER_GOAL, Ending, WorstCaseDriver
-from agents.planning.gap_acceptance import GapAcceptance, safe_baseline_modes
+from agents.planning.gap_acceptance import GapAcceptance, comfortable, safe_baseline_modes
 from agents.planning.hmdp_mpc import HMDPMPCAgent, Plan, _advance, _fallback_plan
 from agents.planning.safety import SafetyAssumptions, WorstCase
 from hmdp_gym.braking import STOP_MARGIN
@@ -111,23 +111,15 @@ class HMDPMPCSafeAgent(HMDPMPCAgent):
         p = self.params
         worst = self._worst = WorstCase(scene, p, self._grid_steps(scene), self.assumptions)
         self._driver = WorstCaseDriver(worst, p, self.ending)
-        others = OthersPrediction(scene, p, (self.horizon + self.rollout_steps) * p.substeps)
+        steps = (self.horizon + self.rollout_steps) * p.substeps
+        others = self._others = OthersPrediction(scene, p, steps, hold=self.horizon * p.period)
         constraints = Constraints(others, p)
         root = EgoBatch.from_scene(scene, p)
-        leaves, sequences, running, goal_step, fallbacks, viable = self._expand_safe(
-            root, scene, worst, constraints
-        )
+        found = self._expand_safe(root, scene, worst, constraints)
+        leaves, sequences, running, goal_step, fallbacks, viable, easy = found
         plan = None
         if len(leaves):
-            rows = np.flatnonzero(viable)
-            if len(rows):
-                plan = self._best(
-                    leaves.take(rows), sequences[rows], running[rows], goal_step[rows], others, constraints
-                )
-            if plan is None:  # safe, but the goal is out of reach: the cheapest safe plan
-                order = np.lexsort((np.arange(len(running)), running))
-                plan = _fallback_plan(sequences[order[0]], leaves=len(leaves))
-                plan = replace(plan, fallback=False)
+            plan = self._choose(leaves, sequences, running, goal_step, viable, easy, others, constraints)
         if plan is not None:
             first = next(i for i, s in enumerate(sequences.tolist()) if s == plan.modes)
             self._stored = fallbacks[first]
@@ -141,6 +133,20 @@ class HMDPMPCSafeAgent(HMDPMPCAgent):
                 return _fallback_plan(np.array([mode]), leaves=0)
         self._stored, self._source = [], "last-resort"
         return self._fallback(root, others, constraints)
+
+    def _choose(self, leaves, sequences, running, goal_step, viable, easy, others, constraints) -> Plan:
+        """The best safe plan: the least J + J̄ among those that need no emergency braking nominally,
+        else among all that may reach the goal; if none may, the cheapest safe plan (preferring
+        those that need no emergency braking)."""
+        for rows in (np.flatnonzero(viable & easy), np.flatnonzero(viable)):
+            if len(rows):
+                plan = self._best(
+                    leaves.take(rows), sequences[rows], running[rows], goal_step[rows], others, constraints
+                )
+                if plan is not None:
+                    return plan
+        order = np.lexsort((np.arange(len(running)), running, ~easy))
+        return replace(_fallback_plan(sequences[order[0]], leaves=len(leaves)), fallback=False)
 
     def _baseline(self, batch: EgoBatch, k, others: OthersPrediction) -> np.ndarray:
         """π̄: begin a lane change into a gap that survives the worst case (:mod:`gap_acceptance`)."""
@@ -161,8 +167,9 @@ class HMDPMPCSafeAgent(HMDPMPCAgent):
 
         Returns the leaves, their sequences ``(L, N)``, running costs, goal steps (as the paper
         planner's ``_expand``), per leaf the verified fallback after its first period (a list of
-        modes), and which leaves may go on to the goal (a lane change in progress that cannot be
-        finished safely must be abandoned: its J̄ is not the baseline's).
+        modes), which leaves may go on to the goal (a lane change in progress that cannot be
+        finished safely must be abandoned: its J̄ is not the baseline's), and which plans never
+        need emergency braking nominally (:func:`comfortable`, preferred).
         """
         p, n = self.params, self.params.substeps
         batch = root
@@ -173,6 +180,7 @@ class HMDPMPCSafeAgent(HMDPMPCAgent):
         history = (np.zeros((0, 1)), np.zeros((0, 1)))  # its x, lat on the grid k = 1..
         lat0 = root.lat()
         fallbacks = [[]]
+        easy = np.ones(1, dtype=bool)  # no node needs emergency braking nominally
         for i in range(self.horizon):
             k = i * n
             mask = batch.allowed(p)
@@ -189,6 +197,7 @@ class HMDPMPCSafeAgent(HMDPMPCAgent):
             xs_w, lats_w = self._driver.period(executed, k)
             sequences = np.column_stack([sequences[parent], child_mode])
             running, goal_step = running[parent], goal_step[parent]
+            easy = easy[parent] & comfortable(children, (i + 1) * n, self._others, p)
             history = (np.vstack([history[0][:, parent], xs_w]), np.vstack([history[1][:, parent], lats_w]))
             keep = ~constraints.violated(k, xs, lats, settled)
             safe, finishable, found = self._fail_safe(executed, (i + 1) * n, history, lat0, starting)
@@ -200,7 +209,7 @@ class HMDPMPCSafeAgent(HMDPMPCAgent):
             index = np.flatnonzero(keep)
             children, executed = children.take(index), executed.take(index)
             sequences, running, goal_step = sequences[index], running[index], goal_step[index]
-            history = (history[0][:, index], history[1][:, index])
+            history, easy = (history[0][:, index], history[1][:, index]), easy[index]
             fallbacks = [fallbacks[j] for j in index.tolist()]
             viable = finishable[index]
             goal_step = np.where(np.isinf(goal_step) & self._is_goal(children), i + 1.0, goal_step)
@@ -209,7 +218,7 @@ class HMDPMPCSafeAgent(HMDPMPCAgent):
             batch = children
             if len(batch) == 0:
                 break
-        return batch, sequences, running, goal_step, fallbacks, viable
+        return batch, sequences, running, goal_step, fallbacks, viable, easy
 
     def _fail_safe(self, nodes: EgoBatch, k: int, history, lat0, starting: np.ndarray):
         """Which nodes (decision instants at grid index k) have a fallback no vehicle can touch.
