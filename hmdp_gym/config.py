@@ -21,6 +21,13 @@ from hmdp_gym.scenarios.schema import Scenario, load_scenario_file, parse_scenar
 
 SCENARIO_KINDS = ("paper", "random", "nominal")
 LOW_LEVELS = ("mpc", "ideal")
+AFTER_GOAL = ("idm", "terminate", "agent")
+"""What follows the goal: a post-goal window with the ego on IDM, the end, or the agent deciding on."""
+REPLACED_KEYS = {
+    "terminate_on_goal": 'replaced by config.after_goal: "terminate" (terminate_on_goal=True), '
+    '"agent" (False) or "idm" (the default: a post-goal window, then the end)'
+}
+"""Keys that no longer exist, and what to pass instead."""
 UNUSED_BASE_KEYS = ("observation", "action", "other_vehicles_type", "neighbour_vehicles_connected_lanes")
 """highway-env's base keys that do not apply here: the observation, action and traffic are our own."""
 MERGED_KEYS = ("costs", "mpc")
@@ -44,7 +51,8 @@ def env_defaults() -> dict:
         "d_safe": D_SAFE,  # safety distance, bumper to bumper [m] (read by planners)
         "costs": dict(hmdp.DEFAULT_COSTS),  # J per mode; c0 is Cruise before the goal
         "collision_reward": -100.0,  # added to the reward on collision
-        "terminate_on_goal": True,  # end the episode when the goal state is reached
+        "after_goal": "idm",  # at the goal: "idm" (window, then end) | "terminate" | "agent" (to duration)
+        "after_goal_duration": 5.0,  # length of the post-goal window of after_goal="idm" [s]
         "vehicles_count": 8,  # K nearest vehicles in the observation
         "perception_distance": 200.0,  # vehicles farther than this are not observed [m]
         "record_low_level": False,  # add info["low_level"]: every T_l step of the decision period
@@ -60,6 +68,8 @@ def merge_config(current: dict, updates: dict) -> dict:
         raise ValueError(f"config: expected a dict, got {type(updates).__name__}")
     merged = copy.deepcopy(current)
     for key, value in updates.items():
+        if key in REPLACED_KEYS:
+            raise ValueError(f"config.{key}: {REPLACED_KEYS[key]}; got {key}={value!r}")
         if key not in merged:
             raise ValueError(f"config.{key}: unknown config key, expected one of {sorted(merged)}")
         if key in MERGED_KEYS and isinstance(value, dict):
@@ -103,6 +113,7 @@ def validate_config(config: dict) -> None:
         "vehicle_width",
         "t_qlc",
         "perception_distance",
+        "after_goal_duration",
     ):
         number(key, positive=True)
     number("d_safe", nonnegative=True)
@@ -128,9 +139,14 @@ def validate_config(config: dict) -> None:
     if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
         raise ValueError(f"config.vehicles_count: expected an integer >= 1, got {k!r}")
     config["vehicles_count"] = int(k)
-    for key in ("terminate_on_goal", "record_low_level"):
-        if not isinstance(config[key], bool):
-            raise ValueError(f"config.{key}: expected true or false, got {config[key]!r}")
+    if config["after_goal"] not in AFTER_GOAL:
+        raise ValueError(
+            f"config.after_goal: expected one of {list(AFTER_GOAL)}, got {config['after_goal']!r}"
+        )
+    if not isinstance(config["record_low_level"], bool):
+        raise ValueError(
+            f"config.record_low_level: expected true or false, got {config['record_low_level']!r}"
+        )
     config["costs"] = (
         hmdp.validate_costs(config["costs"])
         if isinstance(config["costs"], dict)

@@ -18,6 +18,8 @@ MAX_SPEED = 45.0
 """Highest speed of any vehicle [m/s]."""
 T_QLC = 2.4
 """Duration of a full quick lane change [s]."""
+IDM_MAX_ACCELERATION = 3.0
+"""IDM a_max of a vehicle that states none [m/s²] (highway-env's ``IDMVehicle.COMFORT_ACC_MAX``)."""
 D_SAFE = 15.0
 """Safety distance of the paper's constraints, bumper to bumper [m] (paper 5.2)."""
 ELAPSED_DECIMALS = 9

@@ -3,7 +3,9 @@
 One env step is one high-level decision (T_h = 0.4 s at the default 2.5 Hz policy frequency): the
 agent requests a mode, the HMDP transition function decides whether the request is allowed (the
 mode is kept otherwise, ``info["invalid_action"]``), and the low-level controller executes the
-mode for 4 simulation steps of T_l = 0.1 s. The README lists every config key.
+mode for 4 simulation steps of T_l = 0.1 s. What follows the goal is ``config["after_goal"]``'s:
+by default a post-goal window inside the goal's step (:mod:`hmdp_gym.after_goal`). The README
+lists every config key.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from gymnasium import spaces
 from highway_env.envs.common.abstract import AbstractEnv
 
 from hmdp_gym import hmdp, observation, scenarios
+from hmdp_gym.after_goal import EgoFollower, window_steps
 from hmdp_gym.collision import rectangles_intersect
 from hmdp_gym.config import (
     UNUSED_BASE_KEYS,
@@ -29,7 +32,7 @@ from hmdp_gym.config import (
 from hmdp_gym.constants import MAX_SPEED, VEHICLE_LENGTH
 from hmdp_gym.ego import ModeReference, bicycle_step, longitudinal_step, manoeuvre_time
 from hmdp_gym.hmdp import Mode
-from hmdp_gym.metrics import EpisodeMetrics, _lanes_overlapped
+from hmdp_gym.metrics import EpisodeMetrics, _lanes_overlapped, collision_phase
 from hmdp_gym.mpc import MPCController
 from hmdp_gym.rendering import Renderer, Snapshot
 from hmdp_gym.roles import role_gaps
@@ -120,6 +123,7 @@ class LaneChangeEnv(AbstractEnv):
         self.crashed = False
         self._last_hit: int | None = None
         self.goal_reached = False
+        self.follower: EgoFollower | None = None  # the ego's driver in the post-goal window
         self.controller = self._controller() if cfg["low_level"] == "mpc" else None
         self.metrics = EpisodeMetrics(cfg["lane_width"], VEHICLE_LENGTH, cfg["vehicle_width"], self.dt)
         if self._renderer is not None:
@@ -184,11 +188,13 @@ class LaneChangeEnv(AbstractEnv):
         at_goal = hmdp.is_goal(self.mode, at_target)
         cost = hmdp.mode_cost(self.mode, at_goal, self.config["costs"])
         self.metrics.update_decision(cost, hmdp_action == hmdp.Action.ABANDON)
-        if at_goal and not self.crashed:
+        if at_goal and not self.crashed and not self.goal_reached:
             self.goal_reached = True
             self.metrics.record_goal(self.time)
+            if self.config["after_goal"] == "idm":
+                self._post_goal_window()
         reward = -cost + (self.config["collision_reward"] if self.crashed else 0.0)
-        terminated = self.crashed or (self.goal_reached and self.config["terminate_on_goal"])
+        terminated = self._is_terminated()
         truncated = not terminated and self.time >= self.episode_duration - 1e-9
         obs = self._observe()
         info = self._info(hmdp_action=hmdp_action, invalid=invalid)
@@ -212,7 +218,9 @@ class LaneChangeEnv(AbstractEnv):
             float(self.ego_state[3]),
         )
         overlapped = _lanes_overlapped(ego_lat, self.config["lane_width"], self.config["vehicle_width"])
-        if self.controller is None:
+        if self.follower is not None:
+            self._follower_step()
+        elif self.controller is None:
             self._ideal_step(t1)
         else:
             self._mpc_step(t1)
@@ -230,9 +238,47 @@ class LaneChangeEnv(AbstractEnv):
         if hit is not None:
             self.crashed = True
             self._last_hit = hit
-            self.metrics.record_collision(self._at_fault(hit))
+            self.metrics.record_collision(
+                self._at_fault(hit), self.time, self.traffic.names[hit], self._phase()
+            )
         if self._low_level_callback is not None:
             self._low_level_callback(self)
+
+    def _post_goal_window(self) -> None:
+        """after_goal="idm": ``after_goal_duration`` more seconds with the ego on IDM in its lane,
+        ended early by a collision (README, The environment)."""
+        cfg = self.config
+        self.follower = EgoFollower(
+            lane=self.reference.lane,
+            desired_speed=float(self.ego_state[3]),
+            brake_limit=-float(cfg["mpc"]["min_acceleration"]),
+            length=VEHICLE_LENGTH,
+        )
+        self.metrics.start_window()
+        for _ in range(window_steps(cfg["after_goal_duration"], self.dt)):
+            self._low_level_step()
+            if self.crashed:
+                break
+
+    def _follower_step(self) -> None:
+        traffic = self.traffic
+        acc = self.follower.acceleration(
+            float(self.ego_state[0]),
+            float(self.ego_state[3]),
+            traffic.x.tolist(),
+            traffic.speed.tolist(),
+            traffic.lane.tolist(),
+            traffic.length.tolist(),
+        )
+        self.ego_state, self.ego_acceleration = self.follower.step(self.ego_state, acc, self.dt)
+
+    def _phase(self) -> str:
+        """The ego's phase now, as :func:`hmdp_gym.metrics.collision_phase` defines it."""
+        changing = self.mode in (Mode.QLC, Mode.RETURN) and not self.reference.lateral_complete(self.time)
+        cfg = self.config
+        return collision_phase(
+            self.goal_reached, changing, float(self.ego_state[1]), cfg["lane_width"], cfg["vehicle_width"]
+        )
 
     def set_low_level_callback(self, callback: LowLevelCallback | None) -> None:
         """Call ``callback(env)`` after every low-level step (T_l) from now on; None removes it.
@@ -325,10 +371,12 @@ class LaneChangeEnv(AbstractEnv):
         return not (behind and inside)
 
     def _low_level_record(self) -> dict:
-        """One T_l step for plots: time [s], ego state and every vehicle's x [m] and speed [m/s]."""
+        """One T_l step for plots: time [s], whether the post-goal window runs, ego state and every
+        vehicle's x [m] and speed [m/s]."""
         x, lat, heading, speed = (float(v) for v in self.ego_state)
         return {
             "time": round(self.time, 10),
+            "after_goal": self.follower is not None,
             "ego": {
                 "x": x,
                 "y": lat,
@@ -392,7 +440,7 @@ class LaneChangeEnv(AbstractEnv):
         raise NotImplementedError
 
     def _is_terminated(self) -> bool:
-        return self.crashed or (self.goal_reached and self.config["terminate_on_goal"])
+        return self.crashed or (self.goal_reached and self.config["after_goal"] != "agent")
 
     def _is_truncated(self) -> bool:
         return self.time >= self.episode_duration - 1e-9
@@ -409,6 +457,7 @@ class LaneChangeEnv(AbstractEnv):
             ego=tuple(float(v) for v in self.ego_state),
             ego_crashed=self.crashed,
             goal_reached=self.goal_reached,
+            after_goal=self.follower is not None,
             names=tuple(self.traffic.names),
             x=self.traffic.x.copy(),
             lane=self.traffic.lane.copy(),

@@ -40,6 +40,23 @@ def _lanes_overlapped(lat: float, lane_width: float, vehicle_width: float) -> tu
     return (lat - half < 0.5 * lane_width, lat + half > 0.5 * lane_width)
 
 
+COLLISION_PHASES = ("before-change", "during-change", "after-goal")
+"""Phases of a collision (README, The benchmark: metrics), see :func:`collision_phase`."""
+
+
+def collision_phase(
+    goal_reached: bool, changing: bool, lat: float, lane_width: float, vehicle_width: float
+) -> str:
+    """The ego's phase at a collision: ``"after-goal"`` once the goal was reached; else
+    ``"during-change"`` while a QLC or Return is in progress (``changing``) or the ego's body
+    overlaps the target lane; else ``"before-change"``."""
+    if goal_reached:
+        return "after-goal"
+    if changing or _lanes_overlapped(lat, lane_width, vehicle_width)[1]:
+        return "during-change"
+    return "before-change"
+
+
 def lanes_overlapped(lat: float, lane_width: float, vehicle_width: float) -> np.ndarray:
     """Which lanes (0 right, 1 left) the ego's body overlaps laterally, bool shape ``(2,)``."""
     half = 0.5 * vehicle_width
@@ -53,7 +70,10 @@ class EpisodeMetrics:
     """Accumulates one episode's metrics.
 
     The minimum gap to a role (Or, Og, Ob) counts only while the ego's body overlaps that role's
-    lane: a vehicle alongside in the other lane is not a gap.
+    lane: a vehicle alongside in the other lane is not a gap. After the goal (:meth:`record_goal`)
+    the safety metrics go on and the post-goal minimum gap and TTC are also kept apart; the motion
+    metrics (jerk, lateral acceleration, mean speed) describe the agent's driving, so they stop
+    when the ego is handed to the IDM of the post-goal window (:meth:`start_window`).
 
     :param lane_width: [m]
     :param vehicle_length: [m]
@@ -68,6 +88,13 @@ class EpisodeMetrics:
         self.dt = dt
         self.collision = False
         self.collision_at_fault = False
+        self.collision_time: float | None = None
+        self.collision_with: str | None = None
+        self.collision_phase: str | None = None
+        self.goal_time: float | None = None
+        self.after_goal_min_gap = math.inf
+        self.after_goal_min_ttc = math.inf
+        self.in_window = False
         self.success = False
         self.time_to_goal: float | None = None
         self.aborts = 0
@@ -100,9 +127,11 @@ class EpisodeMetrics:
         :param lanes: ``(n,)`` lane of each vehicle
         """
         self.time = t
-        self._steps += 1
-        self._speed_sum += ego[3]
-        self._update_motion(ego, ego_acceleration)
+        after_goal = self.goal_time is not None
+        if not self.in_window:
+            self._steps += 1
+            self._speed_sum += ego[3]
+            self._update_motion(ego, ego_acceleration)
         if len(others) == 0:
             return
         # Plain loops over lists: with a dozen vehicles they beat numpy's per-call overhead.
@@ -121,7 +150,12 @@ class EpisodeMetrics:
         mine = [i for i, lane in enumerate(lane_list) if overlapped[lane]]
         if mine:
             speeds = others[:, 2].tolist()
-            self._update_ttc_rss_lists([dx[i] for i in mine], [speeds[i] for i in mine], float(ego[3]))
+            gap, ttc = self._update_ttc_rss_lists(
+                [dx[i] for i in mine], [speeds[i] for i in mine], float(ego[3])
+            )
+            if after_goal:
+                self.after_goal_min_gap = min(self.after_goal_min_gap, gap)
+                self.after_goal_min_ttc = min(self.after_goal_min_ttc, ttc)
 
     def _update_motion(self, ego: np.ndarray, acc: float) -> None:
         if self._prev_acc is not None:
@@ -135,23 +169,26 @@ class EpisodeMetrics:
             self._prev_lat_rate = lat_rate
         self._prev_lat = ego[1]
 
-    def _update_ttc_rss(self, dx: np.ndarray, speeds: np.ndarray, ego_speed: float) -> None:
-        """TTC and RSS over the vehicles in the ego's lanes; ``dx`` [m], ``speeds`` [m/s], shape ``(m,)``."""
-        self._update_ttc_rss_lists(np.asarray(dx).tolist(), np.asarray(speeds).tolist(), float(ego_speed))
-
-    def _update_ttc_rss_lists(self, dx: list[float], speeds: list[float], ego_speed: float) -> None:
+    def _update_ttc_rss_lists(
+        self, dx: list[float], speeds: list[float], ego_speed: float
+    ) -> tuple[float, float]:
+        """TTC and RSS of one step; returns the step's smallest bumper gap [m] and TTC [s] (inf: none)."""
         unsafe = False
+        step_gap = step_ttc = math.inf
         for d, v in zip(dx, speeds, strict=True):
             gap = abs(d) - self.length
+            step_gap = min(step_gap, gap)
             if d >= 0:  # the ego is the rear vehicle
                 closing, v_rear, v_front = ego_speed - v, ego_speed, v
             else:
                 closing, v_rear, v_front = v - ego_speed, v, ego_speed
             if closing > 1e-9:
-                self.min_ttc = min(self.min_ttc, max(gap, 0.0) / closing)
+                step_ttc = min(step_ttc, max(gap, 0.0) / closing)
             unsafe = unsafe or gap < _rss_safe_distance_scalar(v_rear, v_front)
+        self.min_ttc = min(self.min_ttc, step_ttc)
         if unsafe:
             self.rss_seconds += self.dt
+        return step_gap, step_ttc
 
     def update_decision(self, mode_cost: float, abandoned: bool) -> None:
         """One decision period: its HMDP cost J and whether it was an Abandon."""
@@ -159,11 +196,20 @@ class EpisodeMetrics:
         self.aborts += int(abandoned)
 
     def record_goal(self, t: float) -> None:
+        """The goal was reached at t [s]; later steps are after the goal."""
         if self.time_to_goal is None and not self.collision:
             self.time_to_goal = t
             self.success = True
+            self.goal_time = t
 
-    def record_collision(self, at_fault: bool) -> None:
+    def start_window(self) -> None:
+        """The ego is handed to the post-goal window's IDM: the motion metrics stop."""
+        self.in_window = True
+
+    def record_collision(self, at_fault: bool, t: float, partner: str, phase: str) -> None:
+        """The ego collided at t [s] with the vehicle named ``partner``, in ``phase`` (COLLISION_PHASES)."""
+        if not self.collision:
+            self.collision_time, self.collision_with, self.collision_phase = t, partner, phase
         self.collision = True
         self.collision_at_fault = self.collision_at_fault or at_fault
         self.success = False
@@ -177,6 +223,9 @@ class EpisodeMetrics:
         result = {
             "collision": self.collision,
             "collision_at_fault": self.collision_at_fault,
+            "collision_time": None if self.collision_time is None else round(self.collision_time, 10),
+            "collision_with": self.collision_with,
+            "collision_phase": self.collision_phase,
             "success": self.success,
             "time_to_goal": self.time_to_goal,
             "aborts": self.aborts,
@@ -188,6 +237,9 @@ class EpisodeMetrics:
             "cost": float(self.cost),
             "min_gap_rear_during_change": finite(self.min_gap_rear_during_change),
             "duration": self.time,
+            "after_goal_time": None if self.goal_time is None else round(self.time - self.goal_time, 10),
+            "after_goal_min_gap": finite(self.after_goal_min_gap),
+            "after_goal_min_ttc": finite(self.after_goal_min_ttc),
         }
         for role in ROLES:
             result[f"min_gap_{role}"] = finite(self.min_gap[role])

@@ -34,6 +34,7 @@ class Snapshot:
 
     :param ego: ``(x [m], lat [m], heading [rad], speed [m/s])``
     :param crashed: per vehicle, stopped by a collision (the ego's partner included)
+    :param after_goal: the ego is in the post-goal window, driven by its IDM (config after_goal="idm")
     """
 
     time: float
@@ -41,6 +42,7 @@ class Snapshot:
     ego: tuple[float, float, float, float]
     ego_crashed: bool
     goal_reached: bool
+    after_goal: bool
     names: tuple[str, ...]
     x: np.ndarray
     lane: np.ndarray
@@ -54,7 +56,9 @@ class Snapshot:
         """The text written on the frame."""
         text = f"t = {self.time:4.1f} s   mode: {self.mode}"
         if self.ego_crashed:
-            return text + "   COLLISION"
+            return text + ("   post-goal window   COLLISION" if self.after_goal else "   COLLISION")
+        if self.after_goal:
+            return text + "   goal reached: post-goal window (ego on IDM)"
         return text + "   goal" if self.goal_reached else text
 
 

@@ -25,6 +25,28 @@ IDM_DISTANCE_WANTED = 5.0  # jam distance s0, bumper to bumper [m]
 IDM_TIME_WANTED = 1.5  # desired time headway T [s]
 IDM_DELTA = 4.0  # acceleration exponent []
 
+
+def idm_denominator(acc_max: np.ndarray | float) -> np.ndarray | float:
+    """2·sqrt(a_max·b) of the IDM's desired gap [m/s²], elementwise."""
+    return 2.0 * np.sqrt(acc_max * IDM_COMFORT_DECEL)
+
+
+def idm_acceleration(speed, target, gap, lead_speed, acc_max, denominator, brake_max: float = IDM_BRAKE_MAX):
+    """IDM acceleration [m/s²], elementwise, bounded to [-brake_max, acc_max].
+
+    :param speed: [m/s], >= 0
+    :param target: desired speed [m/s], > 0
+    :param gap: bumper-to-bumper gap to the leader [m] (inf: no leader, the interaction term is 0)
+    :param lead_speed: the leader's speed [m/s]
+    :param denominator: :func:`idm_denominator` of ``acc_max``
+    """
+    acc = acc_max * (1.0 - (speed / target) ** IDM_DELTA)
+    desired = IDM_DISTANCE_WANTED + speed * IDM_TIME_WANTED + speed * (speed - lead_speed) / denominator
+    ratio = desired / np.maximum(gap, 1e-2)
+    acc = acc - acc_max * ratio**2
+    return np.minimum(np.maximum(acc, -brake_max), acc_max)
+
+
 EgoOccupancy = tuple[float, float, "tuple[bool, bool] | np.ndarray"]
 """``(x [m], speed [m/s], lanes_occupied)`` of the ego; lanes_occupied indexable by lane (0, 1)."""
 
@@ -45,6 +67,7 @@ class Traffic:
         self.lane = np.array([v.lane for v in specs], dtype=np.int64)
         self.x = np.array([v.x for v in specs], dtype=float)
         self.speed = np.array([v.initial_speed for v in specs], dtype=float)
+        self.length = np.full(self.n, VEHICLE_LENGTH)  # [m]
         self.profiles = [v.profile for v in specs]
         self.is_profile = np.array([v.behavior == "profile" for v in specs], dtype=bool)
         self.acc_max = np.array([v.max_acceleration for v in specs], dtype=float)
@@ -60,7 +83,7 @@ class Traffic:
         self._idm_list = self._idm_index.tolist()
         idm_acc_max = self.acc_max[self._idm_index]
         self._idm_acc_max = idm_acc_max
-        self._idm_denominator = 2.0 * np.sqrt(idm_acc_max * IDM_COMFORT_DECEL)
+        self._idm_denominator = idm_denominator(idm_acc_max)
         self._idm_target = self._target[self._idm_index]
         self._idm_target_floor = np.maximum(self._idm_target, 1e-3)
         # A slice (a view, no gather) when the IDM vehicles are contiguous, as in random scenarios.
@@ -137,21 +160,14 @@ class Traffic:
 
     def _idm_subset_acceleration(self, ego: EgoOccupancy | None) -> np.ndarray:
         """IDM acceleration of the IDM vehicles [m/s²], shape ``(n_idm,)`` (crashes not applied)."""
-        acc_max = self._idm_acc_max
         target = (
             np.maximum(self._idm_targets(self.time), 1e-3) if self._idm_dynamic else self._idm_target_floor
         )
         speed = np.maximum(self.speed[self._idm_select], 0.0)
-        acc = acc_max * (1.0 - (speed / target) ** IDM_DELTA)
         gap_list, lead_list = self._leader_lists(ego)
         gap = np.array([gap_list[i] for i in self._idm_list])
         lead_speed = np.array([lead_list[i] for i in self._idm_list])
-        dv = speed - lead_speed
-        desired = IDM_DISTANCE_WANTED + speed * IDM_TIME_WANTED + speed * dv / self._idm_denominator
-        # No leader: an infinite gap, so the interaction term is exactly 0.
-        ratio = desired / np.maximum(gap, 1e-2)
-        acc = acc - acc_max * ratio**2
-        return np.minimum(np.maximum(acc, -IDM_BRAKE_MAX), acc_max)
+        return idm_acceleration(speed, target, gap, lead_speed, self._idm_acc_max, self._idm_denominator)
 
     def _idm_acceleration(self, ego: EgoOccupancy | None) -> np.ndarray:
         """IDM acceleration [m/s²] of every vehicle, shape ``(n,)``; 0 for profile vehicles."""

@@ -41,7 +41,7 @@ def run(agent_name: str, low_level: str) -> dict:
     """One episode of the paper scenario; decisions, low-level trace and frames at FRAME_TIMES."""
     config = {
         "scenario": "paper",
-        "terminate_on_goal": False,
+        "after_goal": "agent",  # the agents decide for the whole 11 s, as in the paper
         "low_level": low_level,
         "record_low_level": True,
     }

@@ -34,8 +34,16 @@ from agents.evaluation.report import markdown_table, write_csv, write_markdown
 from agents.evaluation.runner import EpisodeError, run_process, run_ray
 from agents.evaluation.statistics import summarise
 from agents.evaluation.store import EPISODES_FILE, RUN_FILE, EpisodesFileError, EpisodeWriter, read_episodes
-from agents.evaluation.tasks import EPISODE_SEED_RULE, SETTING_SUITES, SUITES, plan_tasks, suite_settings
+from agents.evaluation.tasks import (
+    AFTER_GOAL_DEFAULT,
+    EPISODE_SEED_RULE,
+    SETTING_SUITES,
+    SUITES,
+    plan_tasks,
+    suite_settings,
+)
 from agents.evaluation.videos import write_videos
+from hmdp_gym.config import AFTER_GOAL
 from hmdp_gym.scenarios.schema import load_scenario_file
 
 LOW_LEVELS = ("mpc", "ideal")
@@ -43,7 +51,7 @@ BACKENDS = ("process", "ray")
 DEFAULT_SUITES = ("random",)
 DEFAULT_EPISODES = 3  # per agent x setting: the default command finishes in a few minutes
 DEFAULT_OUT = "runs/benchmark"
-RESUME_KEYS = ("seed", "low_level", "full_duration", "model")  # arguments a resumed run must share
+RESUME_KEYS = ("seed", "low_level", "after_goal", "model")  # arguments a resumed run must share
 
 EPILOG = """examples:
   hmdp-benchmark                                    all agents, every random setting, 3 episodes each
@@ -107,9 +115,12 @@ def _episodes(parser: argparse.ArgumentParser) -> None:
         help="low-level controller of the env (default: mpc)",
     )
     group.add_argument(
-        "--full-duration",
-        action="store_true",
-        help="run every episode to its scenario's duration instead of ending it at the goal",
+        "--after-goal",
+        choices=AFTER_GOAL,
+        default=AFTER_GOAL_DEFAULT,
+        help="what follows the goal: idm (a post-goal window of the env's after_goal_duration with the ego "
+        "on IDM, then the end), terminate (the end) or agent (the agent decides on until the scenario's "
+        f"duration) (default: {AFTER_GOAL_DEFAULT}, the env's)",
     )
 
 
@@ -344,7 +355,7 @@ def _meta(args: argparse.Namespace, setup: Setup, argv: Sequence[str] | None, pl
             "episodes": args.episodes,
             "seed": args.seed,
             "low_level": args.low_level,
-            "full_duration": args.full_duration,
+            "after_goal": args.after_goal,
             "model": args.model,
         },
         "suites": setup.suites,
@@ -352,7 +363,7 @@ def _meta(args: argparse.Namespace, setup: Setup, argv: Sequence[str] | None, pl
         "models": setup.models,
         "episode_seed_rule": EPISODE_SEED_RULE,
         "skipped_agents": dict(setup.skipped),
-        "env_config": provenance.env_config_snapshot(args.low_level, args.full_duration),
+        "env_config": provenance.env_config_snapshot(args.low_level, args.after_goal),
         "episodes_planned": planned,
     }
 
@@ -433,7 +444,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.seed,
         args.low_level,
         setup.files,
-        args.full_duration,
+        args.after_goal,
         setup.models,
     )
     episodes_file = setup.out / EPISODES_FILE

@@ -49,16 +49,9 @@ def git_state() -> tuple[str | None, bool | None]:
     return commit or None, bool(status.strip())
 
 
-def _env_config_snapshot(low_level: str, full_duration: bool) -> dict:
-    env = gym.make(hmdp_gym.ENV_ID, config={"low_level": low_level, "terminate_on_goal": not full_duration})
-    config = {k: v for k, v in env.unwrapped.config.items() if k not in ("scenario", "traffic_settings")}
-    env.close()
-    return json.loads(json.dumps(config, default=str))
-
-
-def env_config_snapshot(low_level: str, full_duration: bool) -> dict:
+def env_config_snapshot(low_level: str, after_goal: str) -> dict:
     """The env's resolved config for a benchmark's settings, without the per-suite scenario keys."""
-    env = gym.make(hmdp_gym.ENV_ID, config={"low_level": low_level, "terminate_on_goal": not full_duration})
+    env = gym.make(hmdp_gym.ENV_ID, config={"low_level": low_level, "after_goal": after_goal})
     config = {k: v for k, v in env.unwrapped.config.items() if k not in ("scenario", "traffic_settings")}
     env.close()
     return json.loads(json.dumps(config, default=str))

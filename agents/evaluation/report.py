@@ -8,6 +8,9 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
+from agents.evaluation.statistics import phase_column
+from hmdp_gym.metrics import COLLISION_PHASES
+
 
 def _fmt(value: float | None, digits: int = 2) -> str:
     if value is None:
@@ -27,18 +30,28 @@ def _rate(rate: float, low: float, high: float) -> str:
 
 
 MD_HEADER = (
-    "| agent | suite | episodes | collisions (at fault) | collision rate [95% CI] | success [95% CI] "
+    "| agent | suite | episodes | collisions (at fault) | collisions before / during change / after goal "
+    "| collision rate [95% CI] | success [95% CI] "
     "| time to goal [s] | min gap [m] mean / worst | min TTC [s] median / worst | RSS [s] | aborts "
     "| max jerk [m/s³] | cost J | decision [ms] mean / p99 |"
 )
 MD_NOTE = (
     'Collision rates carry a 95% Wilson interval; "at fault" excludes rear-end hits on an ego lying wholly '
-    "in the hitter's lane. Time to goal: mean ± standard deviation over successful episodes. Min gap: "
+    "in the hitter's lane. Collisions by phase: before the lane change, during it (a QLC or Return in progress "
+    "or the ego's body over the target lane), after the goal (the post-goal window). Time to goal: mean ± standard deviation over successful episodes. Min gap: "
     "bumper-to-bumper gap to any of Or, Og, Ob while the ego's body overlaps its lane (negative: overlap). "
     "Min TTC: median over episodes (∞: never closing on anything) and worst. RSS: seconds below the RSS safe "
     "distance. Aborts: Returns per episode. Max jerk, cost J: means (± std). Decision time: wall clock per "
     "decision on this machine. summary.csv has every column, with standard deviations."
 )
+
+
+AFTER_GOAL_TEXT = {
+    "idm": "at the goal a {duration:g} s post-goal window follows (the ego on IDM), then the episode ends",
+    "terminate": "episodes end at the goal",
+    "agent": "the agent decides until the scenario's duration",
+}
+"""What the benchmark's ``--after-goal`` means, for ``summary.md``."""
 
 
 def markdown_table(rows: Sequence[dict]) -> str:
@@ -47,6 +60,7 @@ def markdown_table(rows: Sequence[dict]) -> str:
     for r in rows:
         lines.append(
             f"| {r['agent']} | {r['suite']} | {r['episodes']} | {r['collisions']} ({r['collisions_at_fault']}) "
+            f"| {' / '.join(str(r[phase_column(p)]) for p in COLLISION_PHASES)} "
             f"| {_rate(r['collision_rate'], r['collision_rate_low'], r['collision_rate_high'])} "
             f"| {_rate(r['success_rate'], r['success_rate_low'], r['success_rate_high'])} "
             f"| {_pm(r['time_to_goal_mean'], r['time_to_goal_std'])} "
@@ -96,7 +110,7 @@ def write_markdown(path: Path, rows: Sequence[dict], setting_rows: Sequence[dict
         "",
         f"hmdp-gym {meta['version']}, git commit `{commit}`{dirty}. Low level `{meta['arguments']['low_level']}`; "
         f"{meta['arguments']['episodes']} episode(s) per agent x setting (fixed scenarios: 1); base seed "
-        f"{meta['arguments']['seed']}; episodes end {'at the scenario duration' if meta['arguments']['full_duration'] else 'at the goal'}.",
+        f"{meta['arguments']['seed']}; {AFTER_GOAL_TEXT[meta['arguments']['after_goal']].format(duration=meta['env_config']['after_goal_duration'])}.",
         f"Suites: {suites}.",
         "",
         MD_NOTE,

@@ -14,6 +14,7 @@ import numpy as np
 
 from agents import AGENT_NAMES
 from agents.evaluation.tasks import SUITES
+from hmdp_gym.metrics import COLLISION_PHASES
 from hmdp_gym.roles import ROLES
 
 Z_95 = 1.959963984540054  # standard normal quantile of 0.975
@@ -109,6 +110,8 @@ def summarise(records: Sequence[dict], by: Sequence[str] = ("agent", "suite")) -
             decision_time_mean_ms=1e3 * float(np.mean(times)) if times else None,
             decision_time_p99_ms=1e3 * float(np.percentile(times, 99)) if times else None,
         )
+        for phase in COLLISION_PHASES:
+            row[phase_column(phase)] = sum(m.get("collision_phase") == phase for m in metrics)
         for role in ROLES:
             row[f"min_gap_{role}_worst"] = _min(m[f"min_gap_{role}"] for m in metrics)
         spread = {
@@ -121,6 +124,11 @@ def summarise(records: Sequence[dict], by: Sequence[str] = ("agent", "suite")) -
             row[f"{key}_std"] = _std(values)
         rows.append(row)
     return rows
+
+
+def phase_column(phase: str) -> str:
+    """The summary column counting the collisions of a phase, e.g. ``collisions_after_goal``."""
+    return "collisions_" + phase.replace("-", "_")
 
 
 def group_order(group: tuple, by: Sequence[str]) -> tuple:

@@ -17,10 +17,12 @@ from typing import Any
 import numpy as np
 
 from hmdp_gym import scenarios
+from hmdp_gym.config import env_defaults
 
 SUITES = ("paper", "random", "nominal", "adversarial")
 FIXED_SUITES = ("paper", "file")  # deterministic single scenarios: one episode per agent
 SETTING_SUITES = ("random", "adversarial")  # suites with named settings to choose from
+AFTER_GOAL_DEFAULT = env_defaults()["after_goal"]
 EPISODE_SEED_RULE = "sha256(f'{seed}/{suite}/{setting}/{index}')[:4] little-endian"
 
 
@@ -44,7 +46,8 @@ class EpisodeTask:
     :param index: episode number within agent x setting
     :param seed: the env's (and agent's) seed, from :func:`episode_seed`
     :param scenario_file: the JSON file of a ``"file"`` suite setting
-    :param full_duration: run to the scenario's duration instead of ending at the goal
+    :param after_goal: the env's ``after_goal``: ``"idm"`` (a post-goal window, the env's default),
+        ``"terminate"`` or ``"agent"``
     :param model_path: an RL agent's model file (None: the shipped one)
     """
 
@@ -55,7 +58,7 @@ class EpisodeTask:
     seed: int
     low_level: str = "mpc"
     scenario_file: str | None = None
-    full_duration: bool = False
+    after_goal: str = AFTER_GOAL_DEFAULT
     model_path: str | None = None
 
     @property
@@ -81,7 +84,7 @@ def episode_seed(base_seed: int, suite: str, setting: str, index: int) -> int:
 
 def env_config(task: EpisodeTask) -> dict:
     """The ``hmdp-lane-change-v0`` config of a task's episode."""
-    config: dict[str, Any] = {"low_level": task.low_level, "terminate_on_goal": not task.full_duration}
+    config: dict[str, Any] = {"low_level": task.low_level, "after_goal": task.after_goal}
     if task.suite == "random":
         config.update(scenario="random", traffic_settings=[task.setting])
     elif task.suite in ("paper", "nominal"):
@@ -102,7 +105,7 @@ def plan_tasks(
     seed: int,
     low_level: str = "mpc",
     files: dict[str, str] | None = None,
-    full_duration: bool = False,
+    after_goal: str = AFTER_GOAL_DEFAULT,
     models: dict[str, str] | None = None,
 ) -> list[EpisodeTask]:
     """Every (agent, suite, setting, index) to run, ordered so that all agents advance together.
@@ -126,7 +129,7 @@ def plan_tasks(
                             seed=seed_i,
                             low_level=low_level,
                             scenario_file=(files or {}).get(setting) if suite == "file" else None,
-                            full_duration=full_duration,
+                            after_goal=after_goal,
                             model_path=(models or {}).get(agent),
                         )
                     )

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from hmdp_gym.constants import MAX_SPEED, VEHICLE_LENGTH
+from hmdp_gym.constants import IDM_MAX_ACCELERATION, MAX_SPEED, VEHICLE_LENGTH
 
 LANES = ("right", "left")
 """Lane names; the index is the lane's number in the env (0 = right = original lane)."""
@@ -77,7 +77,7 @@ class VehicleSpec:
     x: float  # centre position [m]
     profile: SpeedProfile
     behavior: str = "idm"
-    max_acceleration: float = 3.0  # IDM a_max [m/s²]
+    max_acceleration: float = IDM_MAX_ACCELERATION  # IDM a_max [m/s²]
 
     @property
     def initial_speed(self) -> float:
@@ -179,7 +179,9 @@ def parse_scenario(data: Any, path: str = "scenario", name: str = "custom") -> S
         behavior = raw.get("behavior", "idm")
         if behavior not in BEHAVIORS:
             _fail(f"{p}.behavior", f'expected "idm" or "profile", got {behavior!r}')
-        max_acc = _number(raw.get("max_acceleration", 3.0), f"{p}.max_acceleration", positive=True)
+        max_acc = _number(
+            raw.get("max_acceleration", IDM_MAX_ACCELERATION), f"{p}.max_acceleration", positive=True
+        )
         if max_acc > 10.0:
             _fail(f"{p}.max_acceleration", f"must be <= 10 m/s², got {max_acc!r}")
         if "max_acceleration" in raw and behavior != "idm":

@@ -232,7 +232,7 @@ def test_actions_outside_the_space_raise():
 
 def _drive(scenario, plan, low_level="ideal", **config):
     """Run ``plan`` (a mode per 0.1 s step); return arrays of time, x, lat, speed and the infos."""
-    env = make(scenario, low_level=low_level, policy_frequency=10, terminate_on_goal=False, **config)
+    env = make(scenario, low_level=low_level, policy_frequency=10, after_goal="agent", **config)
     _, info = env.reset(seed=0)
     record = [(0.0, info["ego"]["x"], info["ego"]["y"], info["ego"]["speed"])]
     infos = [info]
@@ -296,7 +296,7 @@ def test_mpc_tracks_a_full_qlc():
 
 
 def test_the_mpc_step_follows_the_simulation_frequency():
-    config = {"simulation_frequency": 20, "policy_frequency": 20, "terminate_on_goal": False}
+    config = {"simulation_frequency": 20, "policy_frequency": 20, "after_goal": "agent"}
     env = make(EMPTY, low_level="mpc", **config)
     assert env.unwrapped.config["mpc"]["dt"] == 0.05
     env.reset(seed=0)

@@ -185,7 +185,7 @@ def _cut_in_run(cut_in: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             "scenario": scenario,
             "low_level": "ideal",
             "policy_frequency": 10,
-            "terminate_on_goal": False,
+            "after_goal": "agent",
         },
     )
     env.reset(seed=0)

@@ -15,6 +15,7 @@ import pytest
 
 from agents.evaluation import runner
 from agents.evaluation.cli import main
+from agents.evaluation.report import markdown_table
 from agents.evaluation.statistics import summarise, wilson_interval
 from agents.evaluation.store import EpisodesFileError, comparable, read_episodes
 from agents.evaluation.tasks import episode_seed, plan_tasks
@@ -74,9 +75,12 @@ def test_wilson_interval_matches_hand_computed_values():
     assert wilson_interval(0, 0) == (0.0, 1.0)
 
 
-def _fake(agent: str, index: int, collision: bool, success: bool, ttg, ttc, times, at_fault=None) -> dict:
+def _fake(
+    agent: str, index: int, collision: bool, success: bool, ttg, ttc, times, at_fault=None, phase=None
+) -> dict:
     metrics = {
         "collision": collision, "collision_at_fault": collision if at_fault is None else at_fault,
+        "collision_phase": phase,
         "success": success, "time_to_goal": ttg, "aborts": 1, "min_ttc": ttc, "rss_seconds": 0.5,
         "max_jerk": 10.0, "max_lateral_acceleration": 1.0, "mean_speed": 20.0, "cost": 30.0,
         "min_gap_rear_during_change": None, "duration": 5.0, "min_gap_Or": 40.0, "min_gap_Og": 12.0, "min_gap_Ob": None,
@@ -87,13 +91,16 @@ def _fake(agent: str, index: int, collision: bool, success: bool, ttg, ttc, time
 
 def test_summary_statistics():
     records = [
-        _fake("rule-based", 0, True, False, None, 0.0, [0.001, 0.002], at_fault=False),
+        _fake("rule-based", 0, True, False, None, 0.0, [0.001, 0.002], at_fault=False, phase="after-goal"),
         _fake("rule-based", 1, False, True, 3.0, 2.0, [0.003]),
         _fake("rule-based", 2, False, True, 5.0, None, [0.004] * 97),
-        _fake("rule-based", 3, True, False, None, 0.0, [0.100], at_fault=True),
+        _fake("rule-based", 3, True, False, None, 0.0, [0.100], at_fault=True, phase="during-change"),
     ]
     (row,) = summarise(records)
     assert (row["episodes"], row["collisions"], row["collisions_at_fault"], row["successes"]) == (4, 2, 1, 2)
+    phases = (row["collisions_before_change"], row["collisions_during_change"], row["collisions_after_goal"])
+    assert phases == (0, 1, 1)
+    assert "| 2 (1) | 0 / 1 / 1 |" in markdown_table([row])
     assert (row["collision_rate_low"], row["collision_rate_high"]) == pytest.approx(wilson_interval(2, 4))
     assert row["time_to_goal_mean"] == 4.0  # successful episodes only
     assert row["min_ttc_worst"] == 0.0 and row["min_ttc_median"] == 1.0  # None counts as never closing (inf)
@@ -305,6 +312,28 @@ def test_bad_arguments_fail_at_once(args, named, tmp_path, capsys, no_episodes):
     assert named in capsys.readouterr().err
     assert not (out / "episodes.jsonl").exists()
     assert time.perf_counter() - start < 10.0
+
+
+def test_resume_refuses_a_changed_after_goal(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["--agents", "rule-based", "--suite", "paper", "--after-goal", "terminate", "--low-level", "ideal",
+                 "--workers", "1", "--no-plots", "--no-progress", "--out", str(out)]) == 0  # fmt: skip
+    with pytest.raises(SystemExit) as error:
+        main(
+            [
+                "--agents",
+                "rule-based",
+                "--suite",
+                "paper",
+                "--low-level",
+                "ideal",
+                "--resume",
+                "--out",
+                str(out),
+            ]
+        )
+    assert error.value.code == 2
+    assert "used --after-goal 'terminate', not 'idm'" in capsys.readouterr().err
 
 
 def test_explicit_agent_without_a_model_fails_at_once(tmp_path, capsys, no_episodes):

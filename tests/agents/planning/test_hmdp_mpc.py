@@ -40,7 +40,7 @@ PAPER_TIMELINE = [  # (time [s], s(t), a(t)) in the env's time convention (READM
 
 @pytest.fixture(scope="module")
 def paper_runs():
-    config = {"scenario": "paper", "terminate_on_goal": False}
+    config = {"scenario": "paper", "after_goal": "agent"}
     return {name: play(name, config) for name in ("hmdp-mpc", "rule-based")}
 
 
@@ -82,8 +82,13 @@ def check_theorems(infos, diagnostics, observations, costs) -> None:
     assert infos[-1]["success"], "the goal is reached"
 
 
+# The theorems are about reaching the goal; what follows it is not the HMDP's (the nominal scenarios'
+# scripted vehicles react to nothing, so one may rear-end the ego after the goal).
+THEOREM_CONFIG = {"low_level": "ideal", "after_goal": "terminate"}
+
+
 def test_theorems_hold_on_nominal_scenarios():
-    config = {"scenario": "nominal", "low_level": "ideal"}
+    config = {"scenario": "nominal", **THEOREM_CONFIG}
     costs = dict(hmdp.DEFAULT_COSTS)
     for seed in range(50):
         infos, diagnostics, observations = play("hmdp-mpc", config, seed=seed)
@@ -129,7 +134,7 @@ def test_theorems_property(ego_speed, or_x, ob_gap, og_gap, ob_dv, og_dv, ob_acc
         ],
         "duration": duration,
     }
-    infos, diagnostics, observations = play("hmdp-mpc", {"scenario": scenario, "low_level": "ideal"})
+    infos, diagnostics, observations = play("hmdp-mpc", {"scenario": scenario, **THEOREM_CONFIG})
     assume(diagnostics[0]["feasible"])  # the theorems start from a feasible first decision
     check_theorems(infos, diagnostics, observations, dict(hmdp.DEFAULT_COSTS))
 
