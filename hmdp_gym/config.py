@@ -17,6 +17,7 @@ from hmdp_gym import hmdp, scenarios
 from hmdp_gym.constants import D_SAFE, LANE_WIDTH, T_QLC, VEHICLE_WIDTH
 from hmdp_gym.mpc import MPC_DEFAULTS
 from hmdp_gym.mpc import validate_config as validate_mpc_config
+from hmdp_gym.replay import REPLAY_MODES
 from hmdp_gym.scenarios.schema import Scenario, load_scenario_file, parse_scenario
 
 SCENARIO_KINDS = ("paper", "random", "nominal")
@@ -53,6 +54,7 @@ def env_defaults() -> dict:
         "collision_reward": -100.0,  # added to the reward on collision
         "after_goal": "idm",  # at the goal: "idm" (window, then end) | "terminate" | "agent" (to duration)
         "after_goal_duration": 5.0,  # length of the post-goal window of after_goal="idm" [s]
+        "replay": "reactive",  # recorded vehicles: "reactive" (IDM once the ego cuts in) | "log"
         "vehicles_count": 8,  # K nearest vehicles in the observation
         "perception_distance": 200.0,  # vehicles farther than this are not observed [m]
         "record_low_level": False,  # add info["low_level"]: every T_l step of the decision period
@@ -143,6 +145,8 @@ def validate_config(config: dict) -> None:
         raise ValueError(
             f"config.after_goal: expected one of {list(AFTER_GOAL)}, got {config['after_goal']!r}"
         )
+    if config["replay"] not in REPLAY_MODES:
+        raise ValueError(f"config.replay: expected one of {list(REPLAY_MODES)}, got {config['replay']!r}")
     if not isinstance(config["record_low_level"], bool):
         raise ValueError(
             f"config.record_low_level: expected true or false, got {config['record_low_level']!r}"

@@ -21,7 +21,7 @@ from highway_env.envs.common.abstract import AbstractEnv
 
 from hmdp_gym import hmdp, observation, scenarios
 from hmdp_gym.after_goal import EgoFollower, window_steps
-from hmdp_gym.collision import rectangles_intersect
+from hmdp_gym.collision import at_fault
 from hmdp_gym.config import (
     UNUSED_BASE_KEYS,
     env_defaults,
@@ -35,8 +35,8 @@ from hmdp_gym.hmdp import Mode
 from hmdp_gym.metrics import EpisodeMetrics, _lanes_overlapped, collision_phase
 from hmdp_gym.mpc import MPCController
 from hmdp_gym.rendering import Renderer, Snapshot
-from hmdp_gym.roles import role_gaps
 from hmdp_gym.scenarios.schema import LANES, Scenario, parse_scenario
+from hmdp_gym.surroundings import Surroundings
 from hmdp_gym.traffic import Traffic
 
 LowLevelCallback = Callable[["LaneChangeEnv"], None]
@@ -117,15 +117,16 @@ class LaneChangeEnv(AbstractEnv):
         self.ego_state = np.array([self.scenario.ego_x, 0.0, 0.0, self.scenario.ego_speed])
         self.ego_acceleration = 0.0
         self.ref_speed = self.scenario.ego_speed
-        self.traffic = Traffic(self.scenario)
-        self._lane_lat = (self.traffic.lane * cfg["lane_width"]).tolist()  # lanes never change [m]
-        self._others_table: np.ndarray | None = None
+        self.traffic = Traffic(self.scenario, cfg["replay"])
+        self._lane_lat = self.traffic.lane * cfg["lane_width"]  # lanes never change [m]
+        self._surroundings: Surroundings | None = None
         self.crashed = False
         self._last_hit: int | None = None
         self.goal_reached = False
         self.follower: EgoFollower | None = None  # the ego's driver in the post-goal window
         self.controller = self._controller() if cfg["low_level"] == "mpc" else None
         self.metrics = EpisodeMetrics(cfg["lane_width"], VEHICLE_LENGTH, cfg["vehicle_width"], self.dt)
+        self._window_end = self.scenario.duration if self.scenario.recorded else math.inf  # [s]
         if self._renderer is not None:
             self._renderer.reset()
         obs = self._observe()
@@ -225,16 +226,17 @@ class LaneChangeEnv(AbstractEnv):
         else:
             self._mpc_step(t1)
         self.traffic.step(dt, ego=(ego_x, ego_speed, overlapped))
-        self._others_table = None
+        self._surroundings = None
         self.traffic.mark_same_lane_collisions()
         self.time = t1
         self.reference.update(t1)
+        view = self._view()
         self.metrics.update_low_level(
-            t1, self.ego_state, self.ego_acceleration, self._others(), self.traffic.lane
+            t1, self.ego_state, self.ego_acceleration, view.table, view.lane, view.length
         )
         if self.config["record_low_level"]:
             self._trace.append(self._low_level_record())
-        hit = self._collisions()
+        hit = self._view().first_hit(self.ego_state, self.config["vehicle_width"])
         if hit is not None:
             self.crashed = True
             self._last_hit = hit
@@ -246,7 +248,7 @@ class LaneChangeEnv(AbstractEnv):
 
     def _post_goal_window(self) -> None:
         """after_goal="idm": ``after_goal_duration`` more seconds with the ego on IDM in its lane,
-        ended early by a collision (README, The environment)."""
+        ended early by a collision or where a recorded scenario's recording ends (README, The environment)."""
         cfg = self.config
         self.follower = EgoFollower(
             lane=self.reference.lane,
@@ -255,20 +257,21 @@ class LaneChangeEnv(AbstractEnv):
             length=VEHICLE_LENGTH,
         )
         self.metrics.start_window()
-        for _ in range(window_steps(cfg["after_goal_duration"], self.dt)):
+        duration = min(cfg["after_goal_duration"], self._window_end - self.time)
+        for _ in range(window_steps(duration, self.dt)):
             self._low_level_step()
             if self.crashed:
                 break
 
     def _follower_step(self) -> None:
-        traffic = self.traffic
+        view = self._view()
         acc = self.follower.acceleration(
             float(self.ego_state[0]),
             float(self.ego_state[3]),
-            traffic.x.tolist(),
-            traffic.speed.tolist(),
-            traffic.lane.tolist(),
-            traffic.length.tolist(),
+            view.table[:, 0].tolist(),
+            view.table[:, 2].tolist(),
+            view.lane.tolist(),
+            view.length.tolist(),
         )
         self.ego_state, self.ego_acceleration = self.follower.step(self.ego_state, acc, self.dt)
 
@@ -317,62 +320,43 @@ class LaneChangeEnv(AbstractEnv):
         self.ego_acceleration = (self.ego_state[3] - previous_speed) / self.dt
         self.ref_speed = float(ref_speed[0])
 
-    def _collisions(self) -> int | None:
-        """Index of a vehicle whose body intersects the ego's, or None (oriented rectangles)."""
-        if self.traffic.n == 0:
-            return None
-        width = self.config["vehicle_width"]
-        reach = VEHICLE_LENGTH + width  # no intersection beyond this centre distance on either axis [m]
-        ego_x, ego_lat, heading = float(self.ego_state[0]), float(self.ego_state[1]), float(self.ego_state[2])
-        for i, (x, lat) in enumerate(zip(self.traffic.x.tolist(), self._lane_lat, strict=True)):
-            dx, dy = x - ego_x, lat - ego_lat
-            if (
-                abs(dx) < reach
-                and abs(dy) < reach
-                and rectangles_intersect(dx, dy, heading, VEHICLE_LENGTH, width)
-            ):
-                return i
-        return None
-
     def _mpc_obstacles(self) -> np.ndarray:
         """What the MPC keeps clear of: all vehicles but those behind in the lane the ego holds.
 
         A follower in the ego's own lane is left to its driver (as the planner's C3 and the
         ``collision_at_fault`` rule do); otherwise it would push the ego forward or sideways.
         """
-        others = self._others()
+        view = self._view()
         if self.reference.manoeuvre is not None and not self.reference.lateral_complete(self.time):
-            return others
-        follower = (self.traffic.lane == self.reference.lane) & (self.traffic.x < self.ego_state[0])
-        return others[~follower]
+            return view.table
+        return view.table[~view.followers(self.reference.lane, self.ego_state[0])]
 
-    def _others(self) -> np.ndarray:
-        """Surrounding vehicles now, rows ``[x, lat, speed, sensed acceleration]``, shape ``(n, 4)``.
-
-        Built once per low-level step and shared by the MPC, the metrics and the observation.
-        """
-        table = self._others_table
-        if table is None:
-            traffic = self.traffic
-            table = np.empty((traffic.n, 4))
-            table[:, 0] = traffic.x
-            table[:, 1] = self._lane_lat
-            table[:, 2] = traffic.speed
-            table[:, 3] = traffic.sensed_acceleration
-            self._others_table = table
-        return table
+    def _view(self) -> Surroundings:
+        """The vehicles present now, built once per low-level step (MPC, metrics, observation, ...)."""
+        if self._surroundings is None:
+            self._surroundings = Surroundings(self.traffic, self._lane_lat)
+        return self._surroundings
 
     def _at_fault(self, index: int) -> bool:
-        """The ego is not at fault when rear-ended while its body lies wholly in the hitter's lane."""
-        lane_w, width = self.config["lane_width"], self.config["vehicle_width"]
-        behind = self.traffic.x[index] < self.ego_state[0]
-        offset = abs(self.ego_state[1] - self.traffic.lane[index] * lane_w)
-        inside = offset <= 0.5 * (lane_w - width) + 1e-6
-        return not (behind and inside)
+        """The ego is not at fault when rear-ended while its body lies wholly in the hitter's lane, nor
+        when the hitter entered its lane in this very step (a recorded lane change into the ego)."""
+        traffic = self.traffic
+        entered = traffic.enter[index]
+        if entered > 0.0 and entered > self.time - self.dt + 1e-9:
+            return False
+        ego_x, ego_lat = float(self.ego_state[0]), float(self.ego_state[1])
+        return at_fault(
+            ego_x,
+            ego_lat,
+            float(traffic.x[index]),
+            float(self._lane_lat[index]),
+            self.config["lane_width"],
+            self.config["vehicle_width"],
+        )
 
     def _low_level_record(self) -> dict:
         """One T_l step for plots: time [s], whether the post-goal window runs, ego state and every
-        vehicle's x [m] and speed [m/s]."""
+        present vehicle's x [m], speed [m/s] and lane."""
         x, lat, heading, speed = (float(v) for v in self.ego_state)
         return {
             "time": round(self.time, 10),
@@ -384,14 +368,7 @@ class LaneChangeEnv(AbstractEnv):
                 "speed": speed,
                 "acceleration": float(self.ego_acceleration),
             },
-            "vehicles": {
-                name: {
-                    "x": float(self.traffic.x[i]),
-                    "speed": float(self.traffic.speed[i]),
-                    "lane": LANES[int(self.traffic.lane[i])],
-                }
-                for i, name in enumerate(self.traffic.names)
-            },
+            "vehicles": self._view().record(),
         }
 
     # ----------------------------------------------------------------- observation / info
@@ -402,21 +379,22 @@ class LaneChangeEnv(AbstractEnv):
         return (min(float(manoeuvre_time(self.time, m.start_time)), m.duration), m.duration, m.start_lat)
 
     def _observe(self) -> np.ndarray:
-        others = self._others()
+        view = self._view()
         return observation.encode(
             self.ego_state,
             self.mode,
             self._manoeuvre_features(),
             self.reference.lane,
             self.ego_acceleration,
-            others,
+            view.table,
+            view.length,
             self.config["vehicles_count"],
             self.config["perception_distance"],
         )
 
     def _info(self, hmdp_action: hmdp.Action | None, invalid: bool) -> dict:
         lane_w = self.config["lane_width"]
-        gaps = role_gaps(self.traffic.x - self.ego_state[0], self.traffic.lane, VEHICLE_LENGTH)
+        gaps = self._view().gaps(float(self.ego_state[0]))
         return {
             "mode": self.mode.label,
             "hmdp_action": None if hmdp_action is None else hmdp_action.label,
@@ -448,7 +426,8 @@ class LaneChangeEnv(AbstractEnv):
     # ----------------------------------------------------------------- rendering
     def snapshot(self) -> Snapshot:
         """The state of this instant as a frame shows it (a copy: later steps do not change it)."""
-        crashed = self.traffic.crashed.copy()
+        traffic, active = self.traffic, self.traffic.active
+        crashed = traffic.crashed.copy()
         if self.crashed and self._last_hit is not None:
             crashed[self._last_hit] = True
         return Snapshot(
@@ -458,11 +437,13 @@ class LaneChangeEnv(AbstractEnv):
             ego_crashed=self.crashed,
             goal_reached=self.goal_reached,
             after_goal=self.follower is not None,
-            names=tuple(self.traffic.names),
-            x=self.traffic.x.copy(),
-            lane=self.traffic.lane.copy(),
-            speed=self.traffic.speed.copy(),
-            crashed=crashed,
+            names=tuple(traffic.names[i] for i in active.tolist()),
+            x=traffic.x[active],
+            lane=traffic.lane[active],
+            speed=traffic.speed[active],
+            length=traffic.length[active],
+            width=traffic.width[active],
+            crashed=crashed[active],
             lane_width=self.config["lane_width"],
             vehicle_width=self.config["vehicle_width"],
         )

@@ -76,8 +76,8 @@ class EpisodeMetrics:
     when the ego is handed to the IDM of the post-goal window (:meth:`start_window`).
 
     :param lane_width: [m]
-    :param vehicle_length: [m]
-    :param vehicle_width: [m]
+    :param vehicle_length: the ego's length [m]
+    :param vehicle_width: the ego's width [m]
     :param dt: low-level step [s]
     """
 
@@ -119,12 +119,14 @@ class EpisodeMetrics:
         ego_acceleration: float,
         others: np.ndarray,
         lanes: np.ndarray,
+        lengths: np.ndarray,
     ) -> None:
-        """One low-level step.
+        """One low-level step; gaps are bumper to bumper with each vehicle's length.
 
         :param ego: ``[x, lat, heading, speed]``
         :param others: ``(n, 3)`` rows ``[x, lat, speed]``
         :param lanes: ``(n,)`` lane of each vehicle
+        :param lengths: ``(n,)`` length of each vehicle [m]
         """
         self.time = t
         after_goal = self.goal_time is not None
@@ -138,20 +140,24 @@ class EpisodeMetrics:
         ego_x, ego_lat = float(ego[0]), float(ego[1])
         dx = [x - ego_x for x in others[:, 0].tolist()]
         lane_list = lanes.tolist() if isinstance(lanes, np.ndarray) else list(lanes)
+        half = 0.5 * self.length
+        reach = [half + 0.5 * length for length in np.asarray(lengths).tolist()]
         overlapped = _lanes_overlapped(ego_lat, self.lane_width, self.width)
-        for role, gap in role_gaps(dx, lane_list, self.length).items():
+        for role, gap in role_gaps(dx, lane_list, reach).items():
             if gap is not None and overlapped[ROLE_LANES[role]]:
                 self.min_gap[role] = min(self.min_gap[role], gap)
         if overlapped[1] and ego_lat > 0.5 * self.width:  # body over the lane line, not just touching
-            rear_left = [d for d, lane in zip(dx, lane_list, strict=True) if lane == 1 and d < 0]
+            rear_left = [
+                (d, r) for d, r, lane in zip(dx, reach, lane_list, strict=True) if lane == 1 and d < 0
+            ]
             if rear_left:
-                gap = -max(rear_left) - self.length
-                self.min_gap_rear_during_change = min(self.min_gap_rear_during_change, gap)
+                d, r = max(rear_left)
+                self.min_gap_rear_during_change = min(self.min_gap_rear_during_change, -d - r)
         mine = [i for i, lane in enumerate(lane_list) if overlapped[lane]]
         if mine:
             speeds = others[:, 2].tolist()
             gap, ttc = self._update_ttc_rss_lists(
-                [dx[i] for i in mine], [speeds[i] for i in mine], float(ego[3])
+                [dx[i] for i in mine], [speeds[i] for i in mine], [reach[i] for i in mine], float(ego[3])
             )
             if after_goal:
                 self.after_goal_min_gap = min(self.after_goal_min_gap, gap)
@@ -170,13 +176,14 @@ class EpisodeMetrics:
         self._prev_lat = ego[1]
 
     def _update_ttc_rss_lists(
-        self, dx: list[float], speeds: list[float], ego_speed: float
+        self, dx: list[float], speeds: list[float], reach: list[float], ego_speed: float
     ) -> tuple[float, float]:
-        """TTC and RSS of one step; returns the step's smallest bumper gap [m] and TTC [s] (inf: none)."""
+        """TTC and RSS of one step over vehicles at ``dx`` [m] with ``speeds`` [m/s], touching the
+        ego at centre distance ``reach`` [m]; returns the step's smallest bumper gap [m] and TTC [s]."""
         unsafe = False
         step_gap = step_ttc = math.inf
-        for d, v in zip(dx, speeds, strict=True):
-            gap = abs(d) - self.length
+        for d, v, r in zip(dx, speeds, reach, strict=True):
+            gap = abs(d) - r
             step_gap = min(step_gap, gap)
             if d >= 0:  # the ego is the rear vehicle
                 closing, v_rear, v_front = ego_speed - v, ego_speed, v

@@ -11,7 +11,7 @@ Layout, all in SI units (float64), shape ``(EGO_FEATURES + K * VEHICLE_FEATURES,
   by longitudinal distance; rows of ``presence`` (1/0), ``dx`` [m]
   (centre to centre, positive ahead), ``dy`` [m] (lateral, positive towards the left lane),
   ``dv`` [m/s] (their speed minus the ego's), ``acceleration`` [m/s²] (sensed looking back over
-  the last low-level step). Absent rows are zeros.
+  the last low-level step), ``length`` [m] (so bumper gaps can be measured). Absent rows are zeros.
 
 :func:`decode` turns the vector back into a :class:`Scene`; agents use it, nothing else.
 """
@@ -34,13 +34,13 @@ EGO_FEATURES = (
     "lc_start_lat",
     "ref_lane",
 )
-VEHICLE_FEATURES = ("presence", "dx", "dy", "dv", "acceleration")
+VEHICLE_FEATURES = ("presence", "dx", "dy", "dv", "acceleration", "length")
 N_EGO = len(EGO_FEATURES)
 N_VEHICLE = len(VEHICLE_FEATURES)
 
 # Typical magnitudes of each feature, used by learning agents to scale their inputs.
 EGO_SCALE = np.array([3.8, 30.0, 5.0, 1, 1, 1, 1, 1, 2.4, 2.4, 3.8, 1.0])
-VEHICLE_SCALE = np.array([1.0, 100.0, 3.8, 20.0, 5.0])
+VEHICLE_SCALE = np.array([1.0, 100.0, 3.8, 20.0, 5.0, 5.0])
 
 
 def observation_size(vehicles_count: int) -> int:
@@ -68,6 +68,7 @@ class Scene:
     dy: np.ndarray
     dv: np.ndarray
     others_acceleration: np.ndarray
+    others_length: np.ndarray  # [m]
 
     def lanes(self, lane_width: float) -> np.ndarray:
         """Lane of each vehicle (0 right, 1 left), from its lateral position."""
@@ -85,6 +86,7 @@ def encode(
     ref_lane: int,
     ego_acceleration: float,
     others: np.ndarray,
+    lengths: np.ndarray,
     vehicles_count: int,
     perception_distance: float,
 ) -> np.ndarray:
@@ -93,6 +95,7 @@ def encode(
     :param ego: ``[x, lat, heading, speed]``
     :param lc: ``(lc_elapsed, lc_duration, lc_start_lat)``
     :param others: ``(n, 4)`` rows ``[x, lat, speed, sensed acceleration]``
+    :param lengths: ``(n,)`` their lengths [m]
     """
     obs = np.zeros(observation_size(vehicles_count))
     obs[0], obs[1], obs[2] = ego[1], ego[3], ego_acceleration
@@ -109,6 +112,7 @@ def encode(
         rows[:k, 2] = others[near, 1] - ego[1]
         rows[:k, 3] = others[near, 2] - ego[3]
         rows[:k, 4] = others[near, 3]
+        rows[:k, 5] = lengths[near]
     return obs
 
 
@@ -167,4 +171,5 @@ def decode(obs: np.ndarray) -> Scene:
         dy=rows[present, 2].copy(),
         dv=rows[present, 3].copy(),
         others_acceleration=rows[present, 4].copy(),
+        others_length=rows[present, 5].copy(),
     )

@@ -30,7 +30,8 @@ FONT_SIZE = 22  # [px]
 
 @dataclass(frozen=True)
 class Snapshot:
-    """What one frame shows, copied out of the env; vehicle arrays have shape ``(n,)``.
+    """What one frame shows, copied out of the env: the ego and the vehicles present (arrays of
+    shape ``(n,)``), each drawn with its ``length`` and ``width`` [m].
 
     :param ego: ``(x [m], lat [m], heading [rad], speed [m/s])``
     :param crashed: per vehicle, stopped by a collision (the ego's partner included)
@@ -47,9 +48,11 @@ class Snapshot:
     x: np.ndarray
     lane: np.ndarray
     speed: np.ndarray
+    length: np.ndarray
+    width: np.ndarray
     crashed: np.ndarray
     lane_width: float
-    vehicle_width: float
+    vehicle_width: float  # the ego's [m]
 
     @property
     def label(self) -> str:
@@ -90,6 +93,7 @@ class Renderer:
         self.viewer: EnvViewer | None = None
         self._scene: _ViewerScene | None = None
         self._others: list[Vehicle] = []
+        self._names: tuple[str, ...] = ()
         self._font = None
 
     def _build(self, snapshot: Snapshot) -> _ViewerScene:
@@ -104,15 +108,16 @@ class Renderer:
         road = Road(network=network, record_history=self.config["show_trajectories"])
         ego = Vehicle(road, [0.0, 0.0])
         ego.color = EGO_COLOR
+        ego.WIDTH = snapshot.vehicle_width
         road.vehicles.append(ego)
         self._others = []
-        for name in snapshot.names:
+        for name, length, width in zip(snapshot.names, snapshot.length, snapshot.width, strict=True):
             vehicle = Vehicle(road, [0.0, 0.0])
             vehicle.name = name
+            vehicle.LENGTH, vehicle.WIDTH = float(length), float(width)
             road.vehicles.append(vehicle)
             self._others.append(vehicle)
-        for vehicle in road.vehicles:
-            vehicle.WIDTH = snapshot.vehicle_width
+        self._names = snapshot.names
         return _ViewerScene(config=self.config, road=road, vehicle=ego, render_mode=self.render_mode)
 
     def _sync(self, snapshot: Snapshot) -> None:
@@ -133,7 +138,7 @@ class Renderer:
         """Render one instant; an RGB array ``(H, W, 3)`` in ``rgb_array`` mode, else None."""
         import pygame
 
-        if self._scene is None or len(self._others) != len(snapshot.names):
+        if self._scene is None or self._names != snapshot.names:  # vehicles entered or left
             self._scene = self._build(snapshot)
             if self.viewer is not None:
                 self.viewer.env = self._scene

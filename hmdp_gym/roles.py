@@ -34,9 +34,13 @@ def role_indices(dx: np.ndarray, lanes: np.ndarray) -> dict[str, int | None]:
     return best
 
 
-def role_gaps(dx: np.ndarray, lanes: np.ndarray, length: float) -> dict[str, float | None]:
-    """Bumper-to-bumper gap to each role's vehicle [m] (negative if bodies overlap), or None."""
+def role_gaps(dx: np.ndarray, lanes: np.ndarray, reach) -> dict[str, float | None]:
+    """Bumper-to-bumper gap to each role's vehicle [m] (negative if bodies overlap), or None.
+
+    :param reach: centre-to-centre distance at which each vehicle's bumper touches the ego's,
+        (ego length + its length) / 2 [m], shape ``(n,)``
+    """
     gaps: dict[str, float | None] = {}
     for role, index in role_indices(dx, lanes).items():
-        gaps[role] = None if index is None else float(abs(dx[index]) - length)
+        gaps[role] = None if index is None else float(abs(dx[index]) - reach[index])
     return gaps

@@ -1,7 +1,8 @@
 """Learning baselines as agents: stable-baselines3 DQN and PPO, sb3-contrib MaskablePPO.
 
 :class:`RLAgent` runs a trained model behind the :class:`agents.base.Agent` interface, through the
-same observation transform as training (:class:`agents.rl.observation.ScaledObservation`).
+same observation transform as training (:class:`agents.rl.observation.ModelInput`), on the
+features the model was trained on (its config's ``observation`` layout)
 MaskablePPO acts with the HMDP's action mask (the modes the transition function f allows); DQN
 and PPO act without it, and a request f does not allow keeps the mode (the env's rule).
 """
@@ -17,8 +18,7 @@ import numpy as np
 
 from agents.base import Agent
 from agents.rl.loading import ALGOS, default_model_path, load_model, training_config
-from agents.rl.observation import mask_from_observation, scale_observation, vehicles_count_of
-from hmdp_gym import observation
+from agents.rl.observation import ModelInput, ObservationLayout, check_env_space, mask_from_observation
 from hmdp_gym.hmdp import Mode
 
 
@@ -43,9 +43,11 @@ class RLAgent(Agent):
         self.name = algo
         self.deterministic = bool(deterministic)
         self.model_path = Path(model_path) if model_path is not None else default_model_path(algo)
-        self.model = load_model(self.model_path, algo, env.observation_space, env.action_space)
         self.training_config = training_config(self.model_path)
-        self._init_scale()
+        self.model, layout = load_model(
+            self.model_path, algo, env.observation_space, env.action_space, self.training_config
+        )
+        self._init_input(layout)
 
     @classmethod
     def from_model(cls, env: gym.Env, algo: str, model: Any, deterministic: bool = True) -> RLAgent:
@@ -56,11 +58,11 @@ class RLAgent(Agent):
         agent.model_path = None
         agent.model = model
         agent.training_config = None
-        agent._init_scale()
+        agent._init_input(ObservationLayout.current(check_env_space(env.observation_space)))
         return agent
 
-    def _init_scale(self) -> None:
-        self.scale = observation.feature_scale(vehicles_count_of(self.observation_space))
+    def _init_input(self, layout: ObservationLayout) -> None:
+        self.model_input = ModelInput(layout)
         self.masked = self.algo == "maskable-ppo"
 
     def reset(self, seed: int | None = None) -> None:
@@ -76,7 +78,7 @@ class RLAgent(Agent):
     def act(self, obs: np.ndarray, info: dict | None = None) -> int:
         """The mode to request next; MaskablePPO only ever picks a mode that f allows."""
         start = time.perf_counter()
-        x = scale_observation(obs, self.scale)
+        x = self.model_input(obs)
         if self.masked:
             mask = info.get("action_mask") if info else None
             mask = mask_from_observation(obs) if mask is None else np.asarray(mask, dtype=bool)

@@ -8,9 +8,10 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 from gymnasium import spaces
 
-from agents.rl.observation import scaled_observation_space, vehicles_count_of
+from agents.rl.observation import ModelInput, ObservationLayout, check_env_space
 
 ALGOS = ("dqn", "ppo", "maskable-ppo")
 MODELS_DIR = Path(__file__).resolve().parent / "models"
@@ -55,10 +56,18 @@ def default_model_path(algo: str) -> Path:
     return MODELS_DIR / f"{algo.replace('-', '_')}.zip"
 
 
-def load_model(path: str | Path, algo: str, observation_space: gym.Space, action_space: gym.Space) -> Any:
-    """Load a saved model of ``algo`` on the CPU and check it fits the env's spaces.
+def load_model(
+    path: str | Path,
+    algo: str,
+    observation_space: gym.Space,
+    action_space: gym.Space,
+    config: dict | None,
+) -> tuple[Any, ObservationLayout]:
+    """Load a saved model of ``algo`` on the CPU, check it fits the env's spaces; the model and the
+    features it takes (:func:`model_layout`).
 
-    :param observation_space: the env's (raw) observation space; the model must expect its scaled form
+    :param observation_space: the env's (raw) observation space
+    :param config: the model's training config (:func:`training_config`), or None
     :raises ModelLoadError: missing file, not a stable-baselines3 zip, another algorithm, or
         spaces that differ; the message names the file and what is wrong
     """
@@ -96,26 +105,44 @@ def load_model(path: str | Path, algo: str, observation_space: gym.Space, action
         raise ModelLoadError(
             f"model file {path}: not a {algo} model: its policy is {policy}, expected {POLICY_CLASSES[algo][0]}{hint}"
         )
-    _check_spaces(path, data, observation_space, action_space)
+    layout = _check_spaces(path, data, observation_space, action_space, config)
     try:
         model = cls.load(path, device="cpu")
     except Exception as error:
         raise ModelLoadError(
             f"model file {path}: cannot be loaded as {algo} ({type(error).__name__}: {error})"
         ) from error
-    return model
+    return model, layout
 
 
-def _check_spaces(path: Path, data: dict, observation_space: gym.Space, action_space: gym.Space) -> None:
+def model_layout(path: Path, config: dict | None, saved_size: int, env_k: int) -> ObservationLayout:
+    """The features a model takes: its config's ``observation`` entry; a config without it means the
+    old layout (no ``length``); a model without any config, the layout its input size fits (the
+    current one first). A bad entry raises naming the file."""
+    try:
+        layout = ObservationLayout.from_config(config, env_k)
+    except ValueError as error:
+        raise ModelLoadError(f"model file {path}: its training config: {error}") from error
+    current = ObservationLayout.current(env_k)
+    return current if config is None and saved_size == current.size else layout
+
+
+def _check_spaces(
+    path: Path, data: dict, observation_space: gym.Space, action_space: gym.Space, config: dict | None
+) -> ObservationLayout:
     saved_obs, saved_act = data.get("observation_space"), data.get("action_space")
     if not isinstance(saved_obs, spaces.Box) or not isinstance(saved_act, spaces.Space):
         raise ModelLoadError(f"model file {path}: its observation or action space could not be read")
-    expected_obs = scaled_observation_space(observation_space)
-    if saved_obs.shape != expected_obs.shape:
-        try:
-            hint = f" (trained with vehicles_count={vehicles_count_of(saved_obs)}, the env has {vehicles_count_of(expected_obs)})"
-        except ValueError:
-            hint = ""
+    env_k = check_env_space(observation_space)
+    layout = model_layout(path, config, int(np.prod(saved_obs.shape)), env_k)
+    expected_obs = ModelInput(ObservationLayout(layout.ego_features, layout.vehicle_features, env_k)).space
+    if saved_obs.shape != expected_obs.shape or layout.vehicles_count != env_k:
+        trained_k = layout.vehicles_count_of(int(np.prod(saved_obs.shape)))
+        hint = (
+            f" (trained with vehicles_count={trained_k}, the env has {env_k})"
+            if trained_k is not None
+            else ""
+        )
         raise ModelLoadError(
             f"model file {path}: incompatible observation space: the model expects shape {saved_obs.shape}, "
             f"the env gives {expected_obs.shape}{hint}"
@@ -124,6 +151,7 @@ def _check_spaces(path: Path, data: dict, observation_space: gym.Space, action_s
         raise ModelLoadError(
             f"model file {path}: incompatible action space: the model has {saved_act}, the env has {action_space}"
         )
+    return layout
 
 
 def training_config(model_path: Path) -> dict | None:

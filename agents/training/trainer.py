@@ -31,7 +31,7 @@ import numpy as np
 import hmdp_gym
 from agents.evaluation.provenance import versions
 from agents.rl.loading import algo_class
-from agents.rl.observation import ScaledObservation
+from agents.rl.observation import ObservationLayout, ScaledObservation, check_env_space
 from agents.training.callbacks import (
     VALIDATION_SEED_BASE,
     CheckpointCallback,
@@ -117,7 +117,7 @@ def _fresh(run: dict, out: Path, vec_env) -> tuple[Any, dict, dict, int]:
         "run": {k: v for k, v in run.items() if k != "hyperparams"},
         "hyperparams": run["hyperparams"],
         "policy": "MlpPolicy",
-        "observation_wrapper": "agents.rl.observation.ScaledObservation (obs / hmdp_gym.observation.feature_scale(K), float32)",
+        "observation_wrapper": "agents.rl.observation.ScaledObservation (the observation's features / hmdp_gym.observation.feature_scale(K), float32)",
         "validation_seeds": f"{VALIDATION_SEED_BASE}..{VALIDATION_SEED_BASE + run['eval_episodes'] - 1}",
         "versions": versions(),
         "command": sys.argv,
@@ -125,6 +125,7 @@ def _fresh(run: dict, out: Path, vec_env) -> tuple[Any, dict, dict, int]:
     }
     probe = gym.make(hmdp_gym.ENV_ID, config=copy.deepcopy(run["env_overrides"]))
     config["env_config"] = jsonable(probe.unwrapped.config)
+    config["observation"] = ObservationLayout.current(check_env_space(probe.observation_space)).to_dict()
     probe.close()
     model = algo_class(run["algo"])(
         "MlpPolicy",

@@ -13,24 +13,30 @@ from hmdp_gym.roles import role_gaps, role_indices
 
 
 @settings(max_examples=150, deadline=None)
-@given(st.lists(st.tuples(st.integers(0, 1), st.integers(-6, 6).map(float)), max_size=10))
+@given(
+    st.lists(st.tuples(st.integers(0, 1), st.integers(-6, 6).map(float), st.floats(3.0, 15.0)), max_size=10)
+)
 def test_roles_match_their_definition(cars):
-    """Or / Og: nearest at or ahead in the right / left lane; Ob: nearest behind in the left lane."""
-    lanes = np.array([lane for lane, _ in cars], dtype=np.int64)
-    dx = np.array([x for _, x in cars])
+    """Or / Og: nearest at or ahead in the right / left lane; Ob: nearest behind in the left lane;
+    gaps bumper to bumper with each vehicle's own length."""
+    lanes = np.array([lane for lane, _, _ in cars], dtype=np.int64)
+    dx = np.array([x for _, x, _ in cars])
+    reach = np.array([0.5 * (VEHICLE_LENGTH + length) for _, _, length in cars])
     found = role_indices(dx, lanes)
     assert list(found) == ["Or", "Og", "Ob"]
     for role, lane, ahead in (("Or", 0, True), ("Og", 1, True), ("Ob", 1, False)):
         candidates = [
-            i for i, (car_lane, x) in enumerate(cars) if car_lane == lane and (x >= 0 if ahead else x < 0)
+            i for i, (car_lane, x, _) in enumerate(cars) if car_lane == lane and (x >= 0 if ahead else x < 0)
         ]
         if not candidates:
             assert found[role] is None
             continue
         best = min(abs(cars[i][1]) for i in candidates)
         assert found[role] == min(i for i in candidates if abs(cars[i][1]) == best)  # ties: lowest index
-    gaps = role_gaps(dx, lanes, VEHICLE_LENGTH)
-    assert all(gaps[r] == (None if found[r] is None else abs(dx[found[r]]) - VEHICLE_LENGTH) for r in gaps)
+    gaps = role_gaps(dx, lanes, reach)
+    for role, index in found.items():
+        length = None if index is None else cars[index][2]
+        assert gaps[role] == (None if index is None else abs(dx[index]) - 0.5 * (VEHICLE_LENGTH + length))
     assert role_indices(dx.tolist(), lanes.tolist()) == found  # lists work too
 
 
@@ -60,7 +66,7 @@ def test_metrics_of_one_low_level_step():
     ego = np.array([0.0, 0.0, 0.0, 25.0])
     # [x, lat, speed]: a slower car 30 m ahead in the ego's lane, a faster one 40 m behind in the left lane.
     others = np.array([[30.0, 0.0, 20.0], [-40.0, 3.8, 30.0], [60.0, 3.8, 10.0]])
-    m.update_low_level(0.1, ego, 0.0, others, np.array([0, 1, 1]))
+    m.update_low_level(0.1, ego, 0.0, others, np.array([0, 1, 1]), np.full(3, VEHICLE_LENGTH))
     s = m.summary()
     assert s["min_ttc"] == pytest.approx(25.0 / 5.0)  # only the ego's lane: gap 25 m closing at 5 m/s
     assert s["min_gap_Or"] == pytest.approx(25.0)
@@ -68,7 +74,9 @@ def test_metrics_of_one_low_level_step():
     assert s["min_gap_rear_during_change"] is None
     assert s["rss_seconds"] == pytest.approx(0.1)  # 25 m < the RSS distance at 25 -> 20 m/s
     # Half over the lane line: the left lane counts now.
-    m.update_low_level(0.2, np.array([2.5, 1.9, 0.1, 25.0]), 0.0, others, np.array([0, 1, 1]))
+    m.update_low_level(
+        0.2, np.array([2.5, 1.9, 0.1, 25.0]), 0.0, others, np.array([0, 1, 1]), np.full(3, 5.0)
+    )
     s = m.summary()
     assert (
         s["min_gap_Ob"] == pytest.approx(42.5 - VEHICLE_LENGTH)

@@ -66,6 +66,7 @@ def random_scene(rng: np.random.Generator, n: int | None = None, manoeuvre: bool
         dy=lanes * W - lat,
         dv=rng.uniform(-15.0, 15.0, n),
         others_acceleration=rng.uniform(-3.0, 3.0, n),
+        others_length=np.full(n, VEHICLE_LENGTH),
     )
 
 

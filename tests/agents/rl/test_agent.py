@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import zipfile
 from pathlib import Path
 
@@ -16,7 +17,13 @@ import hmdp_gym  # noqa: E402
 from agents import make_agent  # noqa: E402
 from agents.evaluation.rollout import run_episode  # noqa: E402
 from agents.rl.loading import ALGOS, ModelLoadError, default_model_path  # noqa: E402
-from agents.rl.observation import mask_from_observation  # noqa: E402
+from agents.rl.observation import (  # noqa: E402
+    LEGACY_VEHICLE_FEATURES,
+    ModelInput,
+    ObservationLayout,
+    mask_from_observation,
+)
+from hmdp_gym import observation  # noqa: E402
 
 
 def _actions(agent, env, seed: int) -> list[int]:
@@ -64,6 +71,45 @@ def test_shipped_models_load_from_the_package_and_act(algo, env):
     assert agent.model_path == path
     assert agent.training_config["algo"] == algo and agent.training_config["run"]["scenario"] == "random"
     assert len(_actions(agent, env, seed=5)) > 0
+
+
+RECORDED = json.loads((Path(__file__).parent / "shipped_model_actions.json").read_text())
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_shipped_models_act_as_before_the_observation_gained_length(algo):
+    """The shipped models take the features they were trained on (their config has no layout: the
+    old vehicle rows), so they act as they did before the env's observation gained ``length``."""
+    env = gym.make(hmdp_gym.ENV_ID, config=RECORDED["config"])
+    agent = make_agent(algo, env)
+    assert agent.model_input.layout.vehicle_features == LEGACY_VEHICLE_FEATURES
+    assert env.observation_space.shape[0] > agent.model_input.layout.size
+    assert [_actions(agent, env, seed) for seed in RECORDED["seeds"]] == RECORDED["actions"][algo]
+
+
+def test_a_recorded_layout_selects_its_features(env):
+    layout = ObservationLayout.from_config(
+        {
+            "observation": {
+                "ego_features": ["speed", "lat"],
+                "vehicle_features": ["length", "dx"],
+                "vehicles_count": 8,
+            }
+        },
+        8,
+    )
+    obs, _ = env.reset(seed=3)
+    x = ModelInput(layout)(obs)
+    scene = observation.decode(obs)
+    assert x.dtype == np.float32 and x.shape == (2 + 2 * 8,)
+    assert x[0] == np.float32(scene.speed / 30.0) and x[1] == np.float32(scene.lat / 3.8)
+    n = len(scene.dx)
+    np.testing.assert_array_equal(x[2 : 2 + 2 * n : 2], (scene.others_length / 5.0).astype(np.float32))
+    np.testing.assert_array_equal(x[3 : 3 + 2 * n : 2], (scene.dx / 100.0).astype(np.float32))
+    with pytest.raises(ValueError, match=r"config\.observation\.vehicle_features: unknown \['colour'\]"):
+        ObservationLayout.from_config(
+            {"observation": {"ego_features": [], "vehicle_features": ["colour"], "vehicles_count": 8}}, 8
+        )
 
 
 # --------------------------------------------------------------------------- loading errors

@@ -20,6 +20,7 @@ from agents.evaluation.rollout import run_episode  # noqa: E402
 from agents.rl.agent import RLAgent  # noqa: E402
 from agents.rl.loading import ALGOS  # noqa: E402
 from agents.training.cli import main  # noqa: E402
+from hmdp_gym import observation  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[3]
 TRAIN_SCRIPT = REPO / "scripts" / "train_rl.py"
@@ -69,6 +70,11 @@ def test_short_training_writes_model_config_curve_and_the_model_acts(algo, tmp_p
         config["versions"]
     )
     assert config["segments"][0]["env_steps_per_s"] > 0
+    assert config["observation"] == {  # what the model takes: every feature the env observes now
+        "ego_features": list(observation.EGO_FEATURES),
+        "vehicle_features": list(observation.VEHICLE_FEATURES),
+        "vehicles_count": 8,
+    }
     evaluations = json.loads((out / "evaluations.json").read_text())["evaluations"]
     assert [e["timesteps"] for e in evaluations][:2] == [500, 1000]
     agent = make_agent(algo, env, model_path=out / "model.zip")

@@ -54,13 +54,28 @@ def scenario_dicts(draw):
         vehicle = {"name": f"V{i}", "lane": lane, "x": x, "speed": draw(profiles()), "behavior": behavior}
         if behavior == "idm" and draw(st.booleans()):
             vehicle["max_acceleration"] = draw(st.floats(0.1, 10.0))
+        if draw(st.booleans()):  # a size of its own, a time in its lane: still no overlap at t = 0
+            vehicle.update(length=draw(st.floats(1.0, 5.0)), width=draw(st.floats(0.5, 3.7)))
+            vehicle.update(
+                enter=draw(st.floats(0.0, 5.0)), exit=draw(st.one_of(st.none(), st.floats(6.0, 9.0)))
+            )
         vehicles.append(vehicle)
+    for i in range(draw(st.integers(0, 2))):  # recorded vehicles entering after t = 0
+        times = sorted(
+            draw(st.lists(st.floats(0.5, 30.0, allow_nan=False), min_size=2, max_size=5, unique=True))
+        )
+        samples = [[t, draw(finite), draw(speeds)] for t in times]
+        vehicles.append({"name": f"R{i}", "lane": draw(st.sampled_from(["right", "left"])), "behavior": "replay",
+                         "trajectory": samples, "length": draw(st.floats(1.0, 20.0))})  # fmt: skip
     return {
         "name": draw(st.text(min_size=1, max_size=8)),
         "ego": {"lane": "right", "x": 0.0, "speed": draw(speeds)},
         "vehicles": vehicles,
         "duration": draw(st.floats(0.1, 60.0)),
-    }
+        "reference": draw(st.one_of(st.none(), st.fixed_dictionaries(
+            {"start": st.one_of(st.none(), st.floats(0.0, 9.0)), "crossing": st.floats(0.0, 9.0),
+             "end": st.one_of(st.none(), st.floats(0.0, 9.0))}))),
+    }  # fmt: skip
 
 
 @settings(max_examples=60, deadline=None)
@@ -73,7 +88,13 @@ def test_schema_round_trip(data):
     assert scenario_to_dict(parse_scenario(as_dict)) == as_dict
     assert len(scenario.vehicles) == len(data["vehicles"])
     for spec, raw in zip(scenario.vehicles, data["vehicles"], strict=True):
-        assert spec.x == raw["x"] and spec.behavior == raw["behavior"]
+        assert spec.behavior == raw["behavior"] and spec.length == raw.get("length", VEHICLE_LENGTH)
+        if spec.behavior == "replay":  # enters with its first sample, leaves with its last
+            assert (spec.enter, spec.exit, spec.x) == tuple(
+                raw["trajectory"][0][:1] + raw["trajectory"][-1][:1] + raw["trajectory"][0][1:2]
+            )
+            continue
+        assert spec.x == raw["x"] and spec.enter == raw.get("enter", 0.0)
         first = raw["speed"] if not isinstance(raw["speed"], list) else raw["speed"][0][1]
         assert spec.profile.speeds[0] == first
 
@@ -158,6 +179,76 @@ BAD_SCENARIOS = [
     (
         lambda d: d["vehicles"][2].update(x=d["vehicles"][1]["x"] - 4.9),
         r"scenario\.vehicles\[2\]\.x: overlaps",
+    ),
+    (  # a 12 m truck reaches 8.5 m ahead of its centre and behind it: Ob's 5 m body is 6 m off
+        lambda d: d["vehicles"][2].update(x=d["vehicles"][1]["x"] - 8.0, length=12.0),
+        r"scenario\.vehicles\[2\]\.x: overlaps scenario\.vehicles\[1\] at t = 0 .*closer than 8\.5 m",
+    ),
+    (
+        lambda d: d["vehicles"][0].update(length=0.0),
+        r"scenario\.vehicles\[0\]\.length: must be > 0, got 0\.0",
+    ),
+    (lambda d: d["vehicles"][0].update(length=31.0), r"scenario\.vehicles\[0\]\.length: must be < 30\.0 m"),
+    (
+        lambda d: d["vehicles"][0].update(width=4.0),
+        r"scenario\.vehicles\[0\]\.width: must be < 3\.8 m, got 4\.0",
+    ),
+    (lambda d: d["vehicles"][0].update(enter=-1.0), r"scenario\.vehicles\[0\]\.enter: must be >= 0\.0"),
+    (
+        lambda d: d["vehicles"][0].update(enter=3.0, exit=2.0),
+        r"scenario\.vehicles\[0\]\.exit: must be after enter \(3\.0 s\), got 2\.0",
+    ),
+    (
+        lambda d: (
+            d["vehicles"][0].update(behavior="replay"),
+            d["vehicles"][0].pop("x"),
+            d["vehicles"][0].pop("speed"),
+        ),
+        r"scenario\.vehicles\[0\]\.trajectory: missing required field",
+    ),
+    (
+        lambda d: d["vehicles"].append(
+            {"lane": "left", "behavior": "replay", "trajectory": [[0.0, 50.0, 20.0]], "x": 1.0}
+        ),
+        r"scenario\.vehicles\[3\]\.x: unknown field",
+    ),
+    (
+        lambda d: d["vehicles"].append(
+            {"lane": "left", "behavior": "replay", "trajectory": [[1.0, 50.0, 20.0], [0.5, 60.0, 20.0]]}
+        ),
+        r"scenario\.vehicles\[3\]\.trajectory\[1\]\[0\]: sample times must be strictly increasing, got 0\.5 after 1\.0",
+    ),
+    (
+        lambda d: d["vehicles"].append(
+            {"lane": "left", "behavior": "replay", "trajectory": [[0.0, 50.0, 46.0], [1.0, 9.0, 9.0]]}
+        ),
+        r"scenario\.vehicles\[3\]\.trajectory\[0\]\[2\]: must be <= 45",
+    ),
+    (
+        lambda d: d["vehicles"].append(
+            {"lane": "left", "behavior": "replay", "trajectory": [[0.0, 50.0], [1.0, 60.0, 20.0]]}
+        ),
+        r"scenario\.vehicles\[3\]\.trajectory\[0\]: expected a \[t, x, v\] sample, got \[0\.0, 50\.0\]",
+    ),
+    (
+        lambda d: d["vehicles"].append(
+            {
+                "lane": "left",
+                "behavior": "replay",
+                "exit": 5.0,
+                "trajectory": [[0.0, 50.0, 20.0], [1.0, 70.0, 20.0]],
+            }
+        ),
+        r"scenario\.vehicles\[3\]\.trajectory: must cover the vehicle's time in its lane, enter 0\.0 s to exit 5\.0 s",
+    ),
+    (
+        lambda d: d.update(reference={"start": -1.0}),
+        r"scenario\.reference\.start: must be >= 0\.0, got -1\.0",
+    ),
+    (lambda d: d.update(reference={"finish": 1.0}), r"scenario\.reference\.finish: unknown field"),
+    (
+        lambda d: d.update(reference={"goal_time": [3.0]}),
+        r"scenario\.reference\.goal_time: expected \[earliest, latest\]",
     ),
 ]
 
