@@ -91,7 +91,9 @@ def status_code(status: str) -> int:
 
 
 def golden_env(mpc: dict) -> gym.Env:
-    return gym.make(hmdp_gym.ENV_ID, config={"scenario": "random", "record_low_level": True, "mpc": mpc})
+    # Recorded with episodes that end at the goal (the MPC does not drive the post-goal window).
+    config = {"scenario": "random", "record_low_level": True, "mpc": mpc, "after_goal": "terminate"}
+    return gym.make(hmdp_gym.ENV_ID, config=config)
 
 
 def run_episode(seed: int, mpc: dict, actions: np.ndarray | None = None) -> dict:
