@@ -289,7 +289,9 @@ class OthersPrediction:
 
     ``low[k, j]`` and ``high[k, j]`` bound vehicle j's centre at time k·T_l [m]; they coincide for
     the constant-acceleration model. ``lane`` (n,) and ``ahead`` (n,) (ahead of the ego now) are
-    fixed: vehicles keep their lanes. ``low_t`` / ``high_t`` are the same bounds vehicle-major,
+    fixed: vehicles keep their lanes. ``reach`` (n,) is the centre distance at which vehicle j's
+    bumper touches the ego's, (ego length + its length) / 2 [m]: a bumper gap is a centre distance
+    minus it. ``low_t`` / ``high_t`` are the same bounds vehicle-major,
     ``(n, steps + 1)``.
     """
 
@@ -305,6 +307,7 @@ class OthersPrediction:
         self.lane = scene.lanes(p.lane_width)
         self.ahead = scene.dx >= 0.0
         self.n = len(scene.dx)
+        self.reach = 0.5 * (VEHICLE_LENGTH + scene.others_length)
         times = p.dt * np.arange(steps + 1)[:, None]
         x0, v0, a = scene.dx[None, :], scene.others_speed[None, :], scene.others_acceleration[None, :]
         if prediction == "constant-acceleration":
@@ -332,7 +335,7 @@ class OthersPrediction:
 
     def gap_ahead(self, k: np.ndarray, ego_x: np.ndarray) -> np.ndarray:
         """Worst-case bumper gap to each vehicle, as a leader, ``(B, K, n)``."""
-        return self.low[k][None] - ego_x[:, :, None] - VEHICLE_LENGTH
+        return self.low[k][None] - ego_x[:, :, None] - self.reach
 
     def lane_view(self, lane: int) -> LaneView:
         """The vehicles of one lane, vehicle-major (cached)."""
@@ -357,6 +360,7 @@ class LaneView:
         self.a_low = others.a_low[index]
         self.a_high = others.a_high[index]
         self.ahead = others.ahead[index]
+        self.reach = others.reach[index]
 
     def distance(self, k: int | np.ndarray, ego_x: np.ndarray) -> np.ndarray:
         """Smallest possible |x_j - x_ego| at grid index k (an int, or one per hypothesis ``(B,)``),
@@ -405,13 +409,15 @@ class Constraints:
         self._behind = ~others.ahead[:, None]  # (n, 1)
         self._lane_column = others.lane[:, None]
         self._lead = np.flatnonzero(self.right_ahead)
+        self._reach = others.reach[:, None, None]  # (n, 1, 1)
+        self._lead_reach = others.reach[self._lead][:, None, None]
 
     def qlc_blocked(self, k: int, ego_x: np.ndarray) -> np.ndarray:
         """C2 at grid index k: (B,) True where a target-lane vehicle is within d_safe."""
         view = self.left_view
         if view.m == 0:
             return np.zeros(len(ego_x), dtype=bool)
-        gap = view.distance(k, ego_x) - VEHICLE_LENGTH
+        gap = view.distance(k, ego_x) - view.reach[:, None]
         return np.logical_or.reduce(gap <= self.p.d_safe, axis=0)
 
     def followers(self, settled_lane: np.ndarray) -> np.ndarray:
@@ -427,7 +433,7 @@ class Constraints:
         """Bumper gap lower bound to every vehicle at sub-steps k0+1 .. k0+K, ``(n, K, B)``."""
         steps = slice(k0 + 1, k0 + 1 + len(xs))
         low, high = self.others.low_t[:, steps, None], self.others.high_t[:, steps, None]
-        return np.maximum(np.maximum(low - xs, xs - high), 0.0) - VEHICLE_LENGTH
+        return np.maximum(np.maximum(low - xs, xs - high), 0.0) - self._reach
 
     def _watched(self, lats: np.ndarray, settled_lane: np.ndarray) -> np.ndarray:
         """The vehicles C3 watches at each sub-step, ``(n, K, B)``: lane overlapped, not a follower.
@@ -458,7 +464,7 @@ class Constraints:
             steps = slice(k0 + 1, k0 + 1 + len(xs))
             low = self.others.low_t[self._lead, steps, None]
             high = self.others.high_t[self._lead, steps, None]
-            lead_gap = low - xs - VEHICLE_LENGTH
+            lead_gap = low - xs - self._lead_reach
             near = (lats < 0.5 * p.lane_width) & (high >= xs) & (lead_gap < p.d_safe)
             bad |= np.logical_or.reduce(near, axis=0)
         return bad
@@ -482,7 +488,7 @@ class Constraints:
             return np.full(b, np.inf)
         steps = slice(k0 + 1, k0 + 1 + len(xs))
         low, high = self.others.low_t[:, steps, None], self.others.high_t[:, steps, None]
-        signed = np.where(self._behind[:, :, None], xs - high, low - xs) - VEHICLE_LENGTH
+        signed = np.where(self._behind[:, :, None], xs - high, low - xs) - self._reach
         gap = np.where(self._watched(lats, settled_lane), signed, np.inf)
         return np.minimum.reduce(gap.reshape(-1, b), axis=0)
 

@@ -29,7 +29,6 @@ from agents.planning.abstract_model import (
     indices,
     parameters_from_config,
 )
-from hmdp_gym.constants import VEHICLE_LENGTH
 from hmdp_gym.ego import quintic
 from hmdp_gym.hmdp import Mode
 from hmdp_gym.observation import decode
@@ -113,8 +112,8 @@ def baseline_modes(
 
 def _nearest(view, k, x: np.ndarray, ahead: bool):
     """The nearest vehicle of a lane ahead of (low bound >= x) or behind (high bound < x) each
-    ego position x ``(B,)``: (index into the lane (B,), distance centre to centre [m] (B,), inf
-    where there is none)."""
+    ego position x ``(B,)``: (index into the lane (B,), bumper-to-bumper gap [m] (B,), inf where
+    there is none)."""
     if ahead:
         dx = at_step(view.low, k) - x[None, :]
         key = np.where(dx >= 0.0, dx, np.inf)
@@ -122,12 +121,12 @@ def _nearest(view, k, x: np.ndarray, ahead: bool):
         dx = at_step(view.high, k) - x[None, :]
         key = np.where(dx < 0.0, -dx, np.inf)
     j = np.argmin(key, axis=0)
-    return j, np.minimum.reduce(key, axis=0)
+    return j, np.minimum.reduce(key, axis=0) - view.reach[j]
 
 
 def _initiate(x, v, lat, k, others: OthersPrediction, p: ModelParameters, respect_d_safe: bool):
     """Whether the MSS to Og, Ob and Or (and with ``respect_d_safe`` the QLC constraint) allow a
-    lane change now, ``(B,)``; also (present, gap, speed, acceleration) of Or for the Wait rule."""
+    lane change now, ``(B,)``; also (bumper gap, speed, acceleration) of Or for the Wait rule."""
     if np.count_nonzero(lat):
         duration = p.t_qlc * np.maximum(p.lane_width - lat, 0.0) / p.lane_width
         t_c = crossing_time(lat, p)
@@ -138,27 +137,27 @@ def _initiate(x, v, lat, k, others: OthersPrediction, p: ModelParameters, respec
     left, right = others.lane_view(1), others.lane_view(0)
     dv, da, t0, t1, gaps = [], [], [], [], []
     if left.m:  # Og: the ego follows it over the change window
-        j, dist = _nearest(left, k, x, ahead=True)
+        j, gap_j = _nearest(left, k, x, ahead=True)
         a_j = left.a_low[j]
-        dv.append(v - left.v_low[j, k]), da.append(-a_j), t0.append(t_c), t1.append(t_end), gaps.append(dist)
-        j, dist = _nearest(left, k, x, ahead=False)  # Ob: follows the ego
+        dv.append(v - left.v_low[j, k]), da.append(-a_j), t0.append(t_c), t1.append(t_end), gaps.append(gap_j)
+        j, gap_j = _nearest(left, k, x, ahead=False)  # Ob: follows the ego
         a_j = left.a_high[j]
-        dv.append(left.v_high[j, k] - v), da.append(a_j), t0.append(t_c), t1.append(t_end), gaps.append(dist)
+        dv.append(left.v_high[j, k] - v), da.append(a_j), t0.append(t_c), t1.append(t_end), gaps.append(gap_j)
     lead = None
     if right.m:  # Or: the ego follows it until its corner crosses the line
-        j, dist = _nearest(right, k, x, ahead=True)
+        j, gap_j = _nearest(right, k, x, ahead=True)
         a_j = right.a_low[j]
         v_j = right.v_low[j, k]
-        dv.append(v - v_j), da.append(-a_j), t0.append(np.zeros_like(t_c)), t1.append(t_c), gaps.append(dist)
-        lead = (dist, v_j, a_j)
+        dv.append(v - v_j), da.append(-a_j), t0.append(np.zeros_like(t_c)), t1.append(t_c), gaps.append(gap_j)
+        lead = (gap_j, v_j, a_j)
     ok = np.ones(len(x), dtype=bool)
     if gaps:
         with np.errstate(invalid="ignore"):
-            gap = np.array(gaps) - VEHICLE_LENGTH  # inf where there is no such vehicle
+            gap = np.array(gaps)  # inf where there is no such vehicle
             spacing = mss(np.array(dv), np.array(da), np.array(t0), np.array(t1))
             ok = np.logical_and.reduce(~np.isfinite(gap) | (gap >= spacing), axis=0)
     if respect_d_safe and left.m:
-        ok &= ~np.logical_or.reduce(left.distance(k, x) - VEHICLE_LENGTH <= p.d_safe, axis=0)
+        ok &= ~np.logical_or.reduce(left.distance(k, x) - left.reach[:, None] <= p.d_safe, axis=0)
     return ok, lead
 
 
@@ -166,8 +165,7 @@ def _can_stop(v: np.ndarray, lead, p: ModelParameters) -> np.ndarray:
     """Whether the ego can brake to a stop d_safe behind Or (True if there is no Or), ``(B,)``."""
     if lead is None:
         return np.ones(len(v), dtype=bool)
-    dist, v_or, a_j = lead
-    gap_or = dist - VEHICLE_LENGTH
+    gap_or, v_or, a_j = lead
     a_or = np.minimum(a_j, 0.0)
     t_stop = v / -p.de
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -231,3 +231,38 @@ def test_interval_planner_has_no_collision_in_any_traffic_setting(setting):
     config = {"scenario": "random", "traffic_settings": setting}
     infos, _, _ = play("hmdp-mpc", config, seed=7, prediction="interval")
     assert not infos[-1]["metrics"]["collision"]
+
+
+# ----------------------------------------------------------------------------- vehicle sizes
+def _first_decision(agent_name: str, ob_length: float, ob_x: float, ob_speed: float) -> Mode:
+    """The first mode an agent requests with a stopped Or far ahead and Ob behind in the target lane."""
+    scenario = {
+        "ego": {"x": 0.0, "speed": 25.0},
+        "vehicles": [
+            {"name": "Or", "lane": "right", "x": 120.0, "speed": 0.0, "behavior": "profile"},
+            {
+                "name": "Ob",
+                "lane": "left",
+                "x": ob_x,
+                "speed": ob_speed,
+                "behavior": "profile",
+                "length": ob_length,
+            },
+        ],
+    }
+    env = gym.make("hmdp-lane-change-v0", config={"scenario": scenario, "low_level": "ideal"})
+    obs, info = env.reset(seed=0)
+    mode = Mode(make_agent(agent_name, env).act(obs, info))
+    env.close()
+    return mode
+
+
+def test_planners_measure_bumper_gaps_with_each_vehicles_length():
+    # Ob 14 m behind (centres), 3 m/s faster: its MSS over the change is 3 m/s x 2.4 s = 7.2 m, which
+    # a car's 9 m bumper gap clears and a 12 m truck's 5.5 m does not.
+    assert _first_decision("rule-based", 5.0, -14.0, 28.0) == Mode.QLC
+    assert _first_decision("rule-based", 12.0, -14.0, 28.0) == Mode.BRAKING
+    # Ob 25 m behind at the ego's speed: C2 (gap > d_safe = 15 m) holds for a car (20 m), not for
+    # a 16 m truck (14.5 m).
+    assert _first_decision("hmdp-mpc", 5.0, -25.0, 25.0) == Mode.QLC
+    assert _first_decision("hmdp-mpc", 16.0, -25.0, 25.0) != Mode.QLC

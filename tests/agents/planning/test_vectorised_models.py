@@ -37,7 +37,8 @@ W = P.lane_width
 
 
 def random_scene(rng: np.random.Generator, n: int | None = None, manoeuvre: bool = True) -> Scene:
-    """An observation as the planner decodes it: ego state (possibly mid-change) and n vehicles."""
+    """An observation as the planner decodes it: ego state (possibly mid-change) and n vehicles,
+    half the time all 5 m long, else of random lengths (cars to trucks)."""
     n = int(rng.integers(0, 7)) if n is None else n
     mode = Mode(int(rng.integers(0, 5))) if manoeuvre else Mode(int(rng.choice([0, 1, 3])))
     lane, lat, elapsed, duration, start = 0, 0.0, 0.0, 0.0, 0.0
@@ -66,8 +67,13 @@ def random_scene(rng: np.random.Generator, n: int | None = None, manoeuvre: bool
         dy=lanes * W - lat,
         dv=rng.uniform(-15.0, 15.0, n),
         others_acceleration=rng.uniform(-3.0, 3.0, n),
-        others_length=np.full(n, VEHICLE_LENGTH),
+        others_length=np.full(n, VEHICLE_LENGTH) if rng.random() < 0.5 else rng.uniform(3.5, 15.0, n),
     )
+
+
+def reach(lengths: np.ndarray, j: int) -> float:
+    """Centre distance at which vehicle j's bumper touches the ego's [m]."""
+    return 0.5 * (VEHICLE_LENGTH + lengths[j])
 
 
 # ----------------------------------------------------------------------------- ego dynamics
@@ -153,8 +159,8 @@ def ref_lat(e: dict) -> float:
     return e["m_start"] + (e["m_target"] - e["m_start"]) * float(quintic(s))
 
 
-def ref_baseline(e: dict, k: int, others: OthersPrediction, respect_d_safe: bool) -> int:
-    """Zhang's rule with Jula's MSS for one hypothesis, vehicle by vehicle."""
+def ref_baseline(e: dict, k: int, others: OthersPrediction, lengths: np.ndarray, respect_d_safe: bool) -> int:
+    """Zhang's rule with Jula's MSS for one hypothesis, vehicle by vehicle (``lengths`` [m])."""
     lat = ref_lat(e)
     complete = e["m_active"] and e["m_elapsed"] >= e["m_duration"] - 1e-9
     if complete:  # settle
@@ -179,7 +185,7 @@ def ref_baseline(e: dict, k: int, others: OthersPrediction, respect_d_safe: bool
         if best is None:
             continue
         j, dx = best
-        gap = abs(dx) - VEHICLE_LENGTH
+        gap = abs(dx) - reach(lengths, j)
         if ahead:
             v_j, a_j = others.v_low[k, j], others.a_low[j]
             dv, da = v - v_j, -a_j
@@ -193,7 +199,7 @@ def ref_baseline(e: dict, k: int, others: OthersPrediction, respect_d_safe: bool
     if respect_d_safe:
         for j in range(others.n):
             if others.lane[j] == 1:
-                dist = max(others.low[k, j] - x, x - others.high[k, j], 0.0) - VEHICLE_LENGTH
+                dist = max(others.low[k, j] - x, x - others.high[k, j], 0.0) - reach(lengths, j)
                 ok &= dist > P.d_safe
     initiate = ok and ALLOWED[e["mode"], Mode.QLC]
     if e["mode"] == Mode.RETURN:
@@ -231,7 +237,7 @@ def test_baseline_modes_match_the_scalar_rule(prediction):
         for respect in (True, False):
             states = [{f: getattr(batch, f)[i].item() for f in EgoBatch.FIELDS} for i in range(b)]
             fast = baseline_modes(batch.take(np.arange(b)), k, others, P, respect_d_safe=respect)
-            slow = [ref_baseline(s, k, others, respect) for s in states]
+            slow = [ref_baseline(s, k, others, scene.others_length, respect) for s in states]
             assert fast.tolist() == [int(m) for m in slow]
             checked.update(slow)
     assert checked == set(Mode), "every branch of the rule was exercised"
@@ -259,19 +265,19 @@ def test_constraints_match_a_vehicle_by_vehicle_check():
                     right = others.lane[j] == 0
                     overlapped = (lat - half < 0.5 * W) if right else (lat + half > 0.5 * W)
                     follower = not others.ahead[j] and others.lane[j] == settled[i]
-                    gap = max(others.low[k, j] - x, x - others.high[k, j], 0.0) - VEHICLE_LENGTH
-                    signed = (
-                        others.low[k, j] - x if others.ahead[j] else x - others.high[k, j]
-                    ) - VEHICLE_LENGTH
+                    r = reach(scene.others_length, j)
+                    gap = max(others.low[k, j] - x, x - others.high[k, j], 0.0) - r
+                    signed = (others.low[k, j] - x if others.ahead[j] else x - others.high[k, j]) - r
                     if overlapped and not follower:
                         bad |= gap < P.collision_margin
                         gaps.append(signed)
                     if right and others.ahead[j] and lat < 0.5 * W and others.high[k, j] >= x:
-                        bad |= others.low[k, j] - x - VEHICLE_LENGTH < P.d_safe
+                        bad |= others.low[k, j] - x - r < P.d_safe
             assert fast[i] == bad
             assert clear[i] == min(gaps)
             near = [
-                max(others.low[k0, j] - xs[0, i], xs[0, i] - others.high[k0, j], 0.0) - VEHICLE_LENGTH
+                max(others.low[k0, j] - xs[0, i], xs[0, i] - others.high[k0, j], 0.0)
+                - reach(scene.others_length, j)
                 <= P.d_safe
                 for j in range(others.n)
                 if others.lane[j] == 1
