@@ -39,6 +39,7 @@ from agents.evaluation.tasks import (
     EPISODE_SEED_RULE,
     SETTING_SUITES,
     SUITES,
+    commonroad_situations,
     plan_tasks,
     suite_settings,
 )
@@ -58,6 +59,7 @@ EPILOG = """examples:
   hmdp-benchmark --agents hmdp-mpc rule-based --suite adversarial --episodes 20 --video 2
   hmdp-benchmark --suite random --settings dense-sudden-stopped dense-sudden-slow --episodes 100 --resume
   hmdp-benchmark --suite paper my_scenario.json --low-level ideal
+  hmdp-benchmark --agents hmdp-mpc rule-based --suite real recording.xml   recorded traffic (CommonRoad)
   hmdp-benchmark --backend ray --address auto --episodes 500      on a running Ray cluster
 """
 
@@ -77,7 +79,7 @@ def _what_to_run(parser: argparse.ArgumentParser) -> None:
         nargs="+",
         default=list(DEFAULT_SUITES),
         metavar="SUITE",
-        help=f"suites: {', '.join(SUITES)} or scenario JSON files (default: random)",
+        help=f"suites: {', '.join(SUITES)} (recorded traffic), scenario JSON files or CommonRoad XML files (default: random)",
     )
     group.add_argument(
         "--settings",
@@ -212,11 +214,20 @@ def _check_suites(parser: argparse.ArgumentParser, args: argparse.Namespace) -> 
     files: dict[str, str] = {}
     for item in dict.fromkeys(args.suite):
         if item in SUITES:
-            suites[item] = suite_settings(item)
+            try:
+                suites[item] = suite_settings(item)
+            except ImportError as error:
+                parser.error(
+                    f"--suite: {item}: needs commonroad-io: pip install 'hmdp-gym[commonroad]' ({error})"
+                )
+            continue
+        if item.endswith(".xml"):
+            files.update(_commonroad_file(parser, item, files))
             continue
         if not (item.endswith(".json") or Path(item).exists()):
             parser.error(
-                f"--suite: unknown suite {item!r}; expected any of {list(SUITES)} or a scenario JSON file"
+                f"--suite: unknown suite {item!r}; expected any of {list(SUITES)}, a scenario JSON file "
+                "or a CommonRoad XML file"
             )
         try:
             load_scenario_file(item)
@@ -233,6 +244,20 @@ def _check_suites(parser: argparse.ArgumentParser, args: argparse.Namespace) -> 
     if args.settings is not None:
         _choose_settings(parser, args.settings, suites)
     return suites, files
+
+
+def _commonroad_file(parser: argparse.ArgumentParser, item: str, files: dict[str, str]) -> dict[str, str]:
+    """The lane-change situations of a CommonRoad file, as settings of the ``file`` suite."""
+    path = str(Path(item).resolve())
+    try:
+        names = [situation["name"] for situation in commonroad_situations(path)]
+    except ImportError as error:
+        parser.error(f"--suite: {item}: needs commonroad-io: pip install 'hmdp-gym[commonroad]' ({error})")
+    except ValueError as error:
+        parser.error(f"--suite: {error}")
+    if any(name in files for name in names):
+        parser.error(f"--suite: {item}: its situations are already in the run (the file twice?)")
+    return dict.fromkeys(names, path)
 
 
 def _choose_settings(parser: argparse.ArgumentParser, names: list[str], suites: dict[str, list[str]]) -> None:
@@ -261,7 +286,7 @@ def _check_execution(parser: argparse.ArgumentParser, args: argparse.Namespace) 
         parser.error("--address: only with --backend ray")
     if args.backend == "ray" and importlib.util.find_spec("ray") is None:
         parser.error("--backend: ray is not installed; pip install 'hmdp-gym[distributed]'")
-    if args.timeline_episode is not None and args.timeline_episode.count("/") != 2:
+    if args.timeline_episode is not None and args.timeline_episode.count("/") < 2:  # a setting may hold "/"
         parser.error(f"--timeline-episode: expected SUITE/SETTING/INDEX, got {args.timeline_episode!r}")
 
 
@@ -422,7 +447,7 @@ def _report(args, setup: Setup, tasks, meta: dict) -> list[dict]:
     setting_rows = summarise(records, by=("agent", "suite", "setting"))
     write_csv(out / "summary.csv", rows)
     write_csv(out / "summary_by_setting.csv", setting_rows)
-    write_markdown(out / "summary.md", rows, setting_rows, meta)
+    write_markdown(out / "summary.md", rows, setting_rows, meta, records)
     if not args.no_plots:
         make_plots(out, records, setting_rows, args.timeline_episode)
     if args.video:

@@ -8,7 +8,7 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
-from agents.evaluation.statistics import phase_column
+from agents.evaluation.statistics import group_order, phase_column
 from hmdp_gym.metrics import COLLISION_PHASES
 
 
@@ -87,6 +87,46 @@ def setting_table(rows: Sequence[dict]) -> str:
     return "\n".join(lines)
 
 
+REFERENCE_NOTE = (
+    "Each recorded situation's driver against the agents: the recorded lane change starts (its lateral motion "
+    "begins), its centre crosses the lane line, it ends (within a quarter lane of the target lane's centre), in "
+    "seconds from the situation's start (– outside the recording; a planning problem gives its goal's time "
+    "interval instead). An agent's cell is its time to goal [s] (centred in the target lane in Cruise), or how "
+    "its episode ended."
+)
+
+
+def _outcome(metrics: dict) -> str:
+    """An agent's cell of the reference table."""
+    goal = metrics["time_to_goal"]
+    if metrics["collision"]:
+        crash = f"collision ({metrics['collision_phase']}, {_fmt(metrics['collision_time'], 1)} s)"
+        return crash if goal is None else f"{_fmt(goal)}, then {crash}"
+    return _fmt(goal) if goal is not None else "no goal"
+
+
+def _recorded(reference: dict) -> str:
+    if "goal_time" in reference:
+        return "goal {:.1f}–{:.1f} (planning problem)".format(*reference["goal_time"])
+    return " / ".join(_fmt(reference.get(key), 1) for key in ("start", "crossing", "end"))
+
+
+def reference_table(records: Sequence[dict]) -> str:
+    """Recorded traffic: per situation, the recorded driver's lane change next to each agent's time to goal."""
+    agents = sorted({r["agent"] for r in records}, key=lambda a: group_order((a,), ("agent",)))
+    cells: dict[tuple[str, str], dict] = {}
+    for r in records:
+        cells.setdefault((r["suite"], r["setting"]), {"reference": r["reference"]})[r["agent"]] = r["metrics"]
+    lines = [
+        "| situation | recorded lane change [s] start / crossing / end | " + " | ".join(agents) + " |",
+        "|---|---|" + "---|" * len(agents),
+    ]
+    for (suite, setting), row in sorted(cells.items()):
+        outcomes = " | ".join(_outcome(row[a]) if a in row else "–" for a in agents)
+        lines.append(f"| {suite}: {setting} | {_recorded(row['reference'])} | {outcomes} |")
+    return "\n".join(lines)
+
+
 def write_csv(path: Path, rows: Sequence[dict]) -> None:
     if not rows:
         path.write_text("")
@@ -98,7 +138,10 @@ def write_csv(path: Path, rows: Sequence[dict]) -> None:
             writer.writerow({k: ("" if v is None else v) for k, v in row.items()})
 
 
-def write_markdown(path: Path, rows: Sequence[dict], setting_rows: Sequence[dict], meta: dict) -> None:
+def write_markdown(
+    path: Path, rows: Sequence[dict], setting_rows: Sequence[dict], meta: dict, records: Sequence[dict] = ()
+) -> None:
+    """``summary.md``; with recorded-traffic ``records`` (they carry a ``reference``) their table too."""
     suites = ", ".join(
         f"{suite} ({len(settings)} setting{'s' * (len(settings) != 1)})"
         for suite, settings in meta["suites"].items()
@@ -121,6 +164,7 @@ def write_markdown(path: Path, rows: Sequence[dict], setting_rows: Sequence[dict
         "",
         setting_table(setting_rows),
         "",
+        *_reference_section([r for r in records if "reference" in r]),
         "## Reproduce",
         "",
         f"```\n{meta['command']}\n```",
@@ -135,3 +179,16 @@ def write_markdown(path: Path, rows: Sequence[dict], setting_rows: Sequence[dict
         "",
     ]
     path.write_text("\n".join(text))
+
+
+def _reference_section(records: Sequence[dict]) -> list[str]:
+    if not records:
+        return []
+    return [
+        "## Recorded traffic: the recorded driver and the agents",
+        "",
+        REFERENCE_NOTE,
+        "",
+        reference_table(records),
+        "",
+    ]

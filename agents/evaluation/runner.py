@@ -73,8 +73,12 @@ def play(
         "timeline": episode.timeline(),
         "timing": {"decision_time_s": episode.decision_times, "wall_time_s": episode.wall_time_s},
     }
-    if isinstance(config["scenario"], dict) and "description" in config["scenario"]:
-        record["description"] = config["scenario"]["description"]
+    for key in (
+        "description",
+        "reference",
+    ):  # what a scenario says of itself (recorded traffic: its reference)
+        if isinstance(config["scenario"], dict) and key in config["scenario"]:
+            record[key] = config["scenario"][key]
     return record, episode, env
 
 

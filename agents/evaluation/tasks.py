@@ -2,13 +2,16 @@
 
 Seeds: episode ``i`` of ``setting`` in ``suite`` has the seed ``episode_seed(seed, suite, setting,
 i)``, independent of the agent (every agent meets the same episodes) and of the number of workers.
-The ``paper`` suite and scenario files are fixed scenarios; the env and the agents are
-deterministic, so they run one episode per agent whatever the episode count says (copies would be
-identical and would narrow the intervals falsely).
+The ``paper`` suite, the ``real`` suite (every lane-change situation of the shipped CommonRoad
+recordings, :mod:`hmdp_gym.scenarios.commonroad`) and scenario files (JSON, or CommonRoad XML:
+a setting per situation) are fixed scenarios; the env and the agents are deterministic, so they
+run one episode per agent whatever the episode count says (copies would be identical and would
+narrow the intervals falsely).
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -19,8 +22,8 @@ import numpy as np
 from hmdp_gym import scenarios
 from hmdp_gym.config import env_defaults
 
-SUITES = ("paper", "random", "nominal", "adversarial")
-FIXED_SUITES = ("paper", "file")  # deterministic single scenarios: one episode per agent
+SUITES = ("paper", "random", "nominal", "adversarial", "real")
+FIXED_SUITES = ("paper", "real", "file")  # deterministic single scenarios: one episode per agent
 SETTING_SUITES = ("random", "adversarial")  # suites with named settings to choose from
 AFTER_GOAL_DEFAULT = env_defaults()["after_goal"]
 EPISODE_SEED_RULE = "sha256(f'{seed}/{suite}/{setting}/{index}')[:4] little-endian"
@@ -34,6 +37,8 @@ def suite_settings(suite: str) -> list[str]:
         return scenarios.adversarial_kinds()
     if suite in ("paper", "nominal"):
         return [suite]
+    if suite == "real":
+        return [situation["name"] for situation in _real_situations()]
     raise ValueError(f"suite: unknown suite {suite!r}, expected one of {list(SUITES)}")
 
 
@@ -45,7 +50,7 @@ class EpisodeTask:
     :param setting: the traffic setting, adversarial kind, ``"paper"``, ``"nominal"`` or file stem
     :param index: episode number within agent x setting
     :param seed: the env's (and agent's) seed, from :func:`episode_seed`
-    :param scenario_file: the JSON file of a ``"file"`` suite setting
+    :param scenario_file: the JSON or CommonRoad XML file of a ``"file"`` suite setting
     :param after_goal: the env's ``after_goal``: ``"idm"`` (a post-goal window, the env's default),
         ``"terminate"`` or ``"agent"``
     :param model_path: an RL agent's model file (None: the shipped one)
@@ -91,6 +96,10 @@ def env_config(task: EpisodeTask) -> dict:
         config["scenario"] = task.suite
     elif task.suite == "adversarial":
         config["scenario"] = scenarios.adversarial_scenario(task.setting, np.random.default_rng(task.seed))
+    elif task.suite == "real":
+        config["scenario"] = _by_name(_real_situations(), task.setting)
+    elif task.suite == "file" and task.scenario_file.endswith(".xml"):
+        config["scenario"] = _by_name(commonroad_situations(task.scenario_file), task.setting)
     elif task.suite == "file":
         config["scenario"] = task.scenario_file
     else:
@@ -134,3 +143,26 @@ def plan_tasks(
                         )
                     )
     return tasks
+
+
+@functools.cache
+def _real_situations() -> tuple[dict, ...]:
+    """The ``real`` suite's situations, imported once per process."""
+    from hmdp_gym.scenarios.commonroad import real_situations
+
+    return tuple(real_situations())
+
+
+@functools.cache
+def commonroad_situations(path: str) -> tuple[dict, ...]:
+    """The lane-change situations of a CommonRoad file, imported once per process."""
+    from hmdp_gym.scenarios.commonroad import from_commonroad
+
+    return tuple(from_commonroad(path))
+
+
+def _by_name(situations: Sequence[dict], name: str) -> dict:
+    for situation in situations:
+        if situation["name"] == name:
+            return situation
+    raise ValueError(f"setting: no situation {name!r}, expected one of {[s['name'] for s in situations]}")

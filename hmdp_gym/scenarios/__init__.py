@@ -4,7 +4,9 @@
 * :mod:`hmdp_gym.scenarios.generators`: the paper's case study, seeded random traffic (18 named
   settings) and nominal scenarios;
 * :mod:`hmdp_gym.scenarios.adversarial`: seeded families of scripted traffic that turns against a
-  lane change.
+  lane change;
+* :mod:`hmdp_gym.scenarios.commonroad`: recorded traffic, a scenario per lane change of a
+  CommonRoad file (:func:`from_commonroad`; needs the ``commonroad`` extra).
 
 Every generator returns a schema dict, so any scenario the package draws can be written to a JSON
 file and replayed.
@@ -13,6 +15,7 @@ file and replayed.
 from __future__ import annotations
 
 from hmdp_gym.scenarios.adversarial import adversarial_kinds, adversarial_scenario
+from hmdp_gym.scenarios.commonroad import NoLaneChangeError, from_commonroad, real_situations, shipped_files
 from hmdp_gym.scenarios.generators import (
     describe_setting,
     nominal_scenario,
@@ -24,16 +27,20 @@ from hmdp_gym.scenarios.generators import (
 from hmdp_gym.scenarios.schema import Scenario, load_scenario_file, parse_scenario, scenario_to_dict
 
 __all__ = [
+    "NoLaneChangeError",
     "Scenario",
     "adversarial_kinds",
     "adversarial_scenario",
     "describe_setting",
+    "from_commonroad",
     "load_scenario_file",
     "nominal_scenario",
     "paper_scenario",
     "parse_scenario",
     "random_scenario",
+    "real_situations",
     "scenario_to_dict",
+    "shipped_files",
     "traffic_settings",
     "validate_settings",
 ]

@@ -42,7 +42,9 @@ BEHAVIORS = ("idm", "profile", "replay")
 MAX_VEHICLE_LENGTH = 30.0  # longest vehicle a scenario may hold [m]
 REFERENCE_TIMES = ("start", "crossing", "end")
 """Times of the recorded driver's lane change [s from the scenario's start]: its lateral motion
-begins, its centre crosses the lane line, its lateral motion ends (None: outside the recording)."""
+begins, its centre crosses the lane line, its lateral motion ends (None: outside the recording).
+A reference may also hold ``recording_start`` (where in the recording the scenario starts [s]) and
+``goal_time`` (a planning problem's goal interval [s from the scenario's start])."""
 
 
 @dataclass(frozen=True)
@@ -316,12 +318,15 @@ def parse_trajectory(value: Any, path: str) -> Trajectory:
 
 
 def _reference(value: Any, path: str) -> dict:
-    """The recorded lane change: REFERENCE_TIMES (numbers >= 0 or null) and ``goal_time`` [lo, hi]."""
-    _check_keys(value, path, set(), {*REFERENCE_TIMES, "goal_time"})
+    """The recorded lane change: REFERENCE_TIMES (numbers >= 0 or null), ``recording_start`` [s] and
+    ``goal_time`` [lo, hi]."""
+    _check_keys(value, path, set(), {*REFERENCE_TIMES, "recording_start", "goal_time"})
     reference = {}
     for key in REFERENCE_TIMES:
         item = value.get(key)
         reference[key] = None if item is None else _number(item, f"{path}.{key}", low=0.0)
+    if "recording_start" in value:
+        reference["recording_start"] = _number(value["recording_start"], f"{path}.recording_start", low=0.0)
     goal = value.get("goal_time")
     if goal is not None:
         if not isinstance(goal, (list, tuple)) or len(goal) != 2:

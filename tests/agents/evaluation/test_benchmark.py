@@ -21,6 +21,7 @@ from agents.evaluation.store import EpisodesFileError, comparable, read_episodes
 from agents.evaluation.tasks import episode_seed, plan_tasks
 from agents.evaluation.videos import worst_episodes
 from hmdp_gym import scenarios
+from hmdp_gym.scenarios.commonroad import DATA_DIR
 
 REPO = Path(__file__).resolve().parents[3]
 SCRIPT = REPO / "scripts" / "benchmark.py"
@@ -297,12 +298,16 @@ def _bad_file(tmp_path: Path) -> str:
         (["--address", "auto"], "--address"),
         (["--model", "dqn={missing}"], "--model: dqn: model file"),
         (["--model", "alphago=x.zip"], "--model: expected NAME=PATH"),
+        (["--suite", "{no_lane_change}"], "USA_US101-5_1_T-1.xml: no lane change in it"),
+        (["--suite", "{not_commonroad}"], "not a CommonRoad scenario file"),
     ],
 )
 def test_bad_arguments_fail_at_once(args, named, tmp_path, capsys, no_episodes):
     blocker = tmp_path / "file.txt"
     blocker.write_text("")
-    subs = {"{file}": str(blocker), "{bad}": _bad_file(tmp_path), "{missing}": str(tmp_path / "nope.json")}
+    (tmp_path / "road.xml").write_text("<road/>")
+    subs = {"{file}": str(blocker), "{bad}": _bad_file(tmp_path), "{missing}": str(tmp_path / "nope.json"),
+            "{no_lane_change}": str(DATA_DIR / "USA_US101-5_1_T-1.xml"), "{not_commonroad}": str(tmp_path / "road.xml")}  # fmt: skip
     args = [next((a.replace(k, v) for k, v in subs.items() if k in a), a) for a in args]
     out = tmp_path / "out"
     start = time.perf_counter()
@@ -384,3 +389,39 @@ def test_scenario_files_and_the_paper_suite_run_once_per_agent(tmp_path):
     records = _records(out)
     assert [(r["suite"], r["setting"]) for r in records] == [("file", "my_case"), ("paper", "paper")]
     assert records[0]["metrics"] == records[1]["metrics"]  # the same scenario, the same episode
+
+
+@pytest.mark.slow
+def test_the_real_suite_and_commonroad_files_put_the_recorded_driver_next_to_the_agents(tmp_path):
+    pytest.importorskip("commonroad")
+    out = tmp_path / "out"
+    xml = DATA_DIR / "USA_US101-4_1_T-1.xml"
+    assert main(["--agents", "rule-based", "--suite", "real", str(xml), "--low-level", "ideal", "--episodes", "2",
+                 "--workers", "1", "--no-plots", "--no-progress", "--out", str(out)]) == 0  # fmt: skip
+    records = _records(out)
+    situations = scenarios.real_situations()
+    assert sorted(r["setting"] for r in records if r["suite"] == "real") == sorted(
+        s["name"] for s in situations
+    )
+    assert [r["setting"] for r in records if r["suite"] == "file"] == ["USA_US101-4_1_T-1/389"]  # once: fixed
+    md = (out / "summary.md").read_text()
+    table = md[md.index("## Recorded traffic") : md.index("## Reproduce")]
+    for situation in situations:
+        record = next(r for r in records if r["setting"] == situation["name"] and r["suite"] == "real")
+        assert record["reference"] == situation["reference"]
+        reference = situation["reference"]
+        recorded = (
+            "goal {:.1f}–{:.1f}".format(*reference["goal_time"])
+            if "goal_time" in reference
+            else " / ".join(
+                "–" if reference[k] is None else f"{reference[k]:.1f}" for k in ("start", "crossing", "end")
+            )
+        )
+        ttg = record["metrics"]["time_to_goal"]
+        agent = (
+            "no goal"
+            if ttg is None and not record["metrics"]["collision"]
+            else (f"{ttg:.2f}" if ttg else "collision")
+        )
+        row = next(line for line in table.splitlines() if line.startswith(f"| real: {situation['name']} |"))
+        assert recorded in row and agent in row
