@@ -83,3 +83,21 @@ def test_record_video_writes_an_mp4(tmp_path):
     frames = [frame for frame in reader]
     reader.close()
     assert len(frames) >= steps and frames[0].ndim == 3
+
+
+def test_vehicles_are_drawn_with_their_size():
+    def red_pixels(length: float) -> int:
+        scenario = {
+            "ego": {"x": 0.0, "speed": 20.0},
+            "vehicles": [{"name": "Or", "lane": "right", "x": 30.0, "speed": 0.0, "length": length}],
+        }
+        env = gym.make(
+            hmdp_gym.ENV_ID, config={"scenario": scenario, "low_level": "ideal"}, render_mode="rgb_array"
+        )
+        env.reset(seed=0)
+        frame = env.render()
+        env.close()
+        return int((frame[TEXT_ROWS.stop :] == [200, 50, 50]).all(axis=-1).sum())  # Or's colour
+
+    car, truck = red_pixels(5.0), red_pixels(15.0)
+    assert car > 0 and 2.0 < truck / car < 4.0  # three times as long, the same width
