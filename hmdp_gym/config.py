@@ -17,10 +17,18 @@ from hmdp_gym import hmdp, scenarios
 from hmdp_gym.constants import D_SAFE, EMERGENCY_DECELERATION, LANE_WIDTH, T_QLC, VEHICLE_WIDTH
 from hmdp_gym.mpc import MPC_DEFAULTS
 from hmdp_gym.mpc import validate_config as validate_mpc_config
+from hmdp_gym.replay import REPLAY_MODES
 from hmdp_gym.scenarios.schema import Scenario, load_scenario_file, parse_scenario
 
 SCENARIO_KINDS = ("paper", "random", "nominal")
 LOW_LEVELS = ("mpc", "ideal")
+AFTER_GOAL = ("idm", "terminate", "agent")
+"""What follows the goal: a post-goal window with the ego on IDM, the end, or the agent deciding on."""
+REPLACED_KEYS = {
+    "terminate_on_goal": 'replaced by config.after_goal: "terminate" (terminate_on_goal=True), '
+    '"agent" (False) or "idm" (the default: a post-goal window, then the end)'
+}
+"""Keys that no longer exist, and what to pass instead."""
 UNUSED_BASE_KEYS = ("observation", "action", "other_vehicles_type", "neighbour_vehicles_connected_lanes")
 """highway-env's base keys that do not apply here: the observation, action and traffic are our own."""
 MERGED_KEYS = ("costs", "mpc")
@@ -42,11 +50,13 @@ def env_defaults() -> dict:
         "de": hmdp.DE,  # Braking acceleration [m/s²]
         "ac": hmdp.AC,  # Acceleration acceleration [m/s²]
         "emergency_deceleration": EMERGENCY_DECELERATION,  # hardest braking, when needed [m/s²]
-        "emergency_braking": True,  # any mode brakes at that limit when the vehicle ahead leaves no later chance
+        "emergency_braking": True,  # Braking stops in time, any mode brakes at the limit as a last resort
         "d_safe": D_SAFE,  # safety distance, bumper to bumper [m] (read by planners)
         "costs": dict(hmdp.DEFAULT_COSTS),  # J per mode; c0 is Cruise before the goal
         "collision_reward": -100.0,  # added to the reward on collision
-        "terminate_on_goal": True,  # end the episode when the goal state is reached
+        "after_goal": "idm",  # at the goal: "idm" (window, then end) | "terminate" | "agent" (to duration)
+        "after_goal_duration": 5.0,  # length of the post-goal window of after_goal="idm" [s]
+        "replay": "reactive",  # recorded vehicles: "reactive" (IDM once the ego cuts in) | "log"
         "vehicles_count": 8,  # K nearest vehicles in the observation
         "perception_distance": 200.0,  # vehicles farther than this are not observed [m]
         "record_low_level": False,  # add info["low_level"]: every T_l step of the decision period
@@ -62,6 +72,8 @@ def merge_config(current: dict, updates: dict) -> dict:
         raise ValueError(f"config: expected a dict, got {type(updates).__name__}")
     merged = copy.deepcopy(current)
     for key, value in updates.items():
+        if key in REPLACED_KEYS:
+            raise ValueError(f"config.{key}: {REPLACED_KEYS[key]}; got {key}={value!r}")
         if key not in merged:
             raise ValueError(f"config.{key}: unknown config key, expected one of {sorted(merged)}")
         if key in MERGED_KEYS and isinstance(value, dict):
@@ -105,6 +117,7 @@ def validate_config(config: dict) -> None:
         "vehicle_width",
         "t_qlc",
         "perception_distance",
+        "after_goal_duration",
     ):
         number(key, positive=True)
     number("d_safe", nonnegative=True)
@@ -134,7 +147,13 @@ def validate_config(config: dict) -> None:
     if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
         raise ValueError(f"config.vehicles_count: expected an integer >= 1, got {k!r}")
     config["vehicles_count"] = int(k)
-    for key in ("terminate_on_goal", "record_low_level", "emergency_braking"):
+    if config["after_goal"] not in AFTER_GOAL:
+        raise ValueError(
+            f"config.after_goal: expected one of {list(AFTER_GOAL)}, got {config['after_goal']!r}"
+        )
+    if config["replay"] not in REPLAY_MODES:
+        raise ValueError(f"config.replay: expected one of {list(REPLAY_MODES)}, got {config['replay']!r}")
+    for key in ("record_low_level", "emergency_braking"):
         if not isinstance(config[key], bool):
             raise ValueError(f"config.{key}: expected true or false, got {config[key]!r}")
     config["costs"] = (

@@ -40,6 +40,23 @@ def _lanes_overlapped(lat: float, lane_width: float, vehicle_width: float) -> tu
     return (lat - half < 0.5 * lane_width, lat + half > 0.5 * lane_width)
 
 
+COLLISION_PHASES = ("before-change", "during-change", "after-goal")
+"""Phases of a collision (README, The benchmark: metrics), see :func:`collision_phase`."""
+
+
+def collision_phase(
+    goal_reached: bool, changing: bool, lat: float, lane_width: float, vehicle_width: float
+) -> str:
+    """The ego's phase at a collision: ``"after-goal"`` once the goal was reached; else
+    ``"during-change"`` while a QLC or Return is in progress (``changing``) or the ego's body
+    overlaps the target lane; else ``"before-change"``."""
+    if goal_reached:
+        return "after-goal"
+    if changing or _lanes_overlapped(lat, lane_width, vehicle_width)[1]:
+        return "during-change"
+    return "before-change"
+
+
 def lanes_overlapped(lat: float, lane_width: float, vehicle_width: float) -> np.ndarray:
     """Which lanes (0 right, 1 left) the ego's body overlaps laterally, bool shape ``(2,)``."""
     half = 0.5 * vehicle_width
@@ -53,11 +70,14 @@ class EpisodeMetrics:
     """Accumulates one episode's metrics.
 
     The minimum gap to a role (Or, Og, Ob) counts only while the ego's body overlaps that role's
-    lane: a vehicle alongside in the other lane is not a gap.
+    lane: a vehicle alongside in the other lane is not a gap. After the goal (:meth:`record_goal`)
+    the safety metrics go on and the post-goal minimum gap and TTC are also kept apart; the motion
+    metrics (jerk, lateral acceleration, mean speed) describe the agent's driving, so they stop
+    when the ego is handed to the IDM of the post-goal window (:meth:`start_window`).
 
     :param lane_width: [m]
-    :param vehicle_length: [m]
-    :param vehicle_width: [m]
+    :param vehicle_length: the ego's length [m]
+    :param vehicle_width: the ego's width [m]
     :param dt: low-level step [s]
     """
 
@@ -68,6 +88,13 @@ class EpisodeMetrics:
         self.dt = dt
         self.collision = False
         self.collision_at_fault = False
+        self.collision_time: float | None = None
+        self.collision_with: str | None = None
+        self.collision_phase: str | None = None
+        self.goal_time: float | None = None
+        self.after_goal_min_gap = math.inf
+        self.after_goal_min_ttc = math.inf
+        self.in_window = False
         self.success = False
         self.time_to_goal: float | None = None
         self.aborts = 0
@@ -92,36 +119,49 @@ class EpisodeMetrics:
         ego_acceleration: float,
         others: np.ndarray,
         lanes: np.ndarray,
+        lengths: np.ndarray,
     ) -> None:
-        """One low-level step.
+        """One low-level step; gaps are bumper to bumper with each vehicle's length.
 
         :param ego: ``[x, lat, heading, speed]``
         :param others: ``(n, 3)`` rows ``[x, lat, speed]``
         :param lanes: ``(n,)`` lane of each vehicle
+        :param lengths: ``(n,)`` length of each vehicle [m]
         """
         self.time = t
-        self._steps += 1
-        self._speed_sum += ego[3]
-        self._update_motion(ego, ego_acceleration)
+        after_goal = self.goal_time is not None
+        if not self.in_window:
+            self._steps += 1
+            self._speed_sum += ego[3]
+            self._update_motion(ego, ego_acceleration)
         if len(others) == 0:
             return
         # Plain loops over lists: with a dozen vehicles they beat numpy's per-call overhead.
         ego_x, ego_lat = float(ego[0]), float(ego[1])
         dx = [x - ego_x for x in others[:, 0].tolist()]
         lane_list = lanes.tolist() if isinstance(lanes, np.ndarray) else list(lanes)
+        half = 0.5 * self.length
+        reach = [half + 0.5 * length for length in np.asarray(lengths).tolist()]
         overlapped = _lanes_overlapped(ego_lat, self.lane_width, self.width)
-        for role, gap in role_gaps(dx, lane_list, self.length).items():
+        for role, gap in role_gaps(dx, lane_list, reach).items():
             if gap is not None and overlapped[ROLE_LANES[role]]:
                 self.min_gap[role] = min(self.min_gap[role], gap)
         if overlapped[1] and ego_lat > 0.5 * self.width:  # body over the lane line, not just touching
-            rear_left = [d for d, lane in zip(dx, lane_list, strict=True) if lane == 1 and d < 0]
+            rear_left = [
+                (d, r) for d, r, lane in zip(dx, reach, lane_list, strict=True) if lane == 1 and d < 0
+            ]
             if rear_left:
-                gap = -max(rear_left) - self.length
-                self.min_gap_rear_during_change = min(self.min_gap_rear_during_change, gap)
+                d, r = max(rear_left)
+                self.min_gap_rear_during_change = min(self.min_gap_rear_during_change, -d - r)
         mine = [i for i, lane in enumerate(lane_list) if overlapped[lane]]
         if mine:
             speeds = others[:, 2].tolist()
-            self._update_ttc_rss_lists([dx[i] for i in mine], [speeds[i] for i in mine], float(ego[3]))
+            gap, ttc = self._update_ttc_rss_lists(
+                [dx[i] for i in mine], [speeds[i] for i in mine], [reach[i] for i in mine], float(ego[3])
+            )
+            if after_goal:
+                self.after_goal_min_gap = min(self.after_goal_min_gap, gap)
+                self.after_goal_min_ttc = min(self.after_goal_min_ttc, ttc)
 
     def _update_motion(self, ego: np.ndarray, acc: float) -> None:
         if self._prev_acc is not None:
@@ -135,23 +175,27 @@ class EpisodeMetrics:
             self._prev_lat_rate = lat_rate
         self._prev_lat = ego[1]
 
-    def _update_ttc_rss(self, dx: np.ndarray, speeds: np.ndarray, ego_speed: float) -> None:
-        """TTC and RSS over the vehicles in the ego's lanes; ``dx`` [m], ``speeds`` [m/s], shape ``(m,)``."""
-        self._update_ttc_rss_lists(np.asarray(dx).tolist(), np.asarray(speeds).tolist(), float(ego_speed))
-
-    def _update_ttc_rss_lists(self, dx: list[float], speeds: list[float], ego_speed: float) -> None:
+    def _update_ttc_rss_lists(
+        self, dx: list[float], speeds: list[float], reach: list[float], ego_speed: float
+    ) -> tuple[float, float]:
+        """TTC and RSS of one step over vehicles at ``dx`` [m] with ``speeds`` [m/s], touching the
+        ego at centre distance ``reach`` [m]; returns the step's smallest bumper gap [m] and TTC [s]."""
         unsafe = False
-        for d, v in zip(dx, speeds, strict=True):
-            gap = abs(d) - self.length
+        step_gap = step_ttc = math.inf
+        for d, v, r in zip(dx, speeds, reach, strict=True):
+            gap = abs(d) - r
+            step_gap = min(step_gap, gap)
             if d >= 0:  # the ego is the rear vehicle
                 closing, v_rear, v_front = ego_speed - v, ego_speed, v
             else:
                 closing, v_rear, v_front = v - ego_speed, v, ego_speed
             if closing > 1e-9:
-                self.min_ttc = min(self.min_ttc, max(gap, 0.0) / closing)
+                step_ttc = min(step_ttc, max(gap, 0.0) / closing)
             unsafe = unsafe or gap < _rss_safe_distance_scalar(v_rear, v_front)
+        self.min_ttc = min(self.min_ttc, step_ttc)
         if unsafe:
             self.rss_seconds += self.dt
+        return step_gap, step_ttc
 
     def update_decision(self, mode_cost: float, abandoned: bool) -> None:
         """One decision period: its HMDP cost J and whether it was an Abandon."""
@@ -159,11 +203,20 @@ class EpisodeMetrics:
         self.aborts += int(abandoned)
 
     def record_goal(self, t: float) -> None:
+        """The goal was reached at t [s]; later steps are after the goal."""
         if self.time_to_goal is None and not self.collision:
             self.time_to_goal = t
             self.success = True
+            self.goal_time = t
 
-    def record_collision(self, at_fault: bool) -> None:
+    def start_window(self) -> None:
+        """The ego is handed to the post-goal window's IDM: the motion metrics stop."""
+        self.in_window = True
+
+    def record_collision(self, at_fault: bool, t: float, partner: str, phase: str) -> None:
+        """The ego collided at t [s] with the vehicle named ``partner``, in ``phase`` (COLLISION_PHASES)."""
+        if not self.collision:
+            self.collision_time, self.collision_with, self.collision_phase = t, partner, phase
         self.collision = True
         self.collision_at_fault = self.collision_at_fault or at_fault
         self.success = False
@@ -177,6 +230,9 @@ class EpisodeMetrics:
         result = {
             "collision": self.collision,
             "collision_at_fault": self.collision_at_fault,
+            "collision_time": None if self.collision_time is None else round(self.collision_time, 10),
+            "collision_with": self.collision_with,
+            "collision_phase": self.collision_phase,
             "success": self.success,
             "time_to_goal": self.time_to_goal,
             "aborts": self.aborts,
@@ -188,6 +244,9 @@ class EpisodeMetrics:
             "cost": float(self.cost),
             "min_gap_rear_during_change": finite(self.min_gap_rear_during_change),
             "duration": self.time,
+            "after_goal_time": None if self.goal_time is None else round(self.time - self.goal_time, 10),
+            "after_goal_min_gap": finite(self.after_goal_min_gap),
+            "after_goal_min_ttc": finite(self.after_goal_min_ttc),
         }
         for role in ROLES:
             result[f"min_gap_{role}"] = finite(self.min_gap[role])

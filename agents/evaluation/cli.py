@@ -34,8 +34,17 @@ from agents.evaluation.report import markdown_table, write_csv, write_markdown
 from agents.evaluation.runner import EpisodeError, run_process, run_ray
 from agents.evaluation.statistics import summarise
 from agents.evaluation.store import EPISODES_FILE, RUN_FILE, EpisodesFileError, EpisodeWriter, read_episodes
-from agents.evaluation.tasks import EPISODE_SEED_RULE, SETTING_SUITES, SUITES, plan_tasks, suite_settings
+from agents.evaluation.tasks import (
+    AFTER_GOAL_DEFAULT,
+    EPISODE_SEED_RULE,
+    SETTING_SUITES,
+    SUITES,
+    commonroad_situations,
+    plan_tasks,
+    suite_settings,
+)
 from agents.evaluation.videos import write_videos
+from hmdp_gym.config import AFTER_GOAL
 from hmdp_gym.scenarios.schema import load_scenario_file
 
 LOW_LEVELS = ("mpc", "ideal")
@@ -43,13 +52,14 @@ BACKENDS = ("process", "ray")
 DEFAULT_SUITES = ("random",)
 DEFAULT_EPISODES = 3  # per agent x setting: the default command finishes in a few minutes
 DEFAULT_OUT = "runs/benchmark"
-RESUME_KEYS = ("seed", "low_level", "full_duration", "model")  # arguments a resumed run must share
+RESUME_KEYS = ("seed", "low_level", "after_goal", "model")  # arguments a resumed run must share
 
 EPILOG = """examples:
   hmdp-benchmark                                    all agents, every random setting, 3 episodes each
   hmdp-benchmark --agents hmdp-mpc rule-based --suite adversarial --episodes 20 --video 2
   hmdp-benchmark --suite random --settings dense-sudden-stopped dense-sudden-slow --episodes 100 --resume
   hmdp-benchmark --suite paper my_scenario.json --low-level ideal
+  hmdp-benchmark --agents hmdp-mpc rule-based --suite real recording.xml   recorded traffic (CommonRoad)
   hmdp-benchmark --backend ray --address auto --episodes 500      on a running Ray cluster
 """
 
@@ -69,7 +79,7 @@ def _what_to_run(parser: argparse.ArgumentParser) -> None:
         nargs="+",
         default=list(DEFAULT_SUITES),
         metavar="SUITE",
-        help=f"suites: {', '.join(SUITES)} or scenario JSON files (default: random)",
+        help=f"suites: {', '.join(SUITES)} (recorded traffic), scenario JSON files or CommonRoad XML files (default: random)",
     )
     group.add_argument(
         "--settings",
@@ -107,9 +117,12 @@ def _episodes(parser: argparse.ArgumentParser) -> None:
         help="low-level controller of the env (default: mpc)",
     )
     group.add_argument(
-        "--full-duration",
-        action="store_true",
-        help="run every episode to its scenario's duration instead of ending it at the goal",
+        "--after-goal",
+        choices=AFTER_GOAL,
+        default=AFTER_GOAL_DEFAULT,
+        help="what follows the goal: idm (a post-goal window of the env's after_goal_duration with the ego "
+        "on IDM, then the end), terminate (the end) or agent (the agent decides on until the scenario's "
+        f"duration) (default: {AFTER_GOAL_DEFAULT}, the env's)",
     )
 
 
@@ -201,11 +214,20 @@ def _check_suites(parser: argparse.ArgumentParser, args: argparse.Namespace) -> 
     files: dict[str, str] = {}
     for item in dict.fromkeys(args.suite):
         if item in SUITES:
-            suites[item] = suite_settings(item)
+            try:
+                suites[item] = suite_settings(item)
+            except ImportError as error:
+                parser.error(
+                    f"--suite: {item}: needs commonroad-io: pip install 'hmdp-gym[commonroad]' ({error})"
+                )
+            continue
+        if item.endswith(".xml"):
+            files.update(_commonroad_file(parser, item, files))
             continue
         if not (item.endswith(".json") or Path(item).exists()):
             parser.error(
-                f"--suite: unknown suite {item!r}; expected any of {list(SUITES)} or a scenario JSON file"
+                f"--suite: unknown suite {item!r}; expected any of {list(SUITES)}, a scenario JSON file "
+                "or a CommonRoad XML file"
             )
         try:
             load_scenario_file(item)
@@ -222,6 +244,20 @@ def _check_suites(parser: argparse.ArgumentParser, args: argparse.Namespace) -> 
     if args.settings is not None:
         _choose_settings(parser, args.settings, suites)
     return suites, files
+
+
+def _commonroad_file(parser: argparse.ArgumentParser, item: str, files: dict[str, str]) -> dict[str, str]:
+    """The lane-change situations of a CommonRoad file, as settings of the ``file`` suite."""
+    path = str(Path(item).resolve())
+    try:
+        names = [situation["name"] for situation in commonroad_situations(path)]
+    except ImportError as error:
+        parser.error(f"--suite: {item}: needs commonroad-io: pip install 'hmdp-gym[commonroad]' ({error})")
+    except ValueError as error:
+        parser.error(f"--suite: {error}")
+    if any(name in files for name in names):
+        parser.error(f"--suite: {item}: its situations are already in the run (the file twice?)")
+    return dict.fromkeys(names, path)
 
 
 def _choose_settings(parser: argparse.ArgumentParser, names: list[str], suites: dict[str, list[str]]) -> None:
@@ -250,7 +286,7 @@ def _check_execution(parser: argparse.ArgumentParser, args: argparse.Namespace) 
         parser.error("--address: only with --backend ray")
     if args.backend == "ray" and importlib.util.find_spec("ray") is None:
         parser.error("--backend: ray is not installed; pip install 'hmdp-gym[distributed]'")
-    if args.timeline_episode is not None and args.timeline_episode.count("/") != 2:
+    if args.timeline_episode is not None and args.timeline_episode.count("/") < 2:  # a setting may hold "/"
         parser.error(f"--timeline-episode: expected SUITE/SETTING/INDEX, got {args.timeline_episode!r}")
 
 
@@ -344,7 +380,7 @@ def _meta(args: argparse.Namespace, setup: Setup, argv: Sequence[str] | None, pl
             "episodes": args.episodes,
             "seed": args.seed,
             "low_level": args.low_level,
-            "full_duration": args.full_duration,
+            "after_goal": args.after_goal,
             "model": args.model,
         },
         "suites": setup.suites,
@@ -352,7 +388,7 @@ def _meta(args: argparse.Namespace, setup: Setup, argv: Sequence[str] | None, pl
         "models": setup.models,
         "episode_seed_rule": EPISODE_SEED_RULE,
         "skipped_agents": dict(setup.skipped),
-        "env_config": provenance.env_config_snapshot(args.low_level, args.full_duration),
+        "env_config": provenance.env_config_snapshot(args.low_level, args.after_goal),
         "episodes_planned": planned,
     }
 
@@ -411,7 +447,7 @@ def _report(args, setup: Setup, tasks, meta: dict) -> list[dict]:
     setting_rows = summarise(records, by=("agent", "suite", "setting"))
     write_csv(out / "summary.csv", rows)
     write_csv(out / "summary_by_setting.csv", setting_rows)
-    write_markdown(out / "summary.md", rows, setting_rows, meta)
+    write_markdown(out / "summary.md", rows, setting_rows, meta, records)
     if not args.no_plots:
         make_plots(out, records, setting_rows, args.timeline_episode)
     if args.video:
@@ -433,7 +469,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.seed,
         args.low_level,
         setup.files,
-        args.full_duration,
+        args.after_goal,
         setup.models,
     )
     episodes_file = setup.out / EPISODES_FILE

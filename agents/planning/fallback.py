@@ -23,13 +23,13 @@ import numpy as np
 from agents.planning.abstract_model import BRAKING, CRUISE, QLC, RETURN, EgoBatch, ModelParameters
 from agents.planning.safety import WorstCase
 from hmdp_gym.braking import braking_acceleration, emergency_acceleration
-from hmdp_gym.constants import ELAPSED_DECIMALS
+from hmdp_gym.constants import ELAPSED_DECIMALS, IDM_MAX_ACCELERATION
 from hmdp_gym.ego import longitudinal_step
-from hmdp_gym.traffic import IDM_COMFORT_DECEL, IDM_DELTA, IDM_DISTANCE_WANTED, IDM_TIME_WANTED
+from hmdp_gym.traffic import idm_acceleration, idm_denominator
 
 FALLBACKS = ("stop", "complete")
 AFTER_GOAL = ("idm", "terminate", "agent")
-IDM_MAX_ACCELERATION = 3.0  # a_max of the ego's IDM car-follower after the goal [m/s²]
+IDM_DENOMINATOR = idm_denominator(IDM_MAX_ACCELERATION)
 
 
 @dataclass(frozen=True)
@@ -79,16 +79,6 @@ def complete_modes(batch: EgoBatch) -> np.ndarray:
     return np.where(changing, QLC, stop_modes(batch)).astype(np.int64)
 
 
-def _idm_acceleration(v, v0, gap, leader_speed, emergency: float):
-    """The ego's IDM acceleration in the post-goal window [m/s²] (bounded by its braking limit)."""
-    a = IDM_MAX_ACCELERATION
-    interaction = v * (v - leader_speed) / (2.0 * np.sqrt(a * IDM_COMFORT_DECEL))
-    desired = IDM_DISTANCE_WANTED + v * IDM_TIME_WANTED + interaction
-    free = 1.0 - (np.maximum(v, 0.0) / np.maximum(v0, 1e-3)) ** IDM_DELTA
-    acc = a * (free - (desired / np.maximum(gap, 1e-2)) ** 2)
-    return np.minimum(np.maximum(acc, emergency), a)
-
-
 class WorstCaseDriver:
     """Executes the modes of ego hypotheses on the grid as the env's low level would, the vehicles
     ahead at their worst.
@@ -111,12 +101,23 @@ class WorstCaseDriver:
             gap, speed = worst.leader(
                 k, batch.x, np.zeros(len(batch), dtype=bool), np.ones(len(batch), dtype=bool)
             )
-            acc = np.where(window, _idm_acceleration(batch.v, v_goal, gap, speed, e.emergency), acc)
-        if e.emergency_braking:
+            follow = idm_acceleration(
+                np.maximum(batch.v, 0.0),
+                np.maximum(v_goal, 1e-3),
+                gap,
+                speed,
+                IDM_MAX_ACCELERATION,
+                IDM_DENOMINATOR,
+                -e.emergency,
+            )
+            acc = np.where(window, follow, acc)
+        if e.emergency_braking:  # the env's post-goal IDM driver has no emergency brake but its bound
             lat = batch.lat()
             half, line = 0.5 * self.p.vehicle_width, 0.5 * self.p.lane_width
             gap, speed = worst.leader(k, batch.x, lat - half < line, lat + half > line)
-            acc = emergency_acceleration(acc, batch.v, gap, speed, self.p.dt, e.emergency)
+            acc = np.where(
+                window, acc, emergency_acceleration(acc, batch.v, gap, speed, self.p.dt, e.emergency)
+            )
         return acc
 
     def step(

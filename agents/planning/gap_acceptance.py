@@ -29,7 +29,7 @@ from agents.planning.fallback import Ending
 from agents.planning.rule_based import _Q, _S, _nearest
 from agents.planning.safety import SafetyAssumptions
 from hmdp_gym.braking import STOP_MARGIN
-from hmdp_gym.constants import MAX_SPEED, VEHICLE_LENGTH
+from hmdp_gym.constants import MAX_SPEED
 
 
 def _travel(v0, a, tau):
@@ -111,7 +111,7 @@ class GapAcceptance:
         for side, ahead in enumerate((True, False)):
             j, dist = _nearest(left, k, x, ahead=ahead)
             present = np.isfinite(dist)
-            gap = np.where(present, dist - VEHICLE_LENGTH, 0.0)
+            gap = np.where(present, dist - left.reach[j], 0.0)
             v_j, a_j = left.v_low[j, k], _pick(left.acceleration_at(k), j)
             worst = self.front_clear if ahead else self.rear_clear
             ok = worst(gap, v, v_j, a_j) & self.nominal_clear(gap, v, v_j, a_j, ahead)
@@ -124,7 +124,9 @@ class GapAcceptance:
         left = others.lane_view(1)
         alongside = np.zeros(len(x), dtype=bool)
         if left.m:
-            alongside = np.logical_or.reduce(left.distance(k, x) - VEHICLE_LENGTH <= self.s.margin, axis=0)
+            alongside = np.logical_or.reduce(
+                left.distance(k, x) - left.reach[:, None] <= self.s.margin, axis=0
+            )
         return ~front & ~rear & ~alongside
 
     def must_brake(self, x, v, k, others: OthersPrediction) -> np.ndarray:
@@ -135,7 +137,7 @@ class GapAcceptance:
             return np.zeros(len(x), dtype=bool)
         j, dist = _nearest(right, k, x, ahead=True)
         present = np.isfinite(dist)
-        gap = np.where(present, dist - VEHICLE_LENGTH, np.inf)
+        gap = np.where(present, dist - right.reach[j], np.inf)
         v_j = right.v_low[j, k]
         a_low = np.clip(
             _pick(right.acceleration_at(k), j) - self.s.surprise,
@@ -156,7 +158,7 @@ def comfortable(ego: EgoBatch, k, others: OthersPrediction, p: ModelParameters) 
         return np.ones(len(ego), dtype=bool)
     j, dist = _nearest(right, k, ego.x, ahead=True)
     present = np.isfinite(dist) & (ego.lat() < 0.5 * p.lane_width)
-    gap = np.where(present, dist - VEHICLE_LENGTH, np.inf)
+    gap = np.where(present, dist - right.reach[j], np.inf)
     v_j = right.v_low[j, k]
     room = gap - STOP_MARGIN + v_j * v_j / (2.0 * abs(p.de))
     return ~present | (ego.v * ego.v / (2.0 * abs(p.de)) <= room)

@@ -103,8 +103,9 @@ class WorstCase:
         self.p, self.assumptions, self.steps = p, s, steps
         self.n = len(scene.dx)
         self.lane = scene.lanes(p.lane_width)
-        self.length = np.full(self.n, VEHICLE_LENGTH)
-        self.half_length = 0.5 * (VEHICLE_LENGTH + self.length)  # centre distance of touching bodies [m]
+        self.half_length = 0.5 * (
+            VEHICLE_LENGTH + scene.others_length
+        )  # centre distance of touching bodies [m]
         x0, v0 = scene.dx[:, None], scene.others_speed[:, None]
         sensed = scene.others_acceleration[:, None]
         a_low = np.clip(sensed - s.surprise, -s.max_deceleration, s.max_acceleration)
