@@ -39,7 +39,7 @@ from agents.evaluation.tasks import (
     EPISODE_SEED_RULE,
     SETTING_SUITES,
     SUITES,
-    commonroad_situations,
+    commonroad_settings,
     plan_tasks,
     suite_settings,
 )
@@ -120,9 +120,7 @@ def _episodes(parser: argparse.ArgumentParser) -> None:
         "--after-goal",
         choices=AFTER_GOAL,
         default=AFTER_GOAL_DEFAULT,
-        help="what follows the goal: idm (a post-goal window of the env's after_goal_duration with the ego "
-        "on IDM, then the end), terminate (the end) or agent (the agent decides on until the scenario's "
-        f"duration) (default: {AFTER_GOAL_DEFAULT}, the env's)",
+        help=f"at the goal: idm (post-goal window, ego on IDM), terminate or agent (default: {AFTER_GOAL_DEFAULT})",
     )
 
 
@@ -213,21 +211,18 @@ def _check_suites(parser: argparse.ArgumentParser, args: argparse.Namespace) -> 
     suites: dict[str, list[str]] = {}
     files: dict[str, str] = {}
     for item in dict.fromkeys(args.suite):
-        if item in SUITES:
-            try:
+        try:
+            if item in SUITES:
                 suites[item] = suite_settings(item)
-            except ImportError as error:
-                parser.error(
-                    f"--suite: {item}: needs commonroad-io: pip install 'hmdp-gym[commonroad]' ({error})"
-                )
-            continue
-        if item.endswith(".xml"):
-            files.update(_commonroad_file(parser, item, files))
-            continue
+                continue
+            if item.endswith(".xml"):  # a CommonRoad file: a setting per lane-change situation
+                files.update(commonroad_settings(str(Path(item).resolve())))
+                continue
+        except ValueError as error:
+            parser.error(f"--suite: {item}: {error}")
         if not (item.endswith(".json") or Path(item).exists()):
             parser.error(
-                f"--suite: unknown suite {item!r}; expected any of {list(SUITES)}, a scenario JSON file "
-                "or a CommonRoad XML file"
+                f"--suite: unknown suite {item!r}; expected any of {list(SUITES)} or a JSON or CommonRoad file"
             )
         try:
             load_scenario_file(item)
@@ -244,20 +239,6 @@ def _check_suites(parser: argparse.ArgumentParser, args: argparse.Namespace) -> 
     if args.settings is not None:
         _choose_settings(parser, args.settings, suites)
     return suites, files
-
-
-def _commonroad_file(parser: argparse.ArgumentParser, item: str, files: dict[str, str]) -> dict[str, str]:
-    """The lane-change situations of a CommonRoad file, as settings of the ``file`` suite."""
-    path = str(Path(item).resolve())
-    try:
-        names = [situation["name"] for situation in commonroad_situations(path)]
-    except ImportError as error:
-        parser.error(f"--suite: {item}: needs commonroad-io: pip install 'hmdp-gym[commonroad]' ({error})")
-    except ValueError as error:
-        parser.error(f"--suite: {error}")
-    if any(name in files for name in names):
-        parser.error(f"--suite: {item}: its situations are already in the run (the file twice?)")
-    return dict.fromkeys(names, path)
 
 
 def _choose_settings(parser: argparse.ArgumentParser, names: list[str], suites: dict[str, list[str]]) -> None:

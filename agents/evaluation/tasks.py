@@ -38,7 +38,7 @@ def suite_settings(suite: str) -> list[str]:
     if suite in ("paper", "nominal"):
         return [suite]
     if suite == "real":
-        return [situation["name"] for situation in _real_situations()]
+        return [situation["name"] for situation in _needs_commonroad(_real_situations)]
     raise ValueError(f"suite: unknown suite {suite!r}, expected one of {list(SUITES)}")
 
 
@@ -151,6 +151,19 @@ def _real_situations() -> tuple[dict, ...]:
     from hmdp_gym.scenarios.commonroad import real_situations
 
     return tuple(real_situations())
+
+
+def commonroad_settings(path: str) -> dict[str, str]:
+    """Situation name -> file, the ``file`` suite's settings of a CommonRoad file; ValueError if it has none."""
+    return dict.fromkeys((s["name"] for s in _needs_commonroad(commonroad_situations, path)), path)
+
+
+def _needs_commonroad(function, *args):
+    """``function(*args)``; without commonroad-io installed, a ValueError that says how to get it."""
+    try:
+        return function(*args)
+    except ImportError as error:
+        raise ValueError(f"needs commonroad-io: pip install 'hmdp-gym[commonroad]' ({error})") from error
 
 
 @functools.cache

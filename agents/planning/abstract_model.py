@@ -289,9 +289,8 @@ class OthersPrediction:
 
     ``low[k, j]`` and ``high[k, j]`` bound vehicle j's centre at time k·T_l [m]; they coincide for
     the constant-acceleration model. ``lane`` (n,) and ``ahead`` (n,) (ahead of the ego now) are
-    fixed: vehicles keep their lanes. ``reach`` (n,) is the centre distance at which vehicle j's
-    bumper touches the ego's, (ego length + its length) / 2 [m]: a bumper gap is a centre distance
-    minus it. ``low_t`` / ``high_t`` are the same bounds vehicle-major,
+    fixed: vehicles keep their lanes. Bumpers touch at the centre distance ``reach`` (n,), (ego
+    length + vehicle j's length) / 2 [m]. ``low_t`` / ``high_t`` are the same bounds vehicle-major,
     ``(n, steps + 1)``.
     """
 
@@ -322,20 +321,6 @@ class OthersPrediction:
             self.high, self.v_high = _double_integrator(x0, v0, a_high, times, interval_duration)
         self.low_t = np.ascontiguousarray(self.low.T)
         self.high_t = self.low_t if self.high is self.low else np.ascontiguousarray(self.high.T)
-
-    def distance(self, k: int | np.ndarray, ego_x: np.ndarray) -> np.ndarray:
-        """Smallest possible |x_j - x_ego| at grid index k; ego_x ``(B,)`` or ``(B, K)``."""
-        low, high = self.low[k], self.high[k]
-        if np.ndim(k) == 1:  # ego_x (B, K): low/high (K, n)
-            ego = ego_x[:, :, None]
-            low, high = low[None], high[None]
-        else:
-            ego = ego_x[:, None]
-        return np.maximum(np.maximum(low - ego, ego - high), 0.0)
-
-    def gap_ahead(self, k: np.ndarray, ego_x: np.ndarray) -> np.ndarray:
-        """Worst-case bumper gap to each vehicle, as a leader, ``(B, K, n)``."""
-        return self.low[k][None] - ego_x[:, :, None] - self.reach
 
     def lane_view(self, lane: int) -> LaneView:
         """The vehicles of one lane, vehicle-major (cached)."""
@@ -410,7 +395,6 @@ class Constraints:
         self._lane_column = others.lane[:, None]
         self._lead = np.flatnonzero(self.right_ahead)
         self._reach = others.reach[:, None, None]  # (n, 1, 1)
-        self._lead_reach = others.reach[self._lead][:, None, None]
 
     def qlc_blocked(self, k: int, ego_x: np.ndarray) -> np.ndarray:
         """C2 at grid index k: (B,) True where a target-lane vehicle is within d_safe."""
@@ -464,7 +448,7 @@ class Constraints:
             steps = slice(k0 + 1, k0 + 1 + len(xs))
             low = self.others.low_t[self._lead, steps, None]
             high = self.others.high_t[self._lead, steps, None]
-            lead_gap = low - xs - self._lead_reach
+            lead_gap = low - xs - self._reach[self._lead]
             near = (lats < 0.5 * p.lane_width) & (high >= xs) & (lead_gap < p.d_safe)
             bad |= np.logical_or.reduce(near, axis=0)
         return bad
