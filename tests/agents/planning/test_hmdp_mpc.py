@@ -40,7 +40,7 @@ PAPER_TIMELINE = [  # (time [s], s(t), a(t)) in the env's time convention (READM
 
 @pytest.fixture(scope="module")
 def paper_runs():
-    config = {"scenario": "paper", "terminate_on_goal": False}
+    config = {"scenario": "paper", "after_goal": "agent"}
     return {name: play(name, config) for name in ("hmdp-mpc", "rule-based")}
 
 
@@ -82,8 +82,13 @@ def check_theorems(infos, diagnostics, observations, costs) -> None:
     assert infos[-1]["success"], "the goal is reached"
 
 
+# The theorems are about reaching the goal; what follows it is not the HMDP's (the nominal scenarios'
+# scripted vehicles react to nothing, so one may rear-end the ego after the goal).
+THEOREM_CONFIG = {"low_level": "ideal", "after_goal": "terminate"}
+
+
 def test_theorems_hold_on_nominal_scenarios():
-    config = {"scenario": "nominal", "low_level": "ideal"}
+    config = {"scenario": "nominal", **THEOREM_CONFIG}
     costs = dict(hmdp.DEFAULT_COSTS)
     for seed in range(50):
         infos, diagnostics, observations = play("hmdp-mpc", config, seed=seed)
@@ -129,7 +134,7 @@ def test_theorems_property(ego_speed, or_x, ob_gap, og_gap, ob_dv, og_dv, ob_acc
         ],
         "duration": duration,
     }
-    infos, diagnostics, observations = play("hmdp-mpc", {"scenario": scenario, "low_level": "ideal"})
+    infos, diagnostics, observations = play("hmdp-mpc", {"scenario": scenario, **THEOREM_CONFIG})
     assume(diagnostics[0]["feasible"])  # the theorems start from a feasible first decision
     check_theorems(infos, diagnostics, observations, dict(hmdp.DEFAULT_COSTS))
 
@@ -226,3 +231,38 @@ def test_interval_planner_has_no_collision_in_any_traffic_setting(setting):
     config = {"scenario": "random", "traffic_settings": setting}
     infos, _, _ = play("hmdp-mpc", config, seed=7, prediction="interval")
     assert not infos[-1]["metrics"]["collision"]
+
+
+# ----------------------------------------------------------------------------- vehicle sizes
+def _first_decision(agent_name: str, ob_length: float, ob_x: float, ob_speed: float) -> Mode:
+    """The first mode an agent requests with a stopped Or far ahead and Ob behind in the target lane."""
+    scenario = {
+        "ego": {"x": 0.0, "speed": 25.0},
+        "vehicles": [
+            {"name": "Or", "lane": "right", "x": 120.0, "speed": 0.0, "behavior": "profile"},
+            {
+                "name": "Ob",
+                "lane": "left",
+                "x": ob_x,
+                "speed": ob_speed,
+                "behavior": "profile",
+                "length": ob_length,
+            },
+        ],
+    }
+    env = gym.make("hmdp-lane-change-v0", config={"scenario": scenario, "low_level": "ideal"})
+    obs, info = env.reset(seed=0)
+    mode = Mode(make_agent(agent_name, env).act(obs, info))
+    env.close()
+    return mode
+
+
+def test_planners_measure_bumper_gaps_with_each_vehicles_length():
+    # Ob 14 m behind (centres), 3 m/s faster: its MSS over the change is 3 m/s x 2.4 s = 7.2 m, which
+    # a car's 9 m bumper gap clears and a 12 m truck's 5.5 m does not.
+    assert _first_decision("rule-based", 5.0, -14.0, 28.0) == Mode.QLC
+    assert _first_decision("rule-based", 12.0, -14.0, 28.0) == Mode.BRAKING
+    # Ob 25 m behind at the ego's speed: C2 (gap > d_safe = 15 m) holds for a car (20 m), not for
+    # a 16 m truck (14.5 m).
+    assert _first_decision("hmdp-mpc", 5.0, -25.0, 25.0) == Mode.QLC
+    assert _first_decision("hmdp-mpc", 16.0, -25.0, 25.0) != Mode.QLC
