@@ -8,6 +8,7 @@ keyword arguments the name fixes, whether it runs a trained model, and a one-lin
 from __future__ import annotations
 
 import importlib
+import inspect
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -66,12 +67,55 @@ AGENT_NAMES = tuple(REGISTRY)
 MODEL_AGENTS = tuple(name for name, spec in REGISTRY.items() if spec.needs_model)
 
 
+class AgentKeywordError(ValueError, TypeError):
+    """A keyword argument the agent does not take (a ``ValueError`` like the package's other errors,
+    and a ``TypeError`` as Python's own for an unexpected keyword)."""
+
+
+def keywords(agent_class: type[Agent]) -> tuple[list[str], str | None]:
+    """The keyword parameters of an agent class's constructor after ``env``, and the name of its
+    ``**kwargs`` parameter (None if it has none)."""
+    parameters = list(inspect.signature(agent_class.__init__).parameters.values())[2:]  # self, env
+    named = [p.name for p in parameters if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+    rest = next((p.name for p in parameters if p.kind is p.VAR_KEYWORD), None)
+    return named, rest
+
+
 def make_agent(name: str, env: gym.Env, **kwargs: Any) -> Agent:
-    """Build the agent called ``name`` for ``env``; ``kwargs`` go to its constructor."""
+    """Build the agent called ``name`` for ``env``; ``kwargs`` go to its constructor.
+
+    :raises AgentKeywordError: a keyword the agent does not take; the message names it and lists
+        every keyword the agent accepts (read from its constructor's signature)
+    """
     spec = REGISTRY.get(name)
     if spec is None:
         raise ValueError(f"name: unknown agent {name!r}, expected one of {list(AGENT_NAMES)}")
-    return spec.agent_class()(env, **{**spec.kwargs, **kwargs})
+    agent_class = spec.agent_class()
+    named, rest = keywords(agent_class)
+    unknown = [key for key in kwargs if key not in named]
+    accepted = f"agent {name!r} accepts {', '.join(named) or 'no keywords'}"
+    if unknown and rest is None:
+        raise AgentKeywordError(f"{unknown[0]}: unknown keyword argument; {accepted}")
+    try:
+        return agent_class(env, **{**spec.kwargs, **kwargs})
+    except ValueError as error:
+        # A keyword that went into **rest and was refused there: the class's own message names it
+        # and what **rest accepts; add the named keywords to it.
+        key = next((key for key in unknown if str(error).startswith(f"{key}:")), None)
+        if key is None:
+            raise
+        raise AgentKeywordError(
+            f"{key}: unknown keyword argument; {accepted}, and through **{rest} ({str(error)[len(key) + 2 :]})"
+        ) from None
 
 
-__all__ = ["AGENT_NAMES", "MODEL_AGENTS", "REGISTRY", "Agent", "AgentSpec", "make_agent"]
+__all__ = [
+    "AGENT_NAMES",
+    "MODEL_AGENTS",
+    "REGISTRY",
+    "Agent",
+    "AgentKeywordError",
+    "AgentSpec",
+    "keywords",
+    "make_agent",
+]

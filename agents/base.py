@@ -14,6 +14,20 @@ import gymnasium as gym
 import numpy as np
 
 
+def json_native(value: Any) -> Any:
+    """``value`` with numpy scalars and arrays turned into Python numbers and lists, tuples into
+    lists, recursively: what ``json.dumps`` can write."""
+    if isinstance(value, dict):
+        return {key: json_native(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_native(item) for item in value]
+    if isinstance(value, np.ndarray):
+        return json_native(value.tolist())
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
 def static_config(env: gym.Env) -> dict:
     """The env's config dict (static parameters: lane width, d_safe, t_qlc, costs, ...)."""
     config = getattr(env.unwrapped, "config", None)
@@ -28,6 +42,9 @@ class Agent(ABC):
     """A policy over the env's five modes.
 
     :param env: the environment the agent will act in (read for config and spaces only)
+
+    ``diagnostics`` is a dict about the last decision; whatever an agent stores there is kept in
+    JSON's types (:func:`json_native`), so ``json.dumps(agent.diagnostics)`` always works.
     """
 
     name: str = "agent"
@@ -37,6 +54,14 @@ class Agent(ABC):
         self.observation_space = env.observation_space
         self.action_space = env.action_space
         self.diagnostics: dict[str, Any] = {}
+
+    @property
+    def diagnostics(self) -> dict[str, Any]:
+        return self._diagnostics
+
+    @diagnostics.setter
+    def diagnostics(self, value: dict[str, Any]) -> None:
+        self._diagnostics = json_native(value)
 
     def reset(self, seed: int | None = None) -> None:
         """Start a new episode; ``seed`` seeds any randomness the agent has."""

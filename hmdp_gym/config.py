@@ -19,7 +19,7 @@ from hmdp_gym.mpc import MPC_DEFAULTS
 from hmdp_gym.mpc import validate_config as validate_mpc_config
 from hmdp_gym.scenarios.schema import Scenario, load_scenario_file, parse_scenario
 
-SCENARIO_KINDS = ("paper", "random", "nominal")
+SCENARIO_KINDS = ("paper", "random", "nominal", "adversarial")
 LOW_LEVELS = ("mpc", "ideal")
 UNUSED_BASE_KEYS = ("observation", "action", "other_vehicles_type", "neighbour_vehicles_connected_lanes")
 """highway-env's base keys that do not apply here: the observation, action and traffic are our own."""
@@ -30,8 +30,9 @@ MERGED_KEYS = ("costs", "mpc")
 def env_defaults() -> dict:
     """The env's own keys and their defaults (highway-env's viewer keys come from its base class)."""
     return {
-        "scenario": "random",  # "paper" | "random" | "nominal" | path to JSON | schema dict
+        "scenario": "random",  # "paper" | "random" | "nominal" | "adversarial" | path to JSON | schema dict
         "traffic_settings": None,  # random scenarios: None (all 18), a name or a list of names
+        "adversarial_kinds": None,  # adversarial scenarios: None (all 3), a kind or a list of kinds
         "duration": None,  # episode length [s]; None takes the scenario's
         "low_level": "mpc",  # "mpc" (the paper's MPC path planner) | "ideal" (exact reference)
         "simulation_frequency": 10,  # low-level rate 1 / T_l [Hz]
@@ -145,6 +146,7 @@ def validate_config(config: dict) -> None:
             f"{1.0 / config['simulation_frequency']!r} s, got {config['mpc']['dt']!r}"
         )
     scenarios.validate_settings(config["traffic_settings"], "config.traffic_settings")
+    scenarios.validate_kinds(config["adversarial_kinds"], "config.adversarial_kinds")
     _validate_render_config(config)
 
 

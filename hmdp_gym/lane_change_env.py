@@ -107,7 +107,7 @@ class LaneChangeEnv(AbstractEnv):
         self.scenario = self._draw_scenario()
         self.time = 0.0
         self.steps = 0
-        self.done = False
+        self.ended: str | None = None  # how the episode ended, e.g. "terminated: a collision"; None while on
         cfg = self.config
         self.reference = ModeReference(cfg["lane_width"], cfg["t_qlc"], cfg["de"], cfg["ac"])
         self.mode = Mode.CRUISE
@@ -148,6 +148,10 @@ class LaneChangeEnv(AbstractEnv):
         if kind == "nominal":
             self.traffic_setting = None
             return parse_scenario(scenarios.nominal_scenario(self.np_random), name="nominal")
+        if kind == "adversarial":
+            kinds = scenarios.validate_kinds(self.config["adversarial_kinds"])
+            self.traffic_setting = kinds[int(self.np_random.integers(len(kinds)))]
+            return parse_scenario(scenarios.adversarial_scenario(self.traffic_setting, self.np_random))
         settings = scenarios.validate_settings(self.config["traffic_settings"])
         self.traffic_setting = settings[int(self.np_random.integers(len(settings)))]
         data = scenarios.random_scenario(self.np_random, self.traffic_setting)
@@ -164,6 +168,10 @@ class LaneChangeEnv(AbstractEnv):
     def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
         if self.scenario is None:
             raise RuntimeError("call reset() before step()")
+        if self.ended is not None:
+            raise RuntimeError(
+                f"step: the episode ended at t = {self.time:.1f} s ({self.ended}); call reset() before stepping again"
+            )
         requested = _as_mode(action)
         mask = self.action_masks()
         invalid = not mask[requested]
@@ -196,6 +204,13 @@ class LaneChangeEnv(AbstractEnv):
             info["low_level"] = self._trace
         if terminated or truncated:
             info["metrics"] = self.metrics.summary()
+            self.ended = (
+                "truncated: its duration is over"
+                if truncated
+                else "terminated: a collision"
+                if self.crashed
+                else "terminated: the goal was reached"
+            )
         if self.render_mode == "human":
             self.render()
         return obs, float(reward), bool(terminated), bool(truncated), info

@@ -17,7 +17,12 @@ import numpy as np
 
 from agents.base import Agent
 from agents.rl.loading import ALGOS, default_model_path, load_model, training_config
-from agents.rl.observation import mask_from_observation, scale_observation, vehicles_count_of
+from agents.rl.observation import (
+    check_observation,
+    mask_from_observation,
+    scale_observation,
+    vehicles_count_of,
+)
 from hmdp_gym import observation
 from hmdp_gym.hmdp import Mode
 
@@ -74,8 +79,12 @@ class RLAgent(Agent):
             self.model.set_random_seed(seed)
 
     def act(self, obs: np.ndarray, info: dict | None = None) -> int:
-        """The mode to request next; MaskablePPO only ever picks a mode that f allows."""
+        """The mode to request next; MaskablePPO only ever picks a mode that f allows.
+
+        :raises ValueError: ``obs`` is not of the env's shape or holds a NaN or infinity (named)
+        """
         start = time.perf_counter()
+        obs = check_observation(obs, self.observation_space)
         x = scale_observation(obs, self.scale)
         if self.masked:
             mask = info.get("action_mask") if info else None

@@ -12,7 +12,12 @@ file and replayed.
 
 from __future__ import annotations
 
-from hmdp_gym.scenarios.adversarial import adversarial_kinds, adversarial_scenario
+from hmdp_gym.scenarios.adversarial import (
+    adversarial_kinds,
+    adversarial_scenario,
+    describe_kind,
+    validate_kinds,
+)
 from hmdp_gym.scenarios.generators import (
     describe_setting,
     nominal_scenario,
@@ -27,6 +32,7 @@ __all__ = [
     "Scenario",
     "adversarial_kinds",
     "adversarial_scenario",
+    "describe_kind",
     "describe_setting",
     "load_scenario_file",
     "nominal_scenario",
@@ -35,5 +41,6 @@ __all__ = [
     "random_scenario",
     "scenario_to_dict",
     "traffic_settings",
+    "validate_kinds",
     "validate_settings",
 ]

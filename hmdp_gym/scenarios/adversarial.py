@@ -211,6 +211,11 @@ GENERATORS: dict[str, Callable[[np.random.Generator], dict]] = {
     "braking-lead": braking_lead_scenario,
     "closing-gap": closing_gap_scenario,
 }
+DESCRIPTIONS = {
+    "emerging-rear": "a target-lane vehicle far behind surges at 9-10 m/s² as the lane change begins",
+    "braking-lead": "the target-lane lead brakes at 8-9.5 m/s² mid-change",
+    "closing-gap": "the target-lane vehicles around the gap converge until it is too short",
+}
 
 
 def adversarial_kinds() -> list[str]:
@@ -218,12 +223,31 @@ def adversarial_kinds() -> list[str]:
     return list(GENERATORS)
 
 
+def describe_kind(kind: str) -> str:
+    """One line describing an adversarial kind."""
+    validate_kinds(kind, "kind")
+    return DESCRIPTIONS[kind]
+
+
+def validate_kinds(value: object, path: str = "adversarial_kinds") -> list[str]:
+    """None (all), one kind or a list of kinds -> list of kinds; errors name the bad entry."""
+    if value is None:
+        return adversarial_kinds()
+    names = [value] if isinstance(value, str) else value
+    if not isinstance(names, (list, tuple)) or len(names) == 0:
+        raise ValueError(f"{path}: expected a kind or a non-empty list of kinds, got {value!r}")
+    for i, name in enumerate(names):
+        if name not in GENERATORS:
+            where = path if isinstance(value, str) else f"{path}[{i}]"
+            raise ValueError(
+                f"{where}: unknown adversarial kind {name!r}; expected one of {adversarial_kinds()}"
+            )
+    return list(names)
+
+
 def adversarial_scenario(kind: str, rng: np.random.Generator | int) -> dict:
     """The schema dict of one adversarial scenario of ``kind``, drawn from ``rng`` (or a seed)."""
-    if kind not in GENERATORS:
-        raise ValueError(
-            f"kind: unknown adversarial scenario {kind!r}, expected one of {adversarial_kinds()}"
-        )
+    validate_kinds(kind, "kind")
     if not isinstance(rng, np.random.Generator):
         rng = np.random.default_rng(rng)
     return GENERATORS[kind](rng)

@@ -45,7 +45,7 @@ def paper_file(tmp_path_factory) -> Path:
     return file
 
 
-@pytest.mark.parametrize("kind", ["paper", "random", "nominal", "file", "dict"])
+@pytest.mark.parametrize("kind", ["paper", "random", "nominal", "adversarial", "file", "dict"])
 def test_gymnasium_and_sb3_checkers_pass(kind, paper_file):
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
@@ -357,6 +357,37 @@ def test_truncated_at_duration():
     assert flags == [(False, False)] * 4 + [(False, True)]
 
 
+def test_a_step_after_the_end_raises_until_reset():
+    env = make(EMPTY, low_level="ideal", duration=0.8)
+    env.reset(seed=0)
+    assert env.step(int(Mode.CRUISE))[3] is False and env.step(int(Mode.CRUISE))[3] is True
+    with pytest.raises(RuntimeError, match=r"episode ended at t = 0\.8 s \(truncated.*call reset\(\)"):
+        env.step(int(Mode.CRUISE))
+    env = make(EMPTY, low_level="ideal")
+    env.reset(seed=0)
+    for _ in range(6):
+        env.step(int(Mode.QLC))
+    assert env.step(int(Mode.CRUISE))[2] is True  # the goal
+    with pytest.raises(RuntimeError, match=r"terminated: the goal was reached"):
+        env.step(int(Mode.CRUISE))
+    env.reset(seed=1)
+    env.step(int(Mode.CRUISE))  # a new episode steps again
+
+
+def test_adversarial_scenarios_are_drawn_from_the_chosen_kinds_by_the_reset_seed():
+    env = make("adversarial", adversarial_kinds=["braking-lead", "closing-gap"])
+    drawn = [env.reset(seed=seed)[1] for seed in range(8)]
+    assert {info["traffic_setting"] for info in drawn} == {"braking-lead", "closing-gap"}
+    assert all(info["scenario"] == info["traffic_setting"] for info in drawn)
+    env.reset(seed=5)
+    first = env.unwrapped.scenario
+    env.reset(seed=6)
+    env.reset(seed=5)
+    assert env.unwrapped.scenario == first  # seeded by reset
+    env = make("adversarial", adversarial_kinds="emerging-rear")
+    assert env.reset(seed=0)[1]["traffic_setting"] == "emerging-rear"
+
+
 def test_observation_decodes_to_the_state():
     """K = 4: the nearest vehicle ahead and behind in each lane are always among the observed."""
     env = make("random", low_level="mpc", vehicles_count=4)
@@ -433,6 +464,12 @@ BAD_CONFIGS = [
     ),
     ({"scenario": "highway"}, r"config\.scenario: unknown scenario 'highway'"),
     ({"traffic_settings": "dense-calm-parked"}, r"config\.traffic_settings: unknown traffic setting"),
+    ({"adversarial_kinds": "cut-in"}, r"config\.adversarial_kinds: unknown adversarial kind 'cut-in'"),
+    (
+        {"adversarial_kinds": ["closing-gap", 3]},
+        r"config\.adversarial_kinds\[1\]: unknown adversarial kind 3",
+    ),
+    ({"adversarial_kinds": []}, r"config\.adversarial_kinds: expected a kind or a non-empty list"),
     (
         {"traffic_settings": ["dense-calm-slow", "x"]},
         r"config\.traffic_settings\[1\]: unknown traffic setting",

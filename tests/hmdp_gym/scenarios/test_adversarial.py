@@ -79,7 +79,7 @@ def test_scenarios_validate_and_are_physically_plausible(kind):
 
 
 def test_unknown_kind_is_rejected():
-    with pytest.raises(ValueError, match="kind: unknown adversarial scenario 'cut-in'"):
+    with pytest.raises(ValueError, match="kind: unknown adversarial kind 'cut-in'"):
         adversarial_scenario("cut-in", 0)
 
 
