@@ -27,6 +27,14 @@ positive_int = int_at_least(1)
 nonnegative_int = int_at_least(0)
 
 
+def check_names(parser: argparse.ArgumentParser, option: str, names: list[str]) -> list[str]:
+    """A list of names given with spaces (``nargs="+"``); a comma inside one is an error that says so."""
+    for name in names:
+        if "," in name:
+            parser.error(f"{option}: {name!r}: separate names with spaces, not commas")
+    return list(dict.fromkeys(names))
+
+
 def default_workers() -> int:
     """The cores this process may run on."""
     try:

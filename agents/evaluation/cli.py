@@ -15,35 +15,35 @@ cluster (``--address`` to join one; ``pip install 'hmdp-gym[distributed]'``).
 from __future__ import annotations
 
 import argparse
-import importlib.util
-import json
 import sys
 import time
 import traceback
 from collections.abc import Sequence
-from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
-import gymnasium as gym
-
 import hmdp_gym
-from agents import AGENT_NAMES, MODEL_AGENTS, make_agent
+from agents import AGENT_NAMES
 from agents.evaluation import arguments, provenance
-from agents.evaluation.plots import make_plots
-from agents.evaluation.report import markdown_table, write_csv, write_markdown
+from agents.evaluation.catalogue import benchmark_catalogue
+from agents.evaluation.plots import episode_id, make_plots
+from agents.evaluation.report import write_csv, write_markdown
+from agents.evaluation.report_html import write_report
+from agents.evaluation.run_record import check_resume, finish_run, read_run, start_run, write_run
 from agents.evaluation.runner import EpisodeError, run_process, run_ray
 from agents.evaluation.statistics import summarise
-from agents.evaluation.store import EPISODES_FILE, RUN_FILE, EpisodesFileError, EpisodeWriter, read_episodes
-from agents.evaluation.tasks import EPISODE_SEED_RULE, SETTING_SUITES, SUITES, plan_tasks, suite_settings
+from agents.evaluation.store import EPISODES_FILE, EpisodesFileError, EpisodeWriter, read_episodes
+from agents.evaluation.tasks import SUITES, plan_tasks, task_of_record
+from agents.evaluation.terminal import print_summary
+from agents.evaluation.validation import Setup, check_timeline_episode, validate
 from agents.evaluation.videos import write_videos
-from hmdp_gym.scenarios.schema import load_scenario_file
+from hmdp_gym.scenarios import adversarial_kinds
 
 LOW_LEVELS = ("mpc", "ideal")
 BACKENDS = ("process", "ray")
 DEFAULT_SUITES = ("random",)
 DEFAULT_EPISODES = 3  # per agent x setting: the default command finishes in a few minutes
 DEFAULT_OUT = "runs/benchmark"
-RESUME_KEYS = ("seed", "low_level", "full_duration", "model")  # arguments a resumed run must share
 
 EPILOG = """examples:
   hmdp-benchmark                                    all agents, every random setting, 3 episodes each
@@ -76,7 +76,10 @@ def _what_to_run(parser: argparse.ArgumentParser) -> None:
         nargs="+",
         default=None,
         metavar="NAME",
-        help="a subset of the random traffic settings and adversarial kinds (default: all of the chosen suites)",
+        help="a subset of the settings of the chosen suites (default: all): random traffic settings "
+        "<density>-<surge>-<obstacle> with density sparse|medium|dense, surge calm|moderate|sudden, obstacle "
+        f"stopped|slow (e.g. dense-sudden-stopped), adversarial kinds {', '.join(adversarial_kinds())}; "
+        "--list describes each",
     )
     group.add_argument(
         "--episodes",
@@ -119,7 +122,10 @@ def _output(parser: argparse.ArgumentParser) -> None:
         "--out", default=DEFAULT_OUT, metavar="DIR", help=f"output directory (default: {DEFAULT_OUT})"
     )
     group.add_argument(
-        "--resume", action="store_true", help="keep the episodes already in DIR and run only the missing ones"
+        "--resume",
+        action="store_true",
+        help="keep the episodes already in DIR and run only the missing ones; other agents, suites, "
+        "settings or more episodes are added, --seed, --low-level, --full-duration and --model must stay",
     )
     group.add_argument("--overwrite", action="store_true", help="discard a previous run in DIR")
     group.add_argument(
@@ -161,6 +167,16 @@ def _execution(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _information(parser: argparse.ArgumentParser) -> None:
+    group = parser.add_argument_group("information")
+    group.add_argument(
+        "--list",
+        action="store_true",
+        help="list the agents, suites and settings with a line on each, then exit",
+    )
+    group.add_argument("--version", action="version", version=f"%(prog)s {hmdp_gym.__version__}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hmdp-benchmark",
@@ -168,195 +184,12 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    for group in (_what_to_run, _episodes, _output, _execution):
+    for group in (_what_to_run, _episodes, _output, _execution, _information):
         group(parser)
     return parser
 
 
-# --------------------------------------------------------------------------- checks
-@dataclass
-class Setup:
-    """Validated arguments: what to run and where."""
-
-    agents: list[str]
-    suites: dict[str, list[str]]
-    files: dict[str, str]
-    out: Path
-    workers: int
-    skipped: list[tuple[str, str]]
-    models: dict[str, str]
-
-
-def _check_agents(parser: argparse.ArgumentParser, args: argparse.Namespace) -> list[str]:
-    agents = list(dict.fromkeys(args.agents if args.agents is not None else AGENT_NAMES))
-    for name in agents:
-        if name not in AGENT_NAMES:
-            parser.error(f"--agents: unknown agent {name!r}; expected any of {list(AGENT_NAMES)}")
-    return agents
-
-
-def _check_suites(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[dict, dict]:
-    """The suites and their settings, and the scenario files by stem."""
-    suites: dict[str, list[str]] = {}
-    files: dict[str, str] = {}
-    for item in dict.fromkeys(args.suite):
-        if item in SUITES:
-            suites[item] = suite_settings(item)
-            continue
-        if not (item.endswith(".json") or Path(item).exists()):
-            parser.error(
-                f"--suite: unknown suite {item!r}; expected any of {list(SUITES)} or a scenario JSON file"
-            )
-        try:
-            load_scenario_file(item)
-        except ValueError as error:
-            parser.error(f"--suite: {item}: {error}")
-        stem = Path(item).stem
-        if stem in files or stem in SUITES:
-            parser.error(
-                f"--suite: two scenario files named {stem!r} (or a file named like a suite); rename one"
-            )
-        files[stem] = str(Path(item).resolve())
-    if files:
-        suites["file"] = list(files)
-    if args.settings is not None:
-        _choose_settings(parser, args.settings, suites)
-    return suites, files
-
-
-def _choose_settings(parser: argparse.ArgumentParser, names: list[str], suites: dict[str, list[str]]) -> None:
-    """Narrow the random and adversarial suites to ``--settings`` (a suite left empty is dropped)."""
-    selectable = {name: suite for suite in SETTING_SUITES if suite in suites for name in suites[suite]}
-    if not selectable:
-        parser.error(
-            "--settings: only the random and adversarial suites have settings; add --suite random or adversarial"
-        )
-    for name in names:
-        if name not in selectable:
-            parser.error(
-                f"--settings: unknown setting {name!r} for suites {[s for s in suites if s in SETTING_SUITES]}; expected any of {list(selectable)}"
-            )
-    for suite in SETTING_SUITES:
-        if suite in suites:
-            chosen = [name for name in dict.fromkeys(names) if selectable[name] == suite]
-            if chosen:
-                suites[suite] = chosen
-            else:
-                del suites[suite]
-
-
-def _check_execution(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
-    if args.address is not None and args.backend != "ray":
-        parser.error("--address: only with --backend ray")
-    if args.backend == "ray" and importlib.util.find_spec("ray") is None:
-        parser.error("--backend: ray is not installed; pip install 'hmdp-gym[distributed]'")
-    if args.timeline_episode is not None and args.timeline_episode.count("/") != 2:
-        parser.error(f"--timeline-episode: expected SUITE/SETTING/INDEX, got {args.timeline_episode!r}")
-
-
-def _check_out(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Path:
-    out = arguments.writable_directory(parser, "--out", Path(args.out))
-    episodes_file = out / EPISODES_FILE
-    if args.resume and args.overwrite:
-        parser.error("--resume: not together with --overwrite")
-    if episodes_file.exists() and episodes_file.stat().st_size > 0 and not (args.resume or args.overwrite):
-        parser.error(
-            f"--out: {str(out)!r} holds a previous run's {EPISODES_FILE}; pass --resume to continue it or --overwrite to start again"
-        )
-    if args.resume and (out / RUN_FILE).exists():
-        try:
-            previous = json.loads((out / RUN_FILE).read_text())["arguments"]
-        except (json.JSONDecodeError, KeyError, TypeError):
-            previous = None
-        for key in RESUME_KEYS if previous is not None else ():
-            before, now = previous.get(key), getattr(args, key)
-            if key == "model":
-                before, now = sorted(before or []), sorted(now or [])
-            if before != now:
-                option = "--" + key.replace("_", "-")
-                parser.error(f"--resume: the run in {str(out)!r} used {option} {before!r}, not {now!r}")
-    return out
-
-
-def _check_models(parser: argparse.ArgumentParser, args: argparse.Namespace, agents: list[str]) -> dict:
-    """``--model NAME=PATH`` items; a named model's agent joins the run."""
-    models: dict[str, str] = {}
-    for item in args.model or []:
-        name, _, path = item.partition("=")
-        if name not in MODEL_AGENTS or not path:
-            parser.error(f"--model: expected NAME=PATH with NAME one of {list(MODEL_AGENTS)}, got {item!r}")
-        if not Path(path).is_file():
-            parser.error(f"--model: {name}: model file {path!r} does not exist")
-        models[name] = str(Path(path).resolve())
-        if name not in agents:
-            agents.append(name)
-    return models
-
-
-def _probe_agents(parser, args, agents: list[str], models: dict) -> list[tuple[str, str]]:
-    """Build every agent once; one that cannot be built fails the run if it was asked for by name,
-    and is skipped with a note otherwise. Returns the skipped ones with the reason."""
-    skipped = []
-    probe = gym.make(hmdp_gym.ENV_ID, config={"low_level": args.low_level})
-    for name in list(agents):
-        try:
-            make_agent(name, probe, **({"model_path": models[name]} if name in models else {}))
-        except (ValueError, ImportError, OSError) as error:
-            if args.agents is not None or name in models:
-                option = "--model" if name in models else "--agents"
-                parser.error(f"{option}: {name}: {error}")
-            agents.remove(name)
-            skipped.append((name, str(error)))
-    probe.close()
-    if not agents:
-        parser.error("--agents: no agent could be built: " + "; ".join(f"{n}: {e}" for n, e in skipped))
-    return skipped
-
-
-def validate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Setup:
-    """Check every argument before any episode runs; ``parser.error`` (exit 2) names the bad one."""
-    agents = _check_agents(parser, args)
-    suites, files = _check_suites(parser, args)
-    _check_execution(parser, args)
-    out = _check_out(parser, args)
-    models = _check_models(parser, args, agents)
-    skipped = _probe_agents(parser, args, agents, models)
-    workers = args.workers if args.workers is not None else arguments.default_workers()
-    return Setup(
-        agents=agents, suites=suites, files=files, out=out, workers=workers, skipped=skipped, models=models
-    )
-
-
 # --------------------------------------------------------------------------- the run
-def _meta(args: argparse.Namespace, setup: Setup, argv: Sequence[str] | None, planned: int) -> dict:
-    """``run.json``: what ran, with what, from which commit."""
-    command = "hmdp-benchmark " + " ".join(_quote(a) for a in (sys.argv[1:] if argv is None else argv))
-    commit, dirty = provenance.git_state()
-    return {
-        "version": hmdp_gym.__version__,
-        "git_commit": commit,
-        "git_dirty": dirty,
-        "command": command.strip(),
-        "arguments": {
-            "agents": setup.agents,
-            "suite": args.suite,
-            "settings": args.settings,
-            "episodes": args.episodes,
-            "seed": args.seed,
-            "low_level": args.low_level,
-            "full_duration": args.full_duration,
-            "model": args.model,
-        },
-        "suites": setup.suites,
-        "scenario_files": setup.files,
-        "models": setup.models,
-        "episode_seed_rule": EPISODE_SEED_RULE,
-        "skipped_agents": dict(setup.skipped),
-        "env_config": provenance.env_config_snapshot(args.low_level, args.full_duration),
-        "episodes_planned": planned,
-    }
-
-
 def _execute(args, tasks, remaining, done, episodes_file: Path, workers: int) -> int:
     """Run the remaining tasks, each record appended as it finishes; 0, or the exit status."""
     from tqdm import tqdm
@@ -402,30 +235,30 @@ def _execute(args, tasks, remaining, done, episodes_file: Path, workers: int) ->
     return 0
 
 
-def _report(args, setup: Setup, tasks, meta: dict) -> list[dict]:
-    """Summaries, plots and videos from ``episodes.jsonl``; returns the per agent x suite rows."""
-    out, planned = setup.out, {task.key for task in tasks}
-    records = [r for r in read_episodes(out / EPISODES_FILE) if r["key"] in planned]
-    records = list({r["key"]: r for r in reversed(records)}.values())  # first occurrence wins
+def _report(args, setup: Setup, run: dict) -> tuple[list[dict], list[Path], list]:
+    """Tables, plots, videos and report.html over every episode in ``episodes.jsonl``.
+
+    Returns the per agent x suite rows, the plots and the videos written.
+    """
+    out = setup.out
+    records = list({r["key"]: r for r in reversed(read_episodes(out / EPISODES_FILE))}.values())  # first wins
     rows = summarise(records)
     setting_rows = summarise(records, by=("agent", "suite", "setting"))
     write_csv(out / "summary.csv", rows)
     write_csv(out / "summary_by_setting.csv", setting_rows)
-    write_markdown(out / "summary.md", rows, setting_rows, meta)
-    if not args.no_plots:
-        make_plots(out, records, setting_rows, args.timeline_episode)
-    if args.video:
-        write_videos(out, records, tasks, setup.agents, args.video)
-    return rows
+    write_markdown(out / "summary.md", rows, setting_rows, run)
+    plots = [] if args.no_plots else make_plots(out, records, rows, setting_rows, args.timeline_episode)
+    task_of = partial(
+        task_of_record, files=run["scenario_files"], full_duration=args.full_duration, models=setup.models
+    )
+    videos = write_videos(out, records, args.video, task_of) if args.video else []
+    write_report(out, rows, setting_rows, run, plots, videos, provenance.versions())
+    return rows, plots, videos
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the benchmark; see ``--help``. Returns the exit status (argument errors exit 2)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    setup = validate(parser, args)
-    for name, reason in setup.skipped:
-        print(f"note: skipping agent {name}: {reason}", file=sys.stderr)
+def _plan(parser, args, setup: Setup):
+    """The tasks of this invocation, the records already in the output (with ``--resume``) and the
+    output's run record so far (None for a new output)."""
     tasks = plan_tasks(
         setup.agents,
         setup.suites,
@@ -439,43 +272,61 @@ def main(argv: Sequence[str] | None = None) -> int:
     episodes_file = setup.out / EPISODES_FILE
     if args.overwrite:
         episodes_file.unlink(missing_ok=True)
+    previous = read_run(setup.out) if args.resume else None
+    if previous is not None:
+        check_resume(parser, previous, args, setup.files)
     try:
         existing = read_episodes(episodes_file, repair=True) if args.resume else []
     except EpisodesFileError as error:
         parser.error(f"--resume: {error}")
+    known = {task.episode_id for task in tasks} | {episode_id(record) for record in existing}
+    check_timeline_episode(parser, args.timeline_episode, known)
+    return tasks, existing, previous
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the benchmark; see ``--help``. Returns the exit status (argument errors exit 2)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.list:
+        print(benchmark_catalogue())
+        return 0
+    setup = validate(parser, args)
+    for name, reason in setup.skipped:
+        print(f"note: skipping agent {name}: {reason}", file=sys.stderr)
+    tasks, existing, previous = _plan(parser, args, setup)
     done = {record["key"] for record in existing}
     remaining = [task for task in tasks if task.key not in done]
-    meta = _meta(args, setup, argv, len(tasks))
-    (setup.out / RUN_FILE).write_text(json.dumps(meta, indent=2) + "\n")
+    run = start_run(previous, args, setup, argv, len(tasks))
+    write_run(setup.out, run)
     workers = max(1, min(setup.workers, len(remaining))) if remaining else 1
     print(
-        f"hmdp-benchmark: {len(tasks)} episodes ({len(done & {t.key for t in tasks})} already done, {len(remaining)} to run) "
+        f"hmdp-benchmark: {len(tasks)} episodes ({len(tasks) - len(remaining)} already done, {len(remaining)} to run) "
         f"of {_plural(len(setup.agents), 'agent')} on {_plural(sum(len(s) for s in setup.suites.values()), 'setting')}; "
         f"{workers} {'Ray task slots' if args.backend == 'ray' else 'worker processes' if workers > 1 else 'process'}",
         file=sys.stderr,
     )
     start = time.perf_counter()
-    status = _execute(args, tasks, remaining, done, episodes_file, workers)
+    status = _execute(args, tasks, remaining, done, setup.out / EPISODES_FILE, workers)
+    wall = time.perf_counter() - start
+    ran = len(done & {task.key for task in remaining})
+    facts = {"episodes_run": ran, "wall_time_s": round(wall, 3), "workers": workers, "backend": args.backend}
+    finish_run(run, {0: "finished", 130: "interrupted"}.get(status, "failed"), **facts)
+    write_run(setup.out, run)
     if status:
         return status
-    wall = time.perf_counter() - start
-    rows = _report(args, setup, tasks, meta)
-    meta.update(wall_time_s=wall, workers=workers, backend=args.backend)
-    (setup.out / RUN_FILE).write_text(json.dumps(meta, indent=2) + "\n")
-    print(markdown_table(rows))
+    rows, plots, videos = _report(args, setup, run)
     print(
-        f"\n{len(remaining)} episodes run in {wall:.1f} s wall time ({workers} {'workers' if workers > 1 else 'worker'}, backend {args.backend}); results in {setup.out}/",
+        f"\n{ran} episodes run in {wall:.1f} s wall time ({workers} {'workers' if workers > 1 else 'worker'}, "
+        f"backend {args.backend}); the summary covers all {sum(r['episodes'] for r in rows)} episodes in {setup.out}/",
         file=sys.stderr,
     )
+    print_summary(rows, setup.out, plots, [video.path for video in videos])
     return 0
 
 
 def _plural(n: int, word: str) -> str:
     return f"{n} {word}{'s' * (n != 1)}"
-
-
-def _quote(text: str) -> str:
-    return text if text and all(c.isalnum() or c in "-_./=:" for c in text) else json.dumps(text)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,22 +1,52 @@
-"""The benchmark's plots: rates per agent x setting, distributions, one episode's decision timeline."""
+"""The benchmark's plots, sized to what they show and with axes fitted to the data.
+
+* ``rates.png``: collision and success rate of each agent per suite, with 95% Wilson intervals;
+* ``collision_rate.png``, ``success_rate.png``: the rate of each agent in each setting, a table
+  of coloured cells with the rate and its interval written in each (readable with many agents);
+* ``min_ttc.png``, ``time_to_goal.png``: their distributions per agent, one panel per suite;
+* ``timeline.png``: the modes of every agent over one episode (the env's action numbers 0-4).
+"""
 
 from __future__ import annotations
 
 import math
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from agents.evaluation.statistics import group_order
-from hmdp_gym.hmdp import Mode
+from hmdp_gym.hmdp import Action, Mode
+
+DPI = 100
+MODE_COLORS = {
+    Mode.CRUISE: "#9e9e9e",
+    Mode.BRAKING: "#d62728",
+    Mode.QLC: "#1f77b4",
+    Mode.ACCELERATION: "#ff7f0e",
+    Mode.RETURN: "#9467bd",
+}
+ACTION_MARKERS = {
+    Action.INITIATE: "^",
+    Action.ABANDON: "v",
+    Action.RECOVER: "o",
+    Action.WAIT: "s",
+    Action.SPEED_UP: "D",
+}
+"""Markers of the transitions on the timeline (Maintain, no change, has none)."""
 
 
 def make_plots(
-    out: Path, records: Sequence[dict], setting_rows: Sequence[dict], timeline_episode: str | None
+    out: Path,
+    records: Sequence[dict],
+    rows: Sequence[dict],
+    setting_rows: Sequence[dict],
+    timeline: str | None,
 ) -> list[Path]:
-    """Write ``plots/*.png``; returns the files written."""
+    """Write ``plots/*.png`` from the episode records and summary rows; returns the files written.
+
+    :param timeline: the episode (``suite/setting/index``) of ``timeline.png``; None: the most critical
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -24,86 +54,146 @@ def make_plots(
 
     plots = out / "plots"
     plots.mkdir(exist_ok=True)
-    written = []
-    agents = sorted({r["agent"] for r in setting_rows}, key=lambda a: group_order((a,), ("agent",)))
-    settings = sorted(
-        {(r["suite"], r["setting"]) for r in setting_rows},
-        key=lambda s: group_order(s, ("suite", "setting")),
-    )
-    index = {(r["agent"], r["suite"], r["setting"]): r for r in setting_rows}
+    figures = {"rates": plot_rates(plt, rows)}
     for metric, title in (("collision_rate", "Collision rate"), ("success_rate", "Success rate")):
-        fig, ax = plt.subplots(figsize=(max(6.0, 0.35 * len(settings) * len(agents) + 2), 4.2))
-        width = 0.8 / max(len(agents), 1)
-        for a, agent in enumerate(agents):
-            xs, heights, low, high = [], [], [], []
-            for s, key in enumerate(settings):
-                row = index.get((agent, *key))
-                if row is None:
-                    continue
-                xs.append(s + (a - (len(agents) - 1) / 2) * width)
-                heights.append(row[metric])
-                low.append(max(row[metric] - row[f"{metric}_low"], 0.0))
-                high.append(max(row[f"{metric}_high"] - row[metric], 0.0))
-            ax.bar(xs, heights, width, yerr=[low, high], capsize=2, label=agent)
-        ax.set_xticks(range(len(settings)))
-        labels = [
-            setting if suite in ("random", "adversarial", setting) else f"{suite}/{setting}"
-            for suite, setting in settings
-        ]
-        ax.set_xticklabels(labels, rotation=60, ha="right", fontsize=8)
-        ax.set_ylim(0, 1.05)
-        ax.set_ylabel(f"{title.lower()} (95% Wilson interval)")
-        ax.set_title(f"{title} per agent x setting")
-        ax.legend(fontsize=8)
-        fig.tight_layout()
-        path = plots / f"{metric}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        written.append(path)
-    suites = sorted({r["suite"] for r in records}, key=lambda s: group_order((s,), ("suite",)))
+        figures[metric] = plot_rate_table(plt, setting_rows, metric, title)
     for metric, label, clip in (
-        ("min_ttc", "minimum TTC [s] (clipped at 10 s)", 10.0),
+        ("min_ttc", "minimum time to collision [s] (clipped at 10 s)", 10.0),
         ("time_to_goal", "time to goal [s] (successful episodes)", None),
     ):
-        fig, axes = plt.subplots(1, len(suites), figsize=(4.5 * len(suites) + 1, 4.0), squeeze=False)
-        for ax, suite in zip(axes[0], suites, strict=True):
-            data = []
-            for agent in agents:
-                values = [
-                    r["metrics"][metric] for r in records if r["agent"] == agent and r["suite"] == suite
-                ]
-                values = [v for v in values if v is not None]
-                data.append([min(v, clip) for v in values] if clip is not None else values)
-            ax.boxplot([d if d else [np.nan] for d in data], tick_labels=agents, showfliers=True)
-            ax.set_title(suite)
-            ax.set_ylabel(label)
-            ax.tick_params(axis="x", rotation=30, labelsize=8)
-        fig.tight_layout()
-        path = plots / f"{metric}.png"
-        fig.savefig(path, dpi=110)
+        figures[metric] = plot_distribution(plt, records, metric, label, clip)
+    episode = timeline or critical_episode(records)
+    if episode is not None:
+        figures["timeline"] = plot_timeline(plt, [r for r in records if episode_id(r) == episode], episode)
+    written = []
+    for name, fig in figures.items():
+        if fig is None:
+            continue
+        path = plots / f"{name}.png"
+        fig.savefig(path, dpi=DPI, bbox_inches="tight")
         plt.close(fig)
-        written.append(path)
-    chosen = timeline_episode or critical_episode(records)
-    if chosen is not None and not any(_episode_id(r) == chosen for r in records):
-        print(
-            f"warning: --timeline-episode {chosen} is not among the episodes; plotting the most critical one",
-            file=sys.stderr,
-        )
-        chosen = critical_episode(records)
-    if chosen is not None:
-        path = plots / "timeline.png"
-        plot_timeline(path, [r for r in records if _episode_id(r) == chosen], chosen)
         written.append(path)
     return written
 
 
-def _episode_id(record: dict) -> str:
+def _agents(rows: Sequence[dict]) -> list[str]:
+    return sorted({r["agent"] for r in rows}, key=lambda a: group_order((a,), ("agent",)))
+
+
+def _fitted_limits(low: float, high: float) -> tuple[float, float]:
+    """Axis limits of a rate around [low, high], padded and kept within [0, 1]."""
+    pad = max(0.05 * (high - low), 0.01)
+    return max(0.0, low - pad), min(1.0, high + pad) if high < 1.0 else 1.0 + pad
+
+
+def plot_rates(plt, rows: Sequence[dict]):
+    """Collision and success rate per agent x suite, dots with 95% intervals; None without rows."""
+    if not rows:
+        return None
+    rows = sorted(rows, key=lambda r: group_order((r["suite"], r["agent"]), ("suite", "agent")))
+    labels = [f"{r['agent']}  ({r['suite']})" for r in rows]
+    fig, axes = plt.subplots(1, 2, figsize=(11.0, 1.2 + 0.32 * len(rows)), sharey=True)
+    ys = np.arange(len(rows))[::-1]
+    for ax, metric, title in zip(
+        axes, ("collision_rate", "success_rate"), ("collision rate", "success rate"), strict=True
+    ):
+        rate = np.array([r[metric] for r in rows])
+        low = np.array([r[f"{metric}_low"] for r in rows])
+        high = np.array([r[f"{metric}_high"] for r in rows])
+        ax.errorbar(rate, ys, xerr=[rate - low, high - rate], fmt="o", color="#1f77b4", capsize=3)
+        ax.set_xlim(*_fitted_limits(float(low.min()), float(high.max())))
+        ax.xaxis.set_major_formatter(_percent_axis())
+        ax.set_title(f"{title} (95% Wilson interval)", fontsize=10)
+        ax.grid(axis="x", alpha=0.3)
+    axes[0].set_yticks(ys, labels, fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def _percent_axis():
+    from matplotlib.ticker import PercentFormatter
+
+    return PercentFormatter(xmax=1.0, decimals=None)
+
+
+def _setting_label(suite: str, setting: str) -> str:
+    return setting if suite in ("random", setting) else f"{setting} ({suite})"
+
+
+def plot_rate_table(plt, setting_rows: Sequence[dict], metric: str, title: str):
+    """A rate per agent (columns) x setting (rows), written in cells coloured on a fitted scale."""
+    if not setting_rows:
+        return None
+    agents = _agents(setting_rows)
+    settings = sorted(
+        {(r["suite"], r["setting"]) for r in setting_rows}, key=lambda s: group_order(s, ("suite", "setting"))
+    )
+    index = {(r["agent"], r["suite"], r["setting"]): r for r in setting_rows}
+    values = np.full((len(settings), len(agents)), np.nan)
+    for i, key in enumerate(settings):
+        for j, agent in enumerate(agents):
+            if (agent, *key) in index:
+                values[i, j] = index[(agent, *key)][metric]
+    low, high = float(np.nanmin(values)), float(np.nanmax(values))
+    if high - low < 0.01:
+        low, high = max(0.0, low - 0.05), min(1.0, high + 0.05)
+    fig, ax = plt.subplots(figsize=(2.8 + 1.1 * len(agents), 1.4 + 0.42 * len(settings)))
+    cmap = plt.get_cmap("Reds" if metric == "collision_rate" else "Greens")
+    image = ax.imshow(values, cmap=cmap, vmin=low, vmax=high, aspect="auto")
+    for i, key in enumerate(settings):
+        for j, agent in enumerate(agents):
+            row = index.get((agent, *key))
+            if row is None:
+                continue
+            dark = (values[i, j] - low) / (high - low) > 0.6
+            text = f"{100 * row[metric]:.1f}%\n[{100 * row[f'{metric}_low']:.0f}–{100 * row[f'{metric}_high']:.0f}]"
+            ax.text(j, i, text, ha="center", va="center", fontsize=8, color="white" if dark else "black")
+    ax.set_xticks(range(len(agents)), agents, fontsize=9, rotation=20, ha="left")
+    ax.xaxis.tick_top()
+    ax.set_yticks(range(len(settings)), [_setting_label(*s) for s in settings], fontsize=9)
+    bar = fig.colorbar(image, ax=ax, fraction=0.04, pad=0.02, format=_percent_axis())
+    bar.set_label(f"{title.lower()} (colour scale fitted to the data)", fontsize=8)
+    ax.set_title(f"{title} per agent and setting; 95% Wilson interval in brackets [%]", fontsize=10, pad=32)
+    fig.tight_layout()
+    return fig
+
+
+def plot_distribution(plt, records: Sequence[dict], metric: str, label: str, clip: float | None):
+    """Box plots of a metric per agent (rows), one panel per suite; None without values."""
+    agents = _agents(records)
+    suites = sorted({r["suite"] for r in records}, key=lambda s: group_order((s,), ("suite",)))
+    if not agents:
+        return None
+    fig, axes = plt.subplots(
+        1,
+        len(suites),
+        figsize=(1.8 + 3.6 * len(suites), 1.0 + 0.38 * len(agents)),
+        squeeze=False,
+        sharey=True,
+    )
+    for ax, suite in zip(axes[0], suites, strict=True):
+        data = []
+        for agent in agents:
+            values = [r["metrics"][metric] for r in records if r["agent"] == agent and r["suite"] == suite]
+            values = [v for v in values if v is not None]
+            data.append([min(v, clip) for v in values] if clip is not None else values)
+        ax.boxplot([d or [np.nan] for d in data], orientation="horizontal", widths=0.6, showfliers=True)
+        ax.set_title(suite, fontsize=10)
+        ax.set_xlabel(label, fontsize=9)
+        ax.grid(axis="x", alpha=0.3)
+    axes[0][0].set_yticks(range(1, len(agents) + 1), agents, fontsize=9)
+    axes[0][0].invert_yaxis()
+    fig.tight_layout()
+    return fig
+
+
+def episode_id(record: dict) -> str:
     """``suite/setting/index``: the same episode for every agent."""
     return f"{record['suite']}/{record['setting']}/{record['index']}"
 
 
 def critical_episode(records: Sequence[dict]) -> str | None:
-    """The episode (suite/setting/index) with the smallest minimum TTC of any agent."""
+    """The episode (suite/setting/index) with a collision or else the smallest minimum TTC of any agent."""
     if not records:
         return None
 
@@ -111,41 +201,57 @@ def critical_episode(records: Sequence[dict]) -> str | None:
         ttc = record["metrics"]["min_ttc"]
         return (not record["metrics"]["collision"], math.inf if ttc is None else ttc, record["key"])
 
-    return _episode_id(min(records, key=badness))
+    return episode_id(min(records, key=badness))
 
 
-def plot_timeline(path: Path, records: Sequence[dict], episode: str) -> None:
-    """The modes s(t) of every agent over one episode (paper numbering), actions annotated."""
-    import matplotlib.pyplot as plt
+def _outcome(record: dict) -> str:
+    metrics = record["metrics"]
+    return "collision" if metrics["collision"] else "success" if metrics["success"] else "no goal"
+
+
+def plot_timeline(plt, records: Sequence[dict], episode: str):
+    """The mode of every agent (one row each) over one episode, each transition marked."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
 
     records = sorted(records, key=lambda r: group_order((r["agent"],), ("agent",)))
-    modes = {m.label: m.paper_id for m in Mode}
-    fig, ax = plt.subplots(figsize=(9, 1.2 + 0.9 * max(len(records), 1)))
+    modes = {m.label: m for m in Mode}
+    actions = {a.label: a for a in Action}
+    fig, ax = plt.subplots(figsize=(10.0, 1.6 + 0.5 * len(records)))
     for k, record in enumerate(records):
-        offset = 0.08 * (k - (len(records) - 1) / 2)
-        times = [0.0] + [d["time"] for d in record["timeline"]]
-        ys = [modes[record["timeline"][0]["mode"]] + offset] + [
-            modes[d["mode"]] + offset for d in record["timeline"]
-        ]
-        outcome = (
-            "collision"
-            if record["metrics"]["collision"]
-            else "success"
-            if record["metrics"]["success"]
-            else "no goal"
-        )
-        ax.step(times, ys, where="pre", label=f"{record['agent']} ({outcome})")
+        start = 0.0
+        for decision in record["timeline"]:  # the mode held from the decision before to this time
+            mode = modes[decision["mode"]]
+            ax.barh(
+                k,
+                decision["time"] - start,
+                left=start,
+                height=0.55,
+                color=MODE_COLORS[mode],
+                edgecolor="white",
+            )
+            action = actions.get(decision["hmdp_action"])
+            if action in ACTION_MARKERS:
+                ax.plot(start, k, ACTION_MARKERS[action], color="black", markersize=7, mfc="white", zorder=3)
+            start = decision["time"]
         if record["metrics"]["collision"]:
-            ax.plot(times[-1], ys[-1], "kx", markersize=9)
-        for d in record["timeline"]:
-            if d["hmdp_action"] not in (None, "Maintain"):
-                ax.annotate(d["hmdp_action"], (d["time"], modes[d["mode"]] + offset), fontsize=6, rotation=45)
-    ax.set_yticks(list(modes.values()))
-    ax.set_yticklabels([f"{v} {k}" for k, v in modes.items()])
+            ax.plot(start, k, "X", color="#d62728", markersize=13, markeredgecolor="black", zorder=4)
+    ax.set_yticks(range(len(records)), [f"{r['agent']} ({_outcome(r)})" for r in records], fontsize=9)
+    ax.invert_yaxis()
     ax.set_xlabel("time [s]")
+    ax.set_xlim(left=0.0)
+    ax.grid(axis="x", alpha=0.3)
     seed = records[0]["seed"] if records else "?"
-    ax.set_title(f"Decision timeline, episode {episode} (seed {seed})")
-    ax.legend(fontsize=7, loc="best")
+    ax.set_title(f"Modes over episode {episode} (seed {seed})", fontsize=10)
+    handles = [Patch(color=MODE_COLORS[m], label=f"{int(m)} {m.label}") for m in Mode]
+    handles += [
+        Line2D([], [], marker=marker, color="black", mfc="white", linestyle="", label=action.label)
+        for action, marker in ACTION_MARKERS.items()
+    ]
+    handles.append(
+        Line2D([], [], marker="X", color="#d62728", markeredgecolor="black", linestyle="", label="collision")
+    )
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), ncol=2, fontsize=8, frameon=False,
+              title="mode (env action), transition", title_fontsize=8)  # fmt: skip
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig

@@ -1,76 +1,33 @@
-"""The benchmark's tables: ``summary.md`` (per agent x suite, per setting), ``summary.csv`` files."""
+"""The benchmark's tables as files: ``summary.md`` (per agent x suite, per setting) and ``summary*.csv``.
+
+The columns and their meanings are those of :mod:`agents.evaluation.columns`; ``report.html``
+(:mod:`agents.evaluation.report_html`) shows the same tables.
+"""
 
 from __future__ import annotations
 
 import csv
 import json
-import math
 from collections.abc import Sequence
 from pathlib import Path
 
-
-def _fmt(value: float | None, digits: int = 2) -> str:
-    if value is None:
-        return "–"
-    if math.isinf(value):
-        return "∞"
-    return f"{value:.{digits}f}"
+from agents.evaluation.columns import SETTING_COLUMNS, SUMMARY_COLUMNS, Column, glossary, shown
 
 
-def _pm(mean: float | None, std: float | None, digits: int = 2) -> str:
-    """``mean ± std`` (the std left out when undefined)."""
-    return _fmt(mean, digits) if std is None else f"{_fmt(mean, digits)} ± {_fmt(std, digits)}"
-
-
-def _rate(rate: float, low: float, high: float) -> str:
-    return f"{100 * rate:.1f}% [{100 * low:.1f}, {100 * high:.1f}]"
-
-
-MD_HEADER = (
-    "| agent | suite | episodes | collisions (at fault) | collision rate [95% CI] | success [95% CI] "
-    "| time to goal [s] | min gap [m] mean / worst | min TTC [s] median / worst | RSS [s] | aborts "
-    "| max jerk [m/s³] | cost J | decision [ms] mean / p99 |"
-)
-MD_NOTE = (
-    'Collision rates carry a 95% Wilson interval; "at fault" excludes rear-end hits on an ego lying wholly '
-    "in the hitter's lane. Time to goal: mean ± standard deviation over successful episodes. Min gap: "
-    "bumper-to-bumper gap to any of Or, Og, Ob while the ego's body overlaps its lane (negative: overlap). "
-    "Min TTC: median over episodes (∞: never closing on anything) and worst. RSS: seconds below the RSS safe "
-    "distance. Aborts: Returns per episode. Max jerk, cost J: means (± std). Decision time: wall clock per "
-    "decision on this machine. summary.csv has every column, with standard deviations."
-)
-
-
-def markdown_table(rows: Sequence[dict]) -> str:
-    """The per agent x suite table of ``summary.md``."""
-    lines = [MD_HEADER, "|" + "---|" * MD_HEADER.count(" | ") + "---|"]
-    for r in rows:
-        lines.append(
-            f"| {r['agent']} | {r['suite']} | {r['episodes']} | {r['collisions']} ({r['collisions_at_fault']}) "
-            f"| {_rate(r['collision_rate'], r['collision_rate_low'], r['collision_rate_high'])} "
-            f"| {_rate(r['success_rate'], r['success_rate_low'], r['success_rate_high'])} "
-            f"| {_pm(r['time_to_goal_mean'], r['time_to_goal_std'])} "
-            f"| {_fmt(r['min_gap_mean'], 1)} / {_fmt(r['min_gap_worst'], 1)} "
-            f"| {_fmt(r['min_ttc_median'])} / {_fmt(r['min_ttc_worst'])} | {_fmt(r['rss_seconds_mean'])} "
-            f"| {_fmt(r['aborts_mean'])} | {_fmt(r['max_jerk_mean'], 1)} | {_pm(r['cost_mean'], r['cost_std'], 1)} "
-            f"| {_fmt(r['decision_time_mean_ms'])} / {_fmt(r['decision_time_p99_ms'])} |"
-        )
+def markdown_table(rows: Sequence[dict], columns: Sequence[Column] = SUMMARY_COLUMNS) -> str:
+    """A markdown table of summary rows (the columns no row has are left out)."""
+    columns = shown(columns, rows)
+    lines = ["| " + " | ".join(c.header for c in columns) + " |", "|" + "---|" * len(columns)]
+    lines += ["| " + " | ".join(c.cell(row) for c in columns) + " |" for row in rows]
     return "\n".join(lines)
 
 
-def setting_table(rows: Sequence[dict]) -> str:
-    """The per agent x setting table of ``summary.md``."""
-    lines = [
-        "| agent | suite | setting | episodes | collisions (at fault) | collision rate [95% CI] | success [95% CI] | min TTC [s] worst |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        lines.append(
-            f"| {r['agent']} | {r['suite']} | {r['setting']} | {r['episodes']} | {r['collisions']} ({r['collisions_at_fault']}) "
-            f"| {_rate(r['collision_rate'], r['collision_rate_low'], r['collision_rate_high'])} "
-            f"| {_rate(r['success_rate'], r['success_rate_low'], r['success_rate_high'])} | {_fmt(r['min_ttc_worst'])} |"
-        )
-    return "\n".join(lines)
+def by_suite(rows: Sequence[dict]) -> dict[str, list[dict]]:
+    """Rows grouped by suite, in the rows' order."""
+    groups: dict[str, list[dict]] = {}
+    for row in rows:
+        groups.setdefault(row["suite"], []).append(row)
+    return groups
 
 
 def write_csv(path: Path, rows: Sequence[dict]) -> None:
@@ -84,38 +41,52 @@ def write_csv(path: Path, rows: Sequence[dict]) -> None:
             writer.writerow({k: ("" if v is None else v) for k, v in row.items()})
 
 
-def write_markdown(path: Path, rows: Sequence[dict], setting_rows: Sequence[dict], meta: dict) -> None:
-    suites = ", ".join(
-        f"{suite} ({len(settings)} setting{'s' * (len(settings) != 1)})"
-        for suite, settings in meta["suites"].items()
+def run_line(run: dict, rows: Sequence[dict]) -> str:
+    """One sentence on what the output holds and how it was run."""
+    arguments = run["arguments"]
+    commit = run["git_commit"] or "unknown"
+    dirty = " (uncommitted changes)" if run.get("git_dirty") else ""
+    episodes = sum(r["episodes"] for r in rows)
+    agents = len({r["agent"] for r in rows})
+    ending = "at the scenario's duration" if arguments["full_duration"] else "at the goal"
+    return (
+        f"{episodes} episodes of {agents} agent{'s' * (agents != 1)}; hmdp-gym {run['version']}, git commit "
+        f"`{commit}`{dirty}; low level `{arguments['low_level']}`, base seed {arguments['seed']}, episodes "
+        f"end {ending}."
     )
-    commit = meta["git_commit"] or "unknown"
-    dirty = " (uncommitted changes)" if meta.get("git_dirty") else ""
+
+
+def write_markdown(path: Path, rows: Sequence[dict], setting_rows: Sequence[dict], run: dict) -> None:
+    """``summary.md``: the tables, what their columns mean, and how to reproduce them."""
     text = [
         "# hmdp-gym benchmark",
         "",
-        f"hmdp-gym {meta['version']}, git commit `{commit}`{dirty}. Low level `{meta['arguments']['low_level']}`; "
-        f"{meta['arguments']['episodes']} episode(s) per agent x setting (fixed scenarios: 1); base seed "
-        f"{meta['arguments']['seed']}; episodes end {'at the scenario duration' if meta['arguments']['full_duration'] else 'at the goal'}.",
-        f"Suites: {suites}.",
-        "",
-        MD_NOTE,
+        run_line(run, rows),
         "",
         markdown_table(rows),
         "",
         "## Per setting",
         "",
-        setting_table(setting_rows),
+    ]
+    for suite, members in by_suite(setting_rows).items():
+        text += [f"### {suite}", "", markdown_table(members, SETTING_COLUMNS), ""]
+    text += ["## Columns", ""]
+    text += [f"* **{header}**: {meaning}" for header, meaning in glossary().items()]
+    text += [
         "",
-        "## Reproduce",
+        "`summary.csv` and `summary_by_setting.csv` have every statistic, with standard deviations.",
         "",
-        f"```\n{meta['command']}\n```",
+    ]
+    text += ["## Reproduce", "", "```"]
+    text += [invocation["command"] for invocation in run["invocations"]]
+    text += [
+        "```",
         "",
-        f"Episode seeds: `{meta['episode_seed_rule']}`; each line of `episodes.jsonl` carries its seed.",
+        f"Episode seeds: `{run['episode_seed_rule']}`; each line of `episodes.jsonl` carries its seed.",
         "",
         "<details><summary>env config (every episode; the scenario per suite and setting)</summary>",
         "",
-        f"```json\n{json.dumps(meta['env_config'], indent=1, sort_keys=True)}\n```",
+        f"```json\n{json.dumps(run['env_config'], indent=1, sort_keys=True)}\n```",
         "",
         "</details>",
         "",

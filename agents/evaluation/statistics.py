@@ -14,6 +14,7 @@ import numpy as np
 
 from agents import AGENT_NAMES
 from agents.evaluation.tasks import SUITES
+from hmdp_gym import scenarios
 from hmdp_gym.roles import ROLES
 
 Z_95 = 1.959963984540054  # standard normal quantile of 0.975
@@ -123,14 +124,20 @@ def summarise(records: Sequence[dict], by: Sequence[str] = ("agent", "suite")) -
     return rows
 
 
+SETTING_ORDER = (*scenarios.traffic_settings(), *scenarios.adversarial_kinds())
+
+
 def group_order(group: tuple, by: Sequence[str]) -> tuple:
-    """Agents in AGENT_NAMES order, suites in SUITES order, the rest alphabetically."""
+    """Agents in AGENT_NAMES order, suites in SUITES order, settings in their suite's order (sparse
+    to dense, the adversarial kinds as listed), the rest alphabetically."""
     order = []
     for field, value in zip(by, group, strict=True):
         if field == "agent":
             order.append((AGENT_NAMES.index(value) if value in AGENT_NAMES else len(AGENT_NAMES), value))
         elif field == "suite":
             order.append(((SUITES + ("file",)).index(value) if value in SUITES + ("file",) else 99, value))
+        elif field == "setting" and value in SETTING_ORDER:
+            order.append((SETTING_ORDER.index(value), value))
         else:
-            order.append((0, str(value)))
+            order.append((len(SETTING_ORDER), str(value)))
     return tuple(order)

@@ -19,6 +19,12 @@ import numpy as np
 from hmdp_gym import scenarios
 
 SUITES = ("paper", "random", "nominal", "adversarial")
+SUITE_DESCRIPTIONS = {
+    "paper": "the paper's case study: a stopped car 150 m ahead, Ob surging behind in the target lane",
+    "random": "seeded random traffic in 18 named settings (density x surge x obstacle)",
+    "nominal": "seeded traffic that moves exactly as the planner's model predicts",
+    "adversarial": "seeded families of scripted target-lane traffic that turns against the lane change",
+}
 FIXED_SUITES = ("paper", "file")  # deterministic single scenarios: one episode per agent
 SETTING_SUITES = ("random", "adversarial")  # suites with named settings to choose from
 EPISODE_SEED_RULE = "sha256(f'{seed}/{suite}/{setting}/{index}')[:4] little-endian"
@@ -93,6 +99,26 @@ def env_config(task: EpisodeTask) -> dict:
     else:
         raise ValueError(f"suite: unknown suite {task.suite!r}")
     return config
+
+
+def task_of_record(
+    record: dict, files: dict[str, str], full_duration: bool, models: dict[str, str]
+) -> EpisodeTask:
+    """The task that ran an ``episodes.jsonl`` record (to replay it, say for a video).
+
+    :param files: scenario file stem -> path; :param models: RL agent -> model file (run.json's)
+    """
+    return EpisodeTask(
+        agent=record["agent"],
+        suite=record["suite"],
+        setting=record["setting"],
+        index=record["index"],
+        seed=record["seed"],
+        low_level=record["low_level"],
+        scenario_file=files.get(record["setting"]) if record["suite"] == "file" else None,
+        full_duration=full_duration,
+        model_path=models.get(record["agent"]),
+    )
 
 
 def plan_tasks(

@@ -5,12 +5,14 @@ from __future__ import annotations
 import math
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from agents.evaluation.runner import play
+from agents.evaluation.statistics import group_order
 from agents.evaluation.tasks import EpisodeTask
 
 
@@ -60,23 +62,34 @@ def _even(frame: np.ndarray) -> np.ndarray:
     return frame[: h - h % 2, : w - w % 2]
 
 
+@dataclass(frozen=True)
+class Video:
+    """A written video and the record of the episode it shows."""
+
+    path: Path
+    record: dict
+
+
 def write_videos(
-    out: Path, records: Sequence[dict], tasks: Sequence[EpisodeTask], agents: Sequence[str], k: int
-) -> list[Path]:
-    """MP4s of each agent's ``k`` worst episodes in ``out/videos``; returns the files."""
+    out: Path, records: Sequence[dict], k: int, task_of: Callable[[dict], EpisodeTask]
+) -> list[Video]:
+    """MP4s of each agent's ``k`` worst episodes in ``out/videos``; returns them.
+
+    :param task_of: the task that ran a record (:func:`agents.evaluation.tasks.task_of_record`)
+    """
     videos = out / "videos"
     videos.mkdir(exist_ok=True)
-    by_key = {task.key: task for task in tasks}
+    agents = sorted({r["agent"] for r in records}, key=lambda a: group_order((a,), ("agent",)))
     written = []
     for agent in agents:
         for record in worst_episodes(records, agent, k):
-            task = by_key[record["key"]]
-            name = f"{agent}_{task.suite}_{task.setting}_{task.index}.mp4".replace("/", "-")
-            replay = record_video(task, videos / name)
-            written.append(videos / name)
+            task = task_of(record)
+            path = videos / f"{agent}_{task.suite}_{task.setting}_{task.index}.mp4".replace("/", "-")
+            replay = record_video(task, path)
+            written.append(Video(path, record))
             if replay["metrics"] != record["metrics"]:
                 print(
-                    f"warning: the re-run of {record['key']} for {name} differs from the recorded episode",
+                    f"warning: the re-run of {record['key']} for {path.name} differs from the recorded episode",
                     file=sys.stderr,
                 )
     return written

@@ -16,6 +16,8 @@ from pathlib import Path
 import gymnasium as gym
 
 import hmdp_gym
+from agents.evaluation.arguments import check_names
+from agents.evaluation.catalogue import training_catalogue
 from agents.rl.loading import ALGOS
 from agents.training.files import list_checkpoints
 from agents.training.hyperparams import RUN_DEFAULTS, hyperparams
@@ -68,12 +70,15 @@ def _env_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument(
         "--scenario",
         default=None,
-        help='"random", "paper", "nominal" or a scenario JSON file (default "random")',
+        help='"random", "paper", "nominal", "adversarial" or a scenario JSON file (default "random")',
     )
     group.add_argument(
         "--traffic-settings",
+        nargs="+",
         default=None,
-        help='comma-separated random traffic settings, or "all" (default all 18)',
+        metavar="NAME",
+        help="random traffic settings <density>-<surge>-<obstacle>: density sparse|medium|dense, surge "
+        "calm|moderate|sudden, obstacle stopped|slow, e.g. dense-sudden-stopped (default: all 18; see --list)",
     )
     group.add_argument(
         "--low-level", choices=("mpc", "ideal"), default=None, help='the env\'s low level (default "mpc")'
@@ -87,7 +92,7 @@ def _env_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _output_arguments(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group("output and validation")
-    group.add_argument("--out", type=Path, required=True, help="run directory")
+    group.add_argument("--out", type=Path, default=None, help="run directory (required)")
     group.add_argument(
         "--resume", action="store_true", help="continue the run in --out from its latest checkpoint"
     )
@@ -123,8 +128,16 @@ def _output_arguments(parser: argparse.ArgumentParser) -> None:
         help="after training, write a compact copy of the best model here (+ .json config and .png curve)",
     )
     group.add_argument(
-        "--no-progress-bar", action="store_true", help="no progress bar (e.g. when logging to a file)"
+        "--no-progress", action="store_true", help="no progress bar (e.g. when logging to a file)"
     )
+
+
+def _information(parser: argparse.ArgumentParser) -> None:
+    group = parser.add_argument_group("information")
+    group.add_argument(
+        "--list", action="store_true", help="list the algorithms, scenarios and traffic settings, then exit"
+    )
+    group.add_argument("--version", action="version", version=f"%(prog)s {hmdp_gym.__version__}")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -132,27 +145,26 @@ def build_parser() -> argparse.ArgumentParser:
         prog="hmdp-train",
         description="Train a DQN, PPO or MaskablePPO baseline on hmdp-lane-change-v0 (stable-baselines3).",
     )
-    for group in (_run_arguments, _env_arguments, _output_arguments):
+    for group in (_run_arguments, _env_arguments, _output_arguments, _information):
         group(parser)
     return parser
 
 
 # --------------------------------------------------------------------------- checks
-def _given(args: argparse.Namespace) -> dict:
+def _given(parser: argparse.ArgumentParser, args: argparse.Namespace) -> dict:
     """Arguments given on the command line, parsed (None means not given)."""
     keys = ("algo", "timesteps", "seed", "n_envs", "scenario", "low_level", "eval_freq", "eval_episodes")
     given = {key: getattr(args, key) for key in (*keys, "checkpoint_freq", "keep_checkpoints")}
     given = {key: value for key, value in given.items() if value is not None}
     if args.traffic_settings is not None:
-        names = [s.strip() for s in args.traffic_settings.split(",") if s.strip()]
-        given["traffic_settings"] = None if names == ["all"] else names
+        given["traffic_settings"] = check_names(parser, "--traffic-settings", args.traffic_settings)
     if args.env_config is not None:
         try:
             value = json.loads(args.env_config)
         except json.JSONDecodeError as error:
-            raise SystemExit(f"hmdp-train: error: --env-config: not valid JSON ({error})") from error
+            parser.error(f"--env-config: not valid JSON ({error})")
         if not isinstance(value, dict):
-            raise SystemExit(f"hmdp-train: error: --env-config: expected a JSON object, got {value!r}")
+            parser.error(f"--env-config: expected a JSON object, got {value!r}")
         given["env_config"] = value
     return given
 
@@ -174,7 +186,7 @@ def _resumed_run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> d
     except json.JSONDecodeError as error:
         parser.error(f"--resume: {config_path} is not valid JSON ({error})")
     run = dict(saved["run"])
-    given = _given(args)
+    given = _given(parser, args)
     for key in RESUMABLE:
         if key in given and given[key] != run.get(key):
             parser.error(
@@ -207,7 +219,7 @@ def _new_run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> dict:
         parser.error(
             f"--out: {out} already holds a training run; pass --resume to continue it or --overwrite"
         )
-    run = {**RUN_DEFAULTS, **_given(args)}
+    run = {**RUN_DEFAULTS, **_given(parser, args)}
     run["env_config"] = run.get("env_config") or {}
     run["hyperparams"] = _hyperparams(parser, args.algo, args.hp)
     return run
@@ -273,6 +285,11 @@ def main(argv: list[str] | None = None) -> int:
     """``hmdp-train``: parse, validate, train (or resume), optionally export."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.list:
+        print(training_catalogue())
+        return 0
+    if args.out is None:
+        parser.error("--out: required (the run directory)")
     if args.threads < 1:
         parser.error(f"--threads: expected an integer >= 1, got {args.threads}")
     if args.export is not None and args.export.suffix != ".zip":
@@ -281,7 +298,7 @@ def main(argv: list[str] | None = None) -> int:
     from agents.training.trainer import export_run, train
 
     warnings.filterwarnings("ignore", message="rich is experimental")  # tqdm's note on SB3's progress bar
-    train(run, args.out, resume=args.resume, progress_bar=not args.no_progress_bar, threads=args.threads)
+    train(run, args.out, resume=args.resume, progress_bar=not args.no_progress, threads=args.threads)
     if args.export is not None:
         export_run(args.out, args.export, run["algo"])
     return 0

@@ -70,7 +70,8 @@ def hyperparams(algo: str, overrides: list[str]) -> dict:
     :raises ValueError: a malformed item or an unknown key, naming it
     """
     hp = copy.deepcopy(DEFAULT_HYPERPARAMS[algo])
-    allowed = set(inspect.signature(algo_class(algo).__init__).parameters) - set(NOT_HYPERPARAMETERS)
+    parameters = inspect.signature(algo_class(algo).__init__).parameters
+    allowed = set(parameters) - set(NOT_HYPERPARAMETERS)
     for item in overrides:
         key, sep, text = item.partition("=")
         key = key.strip()
@@ -87,5 +88,12 @@ def hyperparams(algo: str, overrides: list[str]) -> dict:
         elif key not in allowed:
             raise ValueError(f"{key!r} is not a {algo} hyperparameter; expected one of {sorted(allowed)}")
         else:
+            default = hp.get(key, parameters[key].default)
+            if _is_number(default) and isinstance(value, str):  # not JSON: a word where a number goes
+                raise ValueError(f"{key}: expected a number like its default {default!r}, got {text!r}")
             hp[key] = value
     return hp
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)

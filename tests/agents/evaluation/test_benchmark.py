@@ -23,17 +23,6 @@ from hmdp_gym import scenarios
 
 REPO = Path(__file__).resolve().parents[3]
 SCRIPT = REPO / "scripts" / "benchmark.py"
-# Tiny but real: two agents, one random setting and one adversarial kind, two episodes each.
-RUN = [
-    "--agents", "rule-based", "hmdp-mpc",
-    "--suite", "random", "adversarial",
-    "--settings", "dense-sudden-stopped", "emerging-rear",
-    "--episodes", "2",
-    "--low-level", "ideal",
-    "--seed", "7",
-    "--no-progress",
-]  # fmt: skip
-N_EPISODES = 2 * 2 * 2
 TIMING_COLUMNS = {"decision_time_mean_ms", "decision_time_p99_ms"}
 
 
@@ -44,16 +33,6 @@ def _records(out: Path) -> list[dict]:
 def _summary(out: Path) -> list[dict]:
     with open(out / "summary.csv") as handle:
         return [{k: v for k, v in row.items() if k not in TIMING_COLUMNS} for row in csv.DictReader(handle)]
-
-
-@pytest.fixture(scope="module")
-def reference(tmp_path_factory) -> Path:
-    """An uninterrupted run in one process, with a video of each agent's worst episode."""
-    out = tmp_path_factory.mktemp("reference")
-    start = time.perf_counter()
-    assert main([*RUN, "--workers", "1", "--video", "1", "--out", str(out)]) == 0
-    print(f"\nreference run (1 worker, with plots and videos): {time.perf_counter() - start:.1f} s")
-    return out
 
 
 # --------------------------------------------------------------------------- statistics
@@ -123,11 +102,11 @@ def test_episode_seeds_are_agent_independent_and_distinct():
 
 # --------------------------------------------------------------------------- outputs
 @pytest.mark.slow
-def test_outputs(reference):
+def test_outputs(reference, small_run):
     lines = (reference / "episodes.jsonl").read_text().splitlines()
-    assert len(lines) == N_EPISODES
+    assert len(lines) == small_run.episodes
     records = [json.loads(line) for line in lines]
-    assert len({r["key"] for r in records}) == N_EPISODES
+    assert len({r["key"] for r in records}) == small_run.episodes
     for r in records:
         assert {"agent", "suite", "setting", "seed", "index", "metrics", "timeline", "timing"} <= set(r)
         assert {"collision", "collision_at_fault", "success", "time_to_goal", "aborts", "min_ttc", "rss_seconds",
@@ -152,11 +131,13 @@ def test_outputs(reference):
     assert "| rule-based | adversarial | 2 | 2 (" in md and "collision rate [95% CI]" in md
     assert (
         meta["version"] in md
-        and meta["arguments"]["seed"] == 7
+        and meta["arguments"] == {"seed": 7, "low_level": "ideal", "full_duration": False, "model": None}
         and meta["env_config"]["low_level"] == "ideal"
     )
+    (invocation,) = meta["invocations"]
+    assert invocation["status"] == "finished" and invocation["episodes_run"] == small_run.episodes
     assert meta["git_commit"] is None or meta["git_commit"] in md
-    for name in ("collision_rate", "success_rate", "min_ttc", "time_to_goal", "timeline"):
+    for name in ("rates", "collision_rate", "success_rate", "min_ttc", "time_to_goal", "timeline"):
         assert (reference / "plots" / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     videos = sorted((reference / "videos").glob("*.mp4"))
     assert [v.name.split("_")[0] for v in videos] == ["hmdp-mpc", "rule-based"]
@@ -173,9 +154,9 @@ def test_outputs(reference):
 
 
 @pytest.mark.slow
-def test_workers_do_not_change_the_episodes(reference, tmp_path):
+def test_workers_do_not_change_the_episodes(reference, small_run, tmp_path):
     start = time.perf_counter()
-    assert main([*RUN, "--workers", "2", "--no-plots", "--out", str(tmp_path)]) == 0
+    assert main([*small_run.args, "--workers", "2", "--no-plots", "--out", str(tmp_path)]) == 0
     print(f"\n2 workers: {time.perf_counter() - start:.1f} s")
     assert _records(tmp_path) == _records(reference)
     assert _summary(tmp_path) == _summary(reference)
@@ -197,9 +178,18 @@ def _alive(pid: int) -> bool:
 
 
 @pytest.mark.slow
-def test_resume_after_a_kill_gives_the_uninterrupted_result(reference, tmp_path):
+def test_resume_after_a_kill_gives_the_uninterrupted_result(reference, small_run, tmp_path):
     episodes = tmp_path / "episodes.jsonl"
-    command = [sys.executable, str(SCRIPT), *RUN, "--workers", "2", "--no-plots", "--out", str(tmp_path)]
+    command = [
+        sys.executable,
+        str(SCRIPT),
+        *small_run.args,
+        "--workers",
+        "2",
+        "--no-plots",
+        "--out",
+        str(tmp_path),
+    ]
     process = subprocess.Popen(
         command, cwd=REPO, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
     )
@@ -224,25 +214,55 @@ def test_resume_after_a_kill_gives_the_uninterrupted_result(reference, tmp_path)
         process.stderr.close()
     assert process.returncode == -signal.SIGKILL and len(workers) >= 3
     written = episodes.read_bytes().count(b"\n")
-    assert 3 <= written < N_EPISODES  # killed midway
+    assert 3 <= written < small_run.episodes  # killed midway
     with open(episodes, "ab") as handle:  # as if the kill had landed mid-write
         handle.write(b'{"key": "hmdp-mpc|adversarial|emerging-rear|1", "agent": "hmdp-m')
     with pytest.raises(SystemExit) as error:  # a rerun must say whether it continues or restarts
-        main([*RUN, "--workers", "1", "--no-plots", "--out", str(tmp_path)])
+        main([*small_run.args, "--workers", "1", "--no-plots", "--out", str(tmp_path)])
     assert error.value.code == 2
-    assert main([*RUN, "--workers", "1", "--no-plots", "--resume", "--out", str(tmp_path)]) == 0
+    assert main([*small_run.args, "--workers", "1", "--no-plots", "--resume", "--out", str(tmp_path)]) == 0
     lines = episodes.read_text().splitlines()
-    assert len(lines) == N_EPISODES and len({json.loads(line)["key"] for line in lines}) == N_EPISODES
+    assert (
+        len(lines) == small_run.episodes
+        and len({json.loads(line)["key"] for line in lines}) == small_run.episodes
+    )
     assert _records(tmp_path) == _records(reference)  # episode for episode, wall-clock fields aside
     assert _summary(tmp_path) == _summary(reference)
-    assert main([*RUN, "--no-plots", "--resume", "--out", str(tmp_path)]) == 0  # nothing left: nothing added
-    assert len(episodes.read_text().splitlines()) == N_EPISODES
+    assert (
+        main([*small_run.args, "--no-plots", "--resume", "--out", str(tmp_path)]) == 0
+    )  # nothing left: nothing added
+    assert len(episodes.read_text().splitlines()) == small_run.episodes
 
 
 @pytest.mark.slow
-def test_ray_backend_gives_the_same_episodes(reference, tmp_path):
+def test_resume_adds_agents_and_episodes_and_the_summary_covers_the_whole_file(tmp_path, capsys):
+    common = ["--settings", "dense-calm-slow", "--low-level", "ideal", "--workers", "1", "--no-plots"]
+    common += ["--no-progress", "--out", str(tmp_path)]
+    assert main(["--agents", "rule-based", "--episodes", "2", *common]) == 0
+    assert main(["--agents", "hmdp-mpc", "--episodes", "1", "--resume", *common]) == 0  # another agent
+    assert main(["--agents", "rule-based", "--episodes", "3", "--resume", *common]) == 0  # one more episode
+    rows = {row["agent"]: int(row["episodes"]) for row in _summary(tmp_path)}
+    assert rows == {"hmdp-mpc": 1, "rule-based": 3}  # every episode in the file, not the last command's
+    run = json.loads((tmp_path / "run.json").read_text())
+    assert [(i["agents"], i["episodes_run"], i["status"]) for i in run["invocations"]] == [
+        (["rule-based"], 2, "finished"), (["hmdp-mpc"], 1, "finished"), (["rule-based"], 1, "finished"),
+    ]  # fmt: skip
+    summary = (tmp_path / "summary.md").read_text()
+    assert all(i["command"] in summary for i in run["invocations"])
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as error:  # a resume-invariant argument is refused, as before
+        main(["--agents", "rule-based", "--seed", "1", "--resume", *common])
+    assert error.value.code == 2
+    assert f"--resume: the run in {str(tmp_path)!r} used --seed 0, not 1" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_ray_backend_gives_the_same_episodes(reference, small_run, tmp_path):
     pytest.importorskip("ray")
-    assert main([*RUN, "--backend", "ray", "--workers", "2", "--no-plots", "--out", str(tmp_path)]) == 0
+    assert (
+        main([*small_run.args, "--backend", "ray", "--workers", "2", "--no-plots", "--out", str(tmp_path)])
+        == 0
+    )
     assert _records(tmp_path) == _records(reference)
 
 
@@ -290,6 +310,19 @@ def _bad_file(tmp_path: Path) -> str:
         (["--address", "auto"], "--address"),
         (["--model", "dqn={missing}"], "--model: dqn: model file"),
         (["--model", "alphago=x.zip"], "--model: expected NAME=PATH"),
+        (
+            ["--agents", "rule-based,hmdp-mpc"],
+            "--agents: 'rule-based,hmdp-mpc': separate names with spaces, not commas",
+        ),
+        (
+            ["--settings", "dense-calm-slow,dense-calm-stopped"],
+            "--settings: 'dense-calm-slow,dense-calm-stopped': separate",
+        ),
+        (
+            ["--timeline-episode", "random/dense-calm-slow/7"],
+            "--timeline-episode: no episode 'random/dense-calm-slow/7'",
+        ),
+        (["--timeline-episode", "dense-calm-slow"], "--timeline-episode: expected SUITE/SETTING/INDEX"),
     ],
 )
 def test_bad_arguments_fail_at_once(args, named, tmp_path, capsys, no_episodes):

@@ -55,7 +55,7 @@ def test_short_training_writes_model_config_curve_and_the_model_acts(algo, tmp_p
         str(export),
     ]
     if algo != "dqn":
-        argv.append("--no-progress-bar")  # the DQN run shows stable-baselines3's progress bar
+        argv.append("--no-progress")  # the DQN run shows stable-baselines3's progress bar
     assert main(argv) == 0
     for name in ("model.zip", "best_model.zip", "config.json", "evaluations.json", "learning_curve.png"):
         assert (out / name).is_file(), name
@@ -87,7 +87,7 @@ def test_resume_after_kill_continues_from_the_checkpoint(tmp_path):
     out = tmp_path / "run"
     target = 1600
     args = [sys.executable, str(TRAIN_SCRIPT), "--algo", "dqn", "--timesteps", str(target), "--out", str(out)]
-    args += ["--checkpoint-freq", "300", "--keep-checkpoints", "2", "--eval-freq", "0", "--no-progress-bar"]
+    args += ["--checkpoint-freq", "300", "--keep-checkpoints", "2", "--eval-freq", "0", "--no-progress"]
     args += ["--hp", "learning_starts=100", "--hp", "train_freq=4"]  # the same command is rerun with --resume
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     proc = subprocess.Popen(args, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
@@ -137,12 +137,29 @@ def test_resume_requires_a_run(tmp_path, capsys):
         (["--algo", "dqn", "--scenario", "highway"], "--scenario"),
         (["--algo", "dqn", "--hp", "gama=0.9"], "--hp"),
         (["--algo", "dqn", "--env-config", '{"vehicles_count": 0}'], "--env-config"),
+        (["--algo", "dqn", "--env-config", "{bad"], "--env-config: not valid JSON"),
+        (["--algo", "dqn", "--env-config", "[1]"], "--env-config: expected a JSON object"),
+        (
+            ["--algo", "dqn", "--hp", "gamma=x"],
+            "--hp: gamma: expected a number like its default 0.99, got 'x'",
+        ),
+        (
+            ["--algo", "dqn", "--traffic-settings", "dense-calm-slow,dense-sudden-slow"],
+            "--traffic-settings: 'dense-calm-slow,dense-sudden-slow': separate names with spaces, not commas",
+        ),
         (["--timesteps", "10"], "--algo"),
     ],
 )
 def test_bad_arguments_fail_before_any_work_naming_the_argument(argv, named, tmp_path, capsys):
     out = tmp_path / "run"
-    with pytest.raises(SystemExit):
+    with pytest.raises(SystemExit) as error:
         main([*argv, "--out", str(out)])
+    assert error.value.code == 2
     assert named in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_a_missing_out_is_an_argument_error(capsys):
+    with pytest.raises(SystemExit) as error:
+        main(["--algo", "dqn"])
+    assert error.value.code == 2 and "--out: required" in capsys.readouterr().err

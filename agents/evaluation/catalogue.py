@@ -1,0 +1,43 @@
+"""What can be run, one line each: the text of ``--list`` in ``hmdp-benchmark`` and ``hmdp-train``."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from agents import MODEL_AGENTS, REGISTRY
+from agents.evaluation.tasks import SUITE_DESCRIPTIONS
+from hmdp_gym import scenarios
+
+
+def _section(title: str, entries: dict[str, str]) -> str:
+    width = max(len(name) for name in entries)
+    return "\n".join([title, *(f"  {name:<{width}}  {text}" for name, text in entries.items())])
+
+
+def _settings() -> list[tuple[str, dict[str, str]]]:
+    return [
+        ("random traffic settings", {n: scenarios.describe_setting(n) for n in scenarios.traffic_settings()}),
+        ("adversarial kinds", {n: scenarios.describe_kind(n) for n in scenarios.adversarial_kinds()}),
+    ]
+
+
+def benchmark_catalogue() -> str:
+    """Agents, suites, and the settings of the random and adversarial suites (``--settings``)."""
+    sections = [
+        ("agents (--agents)", {name: spec.description for name, spec in REGISTRY.items()}),
+        ("suites (--suite; or scenario JSON files)", dict(SUITE_DESCRIPTIONS)),
+        *((f"{title} (--settings)", entries) for title, entries in _settings()),
+    ]
+    return "\n\n".join(_section(title, entries) for title, entries in sections)
+
+
+def training_catalogue(algorithms: Sequence[str] = MODEL_AGENTS) -> str:
+    """Algorithms, scenarios, traffic settings (``--traffic-settings``) and adversarial kinds."""
+    (settings_title, settings), (kinds_title, kinds) = _settings()
+    sections = [
+        ("algorithms (--algo)", {name: REGISTRY[name].description for name in algorithms}),
+        ("scenarios (--scenario; or a scenario JSON file)", dict(SUITE_DESCRIPTIONS)),
+        (f"{settings_title} (--traffic-settings)", settings),
+        (f"{kinds_title} (--env-config '{{\"adversarial_kinds\": [...]}}')", kinds),
+    ]
+    return "\n\n".join(_section(title, entries) for title, entries in sections)

@@ -1,0 +1,222 @@
+"""The columns of the benchmark's tables, in plain words, and the glossary of every metric.
+
+One list per table: :data:`SUMMARY_COLUMNS` (per agent x suite, ``summary.md`` and
+``report.html``), :data:`SETTING_COLUMNS` (per agent x setting) and :data:`TERMINAL_COLUMNS`
+(the compact table printed at the end of a run). A column reads summary rows of
+:func:`agents.evaluation.statistics.summarise`; one whose keys no row has is left out, so a table
+shows what the run measured. :data:`EPISODE_METRICS` explains each metric of an episode
+(``info["metrics"]``, ``episodes.jsonl``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+
+def number(value: float | None, digits: int = 2, unit: str = "") -> str:
+    """``value`` with ``digits`` decimals and a unit; "–" if undefined, "∞" if infinite."""
+    if value is None:
+        return "–"
+    if math.isinf(value):
+        return "∞"
+    return f"{value:.{digits}f}{' ' + unit if unit else ''}"
+
+
+def mean_std(mean: float | None, std: float | None, digits: int = 2) -> str:
+    """``mean ± std`` (the std left out when undefined)."""
+    return number(mean, digits) if std is None else f"{number(mean, digits)} ± {number(std, digits)}"
+
+
+def rate_interval(row: dict, key: str) -> str:
+    """A rate with its 95% Wilson interval, in percent: ``1.5% [1.0, 2.2]``."""
+    return f"{100 * row[key]:.1f}% [{100 * row[f'{key}_low']:.1f}, {100 * row[f'{key}_high']:.1f}]"
+
+
+@dataclass(frozen=True)
+class Column:
+    """One column of a summary table.
+
+    :param header: its name, in plain words with the unit
+    :param cell: the text of a row's cell
+    :param keys: the summary keys it reads (the column is shown if any row has the first)
+    :param meaning: what it means, for the glossary
+    """
+
+    header: str
+    cell: Callable[[dict], str]
+    keys: tuple[str, ...]
+    meaning: str
+
+
+def shown(columns: Sequence[Column], rows: Sequence[dict]) -> list[Column]:
+    """The columns whose first key some row has."""
+    return [c for c in columns if any(c.keys[0] in row for row in rows)]
+
+
+AGENT = Column("agent", lambda r: r["agent"], ("agent",), "the decision maker (hmdp-benchmark --list)")
+SUITE = Column("suite", lambda r: r["suite"], ("suite",), "the family of scenarios")
+SETTING = Column(
+    "setting", lambda r: r["setting"], ("setting",), "traffic setting, adversarial kind or scenario"
+)
+EPISODES = Column("episodes", lambda r: str(r["episodes"]), ("episodes",), "episodes in the row")
+COLLISIONS = Column(
+    "collisions (at fault)",
+    lambda r: f"{r['collisions']} ({r['collisions_at_fault']})",
+    ("collisions", "collisions_at_fault"),
+    "episodes that ended in a collision; in brackets those where the ego was at fault, i.e. not "
+    "rear-ended while lying wholly in the lane of the vehicle that hit it",
+)
+COLLISION_RATE = Column(
+    "collision rate [95% CI]",
+    lambda r: rate_interval(r, "collision_rate"),
+    ("collision_rate",),
+    "share of episodes with a collision, with its 95% Wilson confidence interval",
+)
+SUCCESS = Column(
+    "success [95% CI]",
+    lambda r: rate_interval(r, "success_rate"),
+    ("success_rate",),
+    "share of episodes that reached the goal (Cruise in the target lane, lane change complete) "
+    "without a collision, with its 95% Wilson confidence interval",
+)
+TIME_TO_GOAL = Column(
+    "time to goal [s]",
+    lambda r: mean_std(r["time_to_goal_mean"], r["time_to_goal_std"]),
+    ("time_to_goal_mean",),
+    "seconds from the start to the goal, mean ± standard deviation over the successful episodes",
+)
+CLOSEST_GAP = Column(
+    "closest gap [m] mean / worst",
+    lambda r: f"{number(r['min_gap_mean'], 1)} / {number(r['min_gap_worst'], 1)}",
+    ("min_gap_mean", "min_gap_worst"),
+    "smallest bumper-to-bumper gap to the obstacle ahead (Or) or the target-lane vehicles ahead "
+    "(Og) and behind (Ob) while the ego's body overlaps their lane; the mean over episodes of "
+    "each episode's smallest, and the smallest of all (negative: side by side, overlapping)",
+)
+MIN_TTC = Column(
+    "min TTC [s] median / worst",
+    lambda r: f"{number(r['min_ttc_median'])} / {number(r['min_ttc_worst'])}",
+    ("min_ttc_median", "min_ttc_worst"),
+    "smallest time to collision (gap / closing speed) to a vehicle in a lane the ego overlaps; "
+    "median over episodes (∞: never closing on anything) and the smallest of all",
+)
+RSS = Column(
+    "below safe distance [s]",
+    lambda r: number(r["rss_seconds_mean"]),
+    ("rss_seconds_mean",),
+    "seconds per episode spent closer to a vehicle than the RSS safe distance (Shalev-Shwartz et "
+    "al.: the follower reacts in 0.5 s, brakes at 4 m/s², the leader at up to 8 m/s²), mean",
+)
+ABORTS = Column(
+    "aborts",
+    lambda r: number(r["aborts_mean"]),
+    ("aborts_mean",),
+    "lane changes abandoned (a Return to the original lane) per episode, mean",
+)
+JERK = Column(
+    "max jerk [m/s³]",
+    lambda r: number(r["max_jerk_mean"], 1),
+    ("max_jerk_mean",),
+    "largest change of the ego's longitudinal acceleration per second in an episode, mean",
+)
+COST = Column(
+    "cost J",
+    lambda r: mean_std(r["cost_mean"], r["cost_std"], 1),
+    ("cost_mean",),
+    "the HMDP's cost summed over the decisions (per 0.4 s: Cruise before the goal 1, Braking 3, "
+    "lane change 2, Acceleration 10, Return 5, Cruise at the goal 0), mean ± standard deviation",
+)
+DECISION_TIME = Column(
+    "decision time [ms] mean / p99",
+    lambda r: f"{number(r['decision_time_mean_ms'])} / {number(r['decision_time_p99_ms'])}",
+    ("decision_time_mean_ms", "decision_time_p99_ms"),
+    "wall-clock time the agent took per decision on this machine: mean and 99th percentile",
+)
+WORST_TTC = Column(
+    "min TTC [s] worst",
+    lambda r: number(r["min_ttc_worst"]),
+    ("min_ttc_worst",),
+    "the smallest time to collision of all episodes in the row",
+)
+
+SUMMARY_COLUMNS = [
+    AGENT,
+    SUITE,
+    EPISODES,
+    COLLISIONS,
+    COLLISION_RATE,
+    SUCCESS,
+    TIME_TO_GOAL,
+    CLOSEST_GAP,
+    MIN_TTC,
+    RSS,
+    ABORTS,
+    JERK,
+    COST,
+    DECISION_TIME,
+]
+SETTING_COLUMNS = [AGENT, SETTING, EPISODES, COLLISIONS, COLLISION_RATE, SUCCESS, TIME_TO_GOAL, WORST_TTC]
+
+
+def _percent(row: dict, key: str) -> str:
+    return f"{100 * row[key]:.1f}%"
+
+
+TERMINAL_COLUMNS = [
+    AGENT,
+    SUITE,
+    EPISODES,
+    Column(
+        "collisions",
+        lambda r: f"{r['collisions']} ({_percent(r, 'collision_rate')})",
+        ("collisions",),
+        COLLISIONS.meaning,
+    ),
+    Column("success", lambda r: _percent(r, "success_rate"), ("success_rate",), SUCCESS.meaning),
+    Column(
+        "time to goal",
+        lambda r: number(r["time_to_goal_mean"], 1, "s"),
+        ("time_to_goal_mean",),
+        TIME_TO_GOAL.meaning,
+    ),
+    Column(
+        "closest gap", lambda r: number(r["min_gap_worst"], 1, "m"), ("min_gap_worst",), CLOSEST_GAP.meaning
+    ),
+    Column(
+        "decision time",
+        lambda r: number(r["decision_time_mean_ms"], 1, "ms"),
+        ("decision_time_mean_ms",),
+        DECISION_TIME.meaning,
+    ),
+]
+"""The compact table: counts and rates, mean time to goal, the worst gap, the mean decision time."""
+
+EPISODE_METRICS = {
+    "collision": "the ego's body touched another vehicle's (the episode ends there)",
+    "collision_at_fault": "a collision other than being rear-ended while lying wholly in the hitter's lane",
+    "success": "the goal was reached without a collision",
+    "time_to_goal": "seconds from the start to the goal [s]; none without success",
+    "aborts": "lane changes abandoned: decisions that Return to the original lane",
+    "min_ttc": "smallest time to collision [s] to a closing vehicle in a lane the ego overlaps; none if never closing",
+    "rss_seconds": "seconds spent closer to a vehicle than the RSS safe distance [s]",
+    "max_jerk": "largest |change of longitudinal acceleration| per second [m/s³]",
+    "max_lateral_acceleration": "largest |lateral acceleration| of the ego [m/s²]",
+    "mean_speed": "the ego's mean speed [m/s]",
+    "cost": "the HMDP cost J summed over the decisions",
+    "min_gap_rear_during_change": "smallest bumper gap [m] to the target-lane vehicle behind while the ego is over the lane line",
+    "duration": "simulated seconds until the episode ended [s]",
+    "min_gap_Or": "smallest bumper gap [m] to Or, the nearest vehicle ahead in the ego's original lane (the obstacle)",
+    "min_gap_Og": "smallest bumper gap [m] to Og, the nearest vehicle ahead in the target lane, while the ego overlaps that lane",
+    "min_gap_Ob": "smallest bumper gap [m] to Ob, the nearest vehicle behind in the target lane, while the ego overlaps that lane",
+}
+"""Every metric of an episode (``info["metrics"]``), in plain words with its unit."""
+
+
+def glossary() -> dict[str, str]:
+    """Every summary column's header and meaning, in table order, each once."""
+    entries: dict[str, str] = {}
+    for column in [*SUMMARY_COLUMNS, *SETTING_COLUMNS]:
+        entries.setdefault(column.header, column.meaning)
+    return entries

@@ -1,0 +1,171 @@
+"""The benchmark's argument checks: every argument is checked before any episode runs, and a bad
+one fails with ``parser.error`` (exit 2) naming it."""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+from dataclasses import dataclass
+from pathlib import Path
+
+import gymnasium as gym
+
+import hmdp_gym
+from agents import AGENT_NAMES, MODEL_AGENTS, make_agent
+from agents.evaluation import arguments
+from agents.evaluation.store import EPISODES_FILE
+from agents.evaluation.tasks import SETTING_SUITES, SUITES, suite_settings
+from hmdp_gym.scenarios.schema import load_scenario_file
+
+
+@dataclass
+class Setup:
+    """Validated arguments: what to run and where."""
+
+    agents: list[str]
+    suites: dict[str, list[str]]
+    files: dict[str, str]
+    out: Path
+    workers: int
+    skipped: list[tuple[str, str]]
+    models: dict[str, str]
+
+
+def _check_agents(parser: argparse.ArgumentParser, args: argparse.Namespace) -> list[str]:
+    if args.agents is None:
+        return list(AGENT_NAMES)
+    agents = arguments.check_names(parser, "--agents", args.agents)
+    for name in agents:
+        if name not in AGENT_NAMES:
+            parser.error(f"--agents: unknown agent {name!r}; expected any of {list(AGENT_NAMES)}")
+    return agents
+
+
+def _check_suites(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[dict, dict]:
+    """The suites and their settings, and the scenario files by stem."""
+    suites: dict[str, list[str]] = {}
+    files: dict[str, str] = {}
+    for item in arguments.check_names(parser, "--suite", args.suite):
+        if item in SUITES:
+            suites[item] = suite_settings(item)
+            continue
+        if not (item.endswith(".json") or Path(item).exists()):
+            parser.error(
+                f"--suite: unknown suite {item!r}; expected any of {list(SUITES)} or a scenario JSON file"
+            )
+        try:
+            load_scenario_file(item)
+        except ValueError as error:
+            parser.error(f"--suite: {item}: {error}")
+        stem = Path(item).stem
+        if stem in files or stem in SUITES:
+            parser.error(
+                f"--suite: two scenario files named {stem!r} (or a file named like a suite); rename one"
+            )
+        files[stem] = str(Path(item).resolve())
+    if files:
+        suites["file"] = list(files)
+    if args.settings is not None:
+        _choose_settings(parser, arguments.check_names(parser, "--settings", args.settings), suites)
+    return suites, files
+
+
+def _choose_settings(parser: argparse.ArgumentParser, names: list[str], suites: dict[str, list[str]]) -> None:
+    """Narrow the random and adversarial suites to ``--settings`` (a suite left empty is dropped)."""
+    selectable = {name: suite for suite in SETTING_SUITES if suite in suites for name in suites[suite]}
+    if not selectable:
+        parser.error(
+            "--settings: only the random and adversarial suites have settings; add --suite random or adversarial"
+        )
+    for name in names:
+        if name not in selectable:
+            parser.error(
+                f"--settings: unknown setting {name!r} for suites {[s for s in suites if s in SETTING_SUITES]}; "
+                f"expected any of {list(selectable)} (hmdp-benchmark --list describes them)"
+            )
+    for suite in SETTING_SUITES:
+        if suite in suites:
+            chosen = [name for name in names if selectable[name] == suite]
+            if chosen:
+                suites[suite] = chosen
+            else:
+                del suites[suite]
+
+
+def _check_execution(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    if args.address is not None and args.backend != "ray":
+        parser.error("--address: only with --backend ray")
+    if args.backend == "ray" and importlib.util.find_spec("ray") is None:
+        parser.error("--backend: ray is not installed; pip install 'hmdp-gym[distributed]'")
+    if args.timeline_episode is not None and args.timeline_episode.count("/") != 2:
+        parser.error(f"--timeline-episode: expected SUITE/SETTING/INDEX, got {args.timeline_episode!r}")
+
+
+def _check_out(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Path:
+    out = arguments.writable_directory(parser, "--out", Path(args.out))
+    episodes_file = out / EPISODES_FILE
+    if args.resume and args.overwrite:
+        parser.error("--resume: not together with --overwrite")
+    if episodes_file.exists() and episodes_file.stat().st_size > 0 and not (args.resume or args.overwrite):
+        parser.error(
+            f"--out: {str(out)!r} holds a previous run's {EPISODES_FILE}; pass --resume to continue it or --overwrite to start again"
+        )
+    return out
+
+
+def _check_models(parser: argparse.ArgumentParser, args: argparse.Namespace, agents: list[str]) -> dict:
+    """``--model NAME=PATH`` items; a named model's agent joins the run."""
+    models: dict[str, str] = {}
+    for item in args.model or []:
+        name, _, path = item.partition("=")
+        if name not in MODEL_AGENTS or not path:
+            parser.error(f"--model: expected NAME=PATH with NAME one of {list(MODEL_AGENTS)}, got {item!r}")
+        if not Path(path).is_file():
+            parser.error(f"--model: {name}: model file {path!r} does not exist")
+        models[name] = str(Path(path).resolve())
+        if name not in agents:
+            agents.append(name)
+    return models
+
+
+def _probe_agents(parser, args, agents: list[str], models: dict) -> list[tuple[str, str]]:
+    """Build every agent once; one that cannot be built fails the run if it was asked for by name,
+    and is skipped with a note otherwise. Returns the skipped ones with the reason."""
+    skipped = []
+    probe = gym.make(hmdp_gym.ENV_ID, config={"low_level": args.low_level})
+    for name in list(agents):
+        try:
+            make_agent(name, probe, **({"model_path": models[name]} if name in models else {}))
+        except (ValueError, ImportError, OSError) as error:
+            if args.agents is not None or name in models:
+                option = "--model" if name in models else "--agents"
+                parser.error(f"{option}: {name}: {error}")
+            agents.remove(name)
+            skipped.append((name, str(error)))
+    probe.close()
+    if not agents:
+        parser.error("--agents: no agent could be built: " + "; ".join(f"{n}: {e}" for n, e in skipped))
+    return skipped
+
+
+def validate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Setup:
+    """Check every argument before any episode runs; ``parser.error`` (exit 2) names the bad one."""
+    agents = _check_agents(parser, args)
+    suites, files = _check_suites(parser, args)
+    _check_execution(parser, args)
+    out = _check_out(parser, args)
+    models = _check_models(parser, args, agents)
+    skipped = _probe_agents(parser, args, agents, models)
+    workers = args.workers if args.workers is not None else arguments.default_workers()
+    return Setup(
+        agents=agents, suites=suites, files=files, out=out, workers=workers, skipped=skipped, models=models
+    )
+
+
+def check_timeline_episode(parser: argparse.ArgumentParser, episode: str | None, known: set[str]) -> None:
+    """``--timeline-episode`` must name an episode of the output (planned now or already run)."""
+    if episode is not None and episode not in known:
+        examples = ", ".join(sorted(known)[:3])
+        parser.error(
+            f"--timeline-episode: no episode {episode!r} in this run; expected SUITE/SETTING/INDEX such as {examples}"
+        )
