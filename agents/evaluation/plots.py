@@ -116,6 +116,16 @@ def _percent_axis():
     return PercentFormatter(xmax=1.0, decimals=None)
 
 
+def _wrap(name: str, width: int = 10) -> str:
+    """A name broken after hyphens into lines of about ``width`` characters (a column label)."""
+    lines = [""]
+    for part in name.replace("-", "- ").split(" "):
+        if lines[-1] and len(lines[-1]) + len(part) > width:
+            lines.append("")
+        lines[-1] += part
+    return "\n".join(lines)
+
+
 def _setting_label(suite: str, setting: str) -> str:
     return setting if suite in ("random", setting) else f"{setting} ({suite})"
 
@@ -148,12 +158,12 @@ def plot_rate_table(plt, setting_rows: Sequence[dict], metric: str, title: str):
             dark = (values[i, j] - low) / (high - low) > 0.6
             text = f"{100 * row[metric]:.1f}%\n[{100 * row[f'{metric}_low']:.0f}–{100 * row[f'{metric}_high']:.0f}]"
             ax.text(j, i, text, ha="center", va="center", fontsize=8, color="white" if dark else "black")
-    ax.set_xticks(range(len(agents)), agents, fontsize=9, rotation=20, ha="left")
+    ax.set_xticks(range(len(agents)), [_wrap(agent) for agent in agents], fontsize=9)
     ax.xaxis.tick_top()
     ax.set_yticks(range(len(settings)), [_setting_label(*s) for s in settings], fontsize=9)
     bar = fig.colorbar(image, ax=ax, fraction=0.04, pad=0.02, format=_percent_axis())
     bar.set_label(f"{title.lower()} (colour scale fitted to the data)", fontsize=8)
-    ax.set_title(f"{title} per agent and setting; 95% Wilson interval in brackets [%]", fontsize=10, pad=32)
+    ax.set_title(f"{title} per agent and setting; 95% Wilson interval in brackets [%]", fontsize=10, pad=12)
     fig.tight_layout()
     return fig
 

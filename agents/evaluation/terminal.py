@@ -33,21 +33,21 @@ def summary_table(rows: Sequence[dict]) -> Table:
 def output_lines(out: Path, plots: Sequence[Path], videos: Sequence[Path]) -> list[tuple[str, str]]:
     """(what, where) of every output file worth opening."""
     lines = [
-        ("report", f"{out / 'report.html'}  (open in a browser: tables, plots, videos, glossary)"),
-        ("summary", f"{out / 'summary.md'}  (and summary.csv, summary_by_setting.csv)"),
+        ("report", f"{out / 'report.html'}  (open it in a browser)"),
+        ("summary", f"{out / 'summary.md'}, summary.csv, summary_by_setting.csv"),
     ]
     if plots:
-        lines.append(("plots", f"{out / 'plots'}/  ({', '.join(p.name for p in plots)})"))
+        lines.append(("plots", f"{out / 'plots'}/  ({', '.join(p.stem for p in plots)})"))
     if videos:
-        lines.append(("videos", f"{out / 'videos'}/  ({len(videos)} MP4s of each agent's worst episodes)"))
-    lines.append(("episodes", f"{out / 'episodes.jsonl'}  (one line per episode; run.json: how it ran)"))
+        lines.append(("videos", f"{out / 'videos'}/  ({len(videos)} MP4s: each agent's worst episodes)"))
+    lines.append(("episodes", f"{out / 'episodes.jsonl'}, run.json"))
     return lines
 
 
 def print_summary(
     rows: Sequence[dict], out: Path, plots: Sequence[Path], videos: Sequence[Path], file: TextIO | None = None
 ) -> None:
-    """Print the table and the output files, at most :data:`MAX_WIDTH` characters wide."""
+    """Print the table, at most :data:`MAX_WIDTH` characters wide, then the output files."""
     width = min(MAX_WIDTH, shutil.get_terminal_size((MAX_WIDTH, 24)).columns)
     console = Console(file=file or sys.stdout, width=width, markup=False, highlight=False, emoji=False)
     console.print(summary_table(rows))
