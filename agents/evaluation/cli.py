@@ -33,10 +33,11 @@ from agents.evaluation.run_record import check_resume, finish_run, read_run, sta
 from agents.evaluation.runner import EpisodeError, run_process, run_ray
 from agents.evaluation.statistics import summarise
 from agents.evaluation.store import EPISODES_FILE, EpisodesFileError, EpisodeWriter, read_episodes
-from agents.evaluation.tasks import SUITES, plan_tasks, task_of_record
+from agents.evaluation.tasks import AFTER_GOAL_DEFAULT, SUITES, plan_tasks, task_of_record
 from agents.evaluation.terminal import print_summary
 from agents.evaluation.validation import Setup, check_timeline_episode, validate
 from agents.evaluation.videos import write_videos
+from hmdp_gym.config import AFTER_GOAL
 from hmdp_gym.scenarios import adversarial_kinds
 
 LOW_LEVELS = ("mpc", "ideal")
@@ -110,9 +111,12 @@ def _episodes(parser: argparse.ArgumentParser) -> None:
         help="low-level controller of the env (default: mpc)",
     )
     group.add_argument(
-        "--full-duration",
-        action="store_true",
-        help="run every episode to its scenario's duration instead of ending it at the goal",
+        "--after-goal",
+        choices=AFTER_GOAL,
+        default=AFTER_GOAL_DEFAULT,
+        help="what follows the goal: idm (a post-goal window of the env's after_goal_duration with the ego "
+        "on IDM, then the end), terminate (the end) or agent (the agent decides on until the scenario's "
+        f"duration) (default: {AFTER_GOAL_DEFAULT}, the env's)",
     )
 
 
@@ -125,7 +129,7 @@ def _output(parser: argparse.ArgumentParser) -> None:
         "--resume",
         action="store_true",
         help="keep the episodes already in DIR and run only the missing ones; other agents, suites, "
-        "settings or more episodes are added, --seed, --low-level, --full-duration and --model must stay",
+        "settings or more episodes are added, --seed, --low-level, --after-goal and --model must stay",
     )
     group.add_argument("--overwrite", action="store_true", help="discard a previous run in DIR")
     group.add_argument(
@@ -249,7 +253,7 @@ def _report(args, setup: Setup, run: dict) -> tuple[list[dict], list[Path], list
     write_markdown(out / "summary.md", rows, setting_rows, run)
     plots = [] if args.no_plots else make_plots(out, records, rows, setting_rows, args.timeline_episode)
     task_of = partial(
-        task_of_record, files=run["scenario_files"], full_duration=args.full_duration, models=setup.models
+        task_of_record, files=run["scenario_files"], after_goal=args.after_goal, models=setup.models
     )
     videos = write_videos(out, records, args.video, task_of) if args.video else []
     write_report(out, rows, setting_rows, run, plots, videos, provenance.versions())
@@ -266,7 +270,7 @@ def _plan(parser, args, setup: Setup):
         args.seed,
         args.low_level,
         setup.files,
-        args.full_duration,
+        args.after_goal,
         setup.models,
     )
     episodes_file = setup.out / EPISODES_FILE

@@ -14,6 +14,9 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+from agents.evaluation.statistics import phase_column
+from hmdp_gym.metrics import COLLISION_PHASES
+
 
 def number(value: float | None, digits: int = 2, unit: str = "") -> str:
     """``value`` with ``digits`` decimals and a unit; "–" if undefined, "∞" if infinite."""
@@ -67,6 +70,14 @@ COLLISIONS = Column(
     ("collisions", "collisions_at_fault"),
     "episodes that ended in a collision; in brackets those where the ego was at fault, i.e. not "
     "rear-ended while lying wholly in the lane of the vehicle that hit it",
+)
+PHASES = Column(
+    "collisions before / during change / after goal",
+    lambda r: " / ".join(str(r[phase_column(p)]) for p in COLLISION_PHASES),
+    tuple(phase_column(p) for p in COLLISION_PHASES),
+    "the collisions by when they happened: before the lane change began, during it (a lane change or "
+    "return in progress, or the ego's body over the lane line), after the goal (in the post-goal window, "
+    "the ego driven by a car-following model)",
 )
 COLLISION_RATE = Column(
     "collision rate [95% CI]",
@@ -146,6 +157,7 @@ SUMMARY_COLUMNS = [
     SUITE,
     EPISODES,
     COLLISIONS,
+    PHASES,
     COLLISION_RATE,
     SUCCESS,
     TIME_TO_GOAL,
@@ -196,6 +208,9 @@ TERMINAL_COLUMNS = [
 EPISODE_METRICS = {
     "collision": "the ego's body touched another vehicle's (the episode ends there)",
     "collision_at_fault": "a collision other than being rear-ended while lying wholly in the hitter's lane",
+    "collision_time": "when the collision happened [s]; none without one",
+    "collision_with": "the name of the vehicle the ego collided with (Or, Og, Ob or the scenario's name)",
+    "collision_phase": "before-change, during-change or after-goal: when in the manoeuvre the collision happened",
     "success": "the goal was reached without a collision",
     "time_to_goal": "seconds from the start to the goal [s]; none without success",
     "aborts": "lane changes abandoned: decisions that Return to the original lane",
@@ -207,6 +222,9 @@ EPISODE_METRICS = {
     "cost": "the HMDP cost J summed over the decisions",
     "min_gap_rear_during_change": "smallest bumper gap [m] to the target-lane vehicle behind while the ego is over the lane line",
     "duration": "simulated seconds until the episode ended [s]",
+    "after_goal_time": "seconds simulated after the goal (the post-goal window) [s]; none without the goal",
+    "after_goal_min_gap": "smallest bumper gap [m] to a vehicle in a lane the ego overlaps, after the goal",
+    "after_goal_min_ttc": "smallest time to collision [s] after the goal; none if never closing",
     "min_gap_Or": "smallest bumper gap [m] to Or, the nearest vehicle ahead in the ego's original lane (the obstacle)",
     "min_gap_Og": "smallest bumper gap [m] to Og, the nearest vehicle ahead in the target lane, while the ego overlaps that lane",
     "min_gap_Ob": "smallest bumper gap [m] to Ob, the nearest vehicle behind in the target lane, while the ego overlaps that lane",

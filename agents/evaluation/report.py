@@ -41,6 +41,14 @@ def write_csv(path: Path, rows: Sequence[dict]) -> None:
             writer.writerow({k: ("" if v is None else v) for k, v in row.items()})
 
 
+AFTER_GOAL_TEXT = {
+    "idm": "at the goal a {duration:g} s post-goal window follows (the ego on IDM), then the episode ends",
+    "terminate": "episodes end at the goal",
+    "agent": "the agent decides until the scenario's duration",
+}
+"""What the benchmark's ``--after-goal`` means."""
+
+
 def run_line(run: dict, rows: Sequence[dict]) -> str:
     """One sentence on what the output holds and how it was run."""
     arguments = run["arguments"]
@@ -48,11 +56,12 @@ def run_line(run: dict, rows: Sequence[dict]) -> str:
     dirty = " (uncommitted changes)" if run.get("git_dirty") else ""
     episodes = sum(r["episodes"] for r in rows)
     agents = len({r["agent"] for r in rows})
-    ending = "at the scenario's duration" if arguments["full_duration"] else "at the goal"
+    ending = AFTER_GOAL_TEXT[arguments["after_goal"]].format(
+        duration=run["env_config"]["after_goal_duration"]
+    )
     return (
         f"{episodes} episodes of {agents} agent{'s' * (agents != 1)}; hmdp-gym {run['version']}, git commit "
-        f"`{commit}`{dirty}; low level `{arguments['low_level']}`, base seed {arguments['seed']}, episodes "
-        f"end {ending}."
+        f"`{commit}`{dirty}; low level `{arguments['low_level']}`, base seed {arguments['seed']}; {ending}."
     )
 
 

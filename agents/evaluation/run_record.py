@@ -1,7 +1,7 @@
 """``run.json``: what a benchmark output holds, and the rule for resuming it.
 
 **The resume rule.** Every episode in ``episodes.jsonl`` was run with the same resume-invariant
-arguments (:data:`RESUME_KEYS`: ``--seed``, ``--low-level``, ``--full-duration``, ``--model``,
+arguments (:data:`RESUME_KEYS`: ``--seed``, ``--low-level``, ``--after-goal``, ``--model``,
 and the file behind each scenario-file name); ``--resume`` with a different one is refused. Any
 other argument may change on resume: other ``--agents``, ``--suite``, ``--settings`` or more
 ``--episodes`` add their missing episodes to the file, and the summary covers every episode in
@@ -22,7 +22,7 @@ from agents.evaluation import provenance
 from agents.evaluation.store import RUN_FILE
 from agents.evaluation.tasks import EPISODE_SEED_RULE
 
-RESUME_KEYS = ("seed", "low_level", "full_duration", "model")
+RESUME_KEYS = ("seed", "low_level", "after_goal", "model")
 """Arguments every episode of an output shares: a resumed run must repeat them."""
 
 
@@ -110,7 +110,7 @@ def start_run(
         "scenario_files": {**previous.get("scenario_files", {}), **setup.files},
         "models": setup.models,
         "episode_seed_rule": EPISODE_SEED_RULE,
-        "env_config": provenance.env_config_snapshot(args.low_level, args.full_duration),
+        "env_config": provenance.env_config_snapshot(args.low_level, args.after_goal),
         "invocations": [*(invocations or []), invocation],
     }
 

@@ -147,6 +147,15 @@ def test_the_terminal_summary_fits_120_columns_and_names_the_outputs(reference):
     assert named["report"].endswith("report.html")
 
 
+def test_the_glossary_explains_every_metric_of_an_episode(env):
+    env.reset(seed=0)
+    done = False
+    while not done:
+        _, _, terminated, truncated, info = env.step(1)  # Braking until the end
+        done = terminated or truncated
+    assert set(info["metrics"]) == set(EPISODE_METRICS)
+
+
 def _record(agent: str, setting: str, index: int, collision: bool) -> dict:
     metrics = {
         "collision": collision, "collision_at_fault": collision, "success": not collision,
