@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from hmdp_gym import hmdp, scenarios
+from hmdp_gym import frame_panels, hmdp, scenarios
 from hmdp_gym.constants import D_SAFE, LANE_WIDTH, T_QLC, VEHICLE_WIDTH
 from hmdp_gym.mpc import MPC_DEFAULTS
 from hmdp_gym.mpc import validate_config as validate_mpc_config
@@ -25,10 +25,18 @@ AFTER_GOAL = ("idm", "terminate", "agent")
 """What follows the goal: a post-goal window with the ego on IDM, the end, or the agent deciding on."""
 REPLACED_KEYS = {
     "terminate_on_goal": 'replaced by config.after_goal: "terminate" (terminate_on_goal=True), '
-    '"agent" (False) or "idm" (the default: a post-goal window, then the end)'
+    '"agent" (False) or "idm" (the default: a post-goal window, then the end)',
+    "real_time_rendering": "replaced by config.render_speed: human rendering runs in real time by "
+    "default (render_speed=1), render_speed=4 plays four times as fast, 0 as fast as frames are drawn",
 }
 """Keys that no longer exist, and what to pass instead."""
-UNUSED_BASE_KEYS = ("observation", "action", "other_vehicles_type", "neighbour_vehicles_connected_lanes")
+UNUSED_BASE_KEYS = (
+    "observation",
+    "action",
+    "other_vehicles_type",
+    "neighbour_vehicles_connected_lanes",
+    "real_time_rendering",
+)
 """highway-env's base keys that do not apply here: the observation, action and traffic are our own."""
 MERGED_KEYS = ("costs", "mpc")
 """Keys whose dict value is merged into the current one rather than replacing it."""
@@ -59,7 +67,9 @@ def env_defaults() -> dict:
         "record_low_level": False,  # add info["low_level"]: every T_l step of the decision period
         "mpc": dict(MPC_DEFAULTS),  # low-level MPC settings, see hmdp_gym.mpc
         "screen_width": 900,  # [px]
-        "scaling": 5.0,  # [px/m]
+        "screen_height": 240,  # the whole frame: header, road view, overview, legend [px]
+        "scaling": 5.0,  # road view [px/m]
+        "render_speed": 1.0,  # render_mode="human": simulated seconds per second (0: as fast as drawn)
     }
 
 
@@ -187,10 +197,22 @@ def parse_scenario_config(value: Any) -> Scenario | None:
 
 def _validate_render_config(config: dict) -> None:
     """Check the highway-env viewer keys; the error names ``config.<key>``."""
-    for key in ("screen_width", "screen_height"):
+    smallest = {"screen_width": frame_panels.MIN_WIDTH, "screen_height": frame_panels.MIN_HEIGHT}
+    for key, low in smallest.items():
         value = config[key]
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-            raise ValueError(f"config.{key}: expected an integer number of pixels >= 1, got {value!r}")
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+            raise ValueError(
+                f"config.{key}: expected an integer number of pixels >= {low} (the frame's road view and "
+                f"panels), got {value!r}"
+            )
+    speed = config["render_speed"]
+    if (
+        isinstance(speed, bool)
+        or not isinstance(speed, (int, float))
+        or not math.isfinite(speed)
+        or speed < 0
+    ):
+        raise ValueError(f"config.render_speed: expected a finite number >= 0 (1: real time), got {speed!r}")
     scaling = config["scaling"]
     if (
         isinstance(scaling, bool)
@@ -208,7 +230,7 @@ def _validate_render_config(config: dict) -> None:
         )
     ):
         raise ValueError(f"config.centering_position: expected two finite numbers, got {centering!r}")
-    for key in ("show_trajectories", "render_agent", "manual_control", "real_time_rendering"):
+    for key in ("show_trajectories", "render_agent", "manual_control"):
         if not isinstance(config[key], bool):
             raise ValueError(f"config.{key}: expected true or false, got {config[key]!r}")
     if config["offscreen_rendering"] is not None and not isinstance(config["offscreen_rendering"], bool):

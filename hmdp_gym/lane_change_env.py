@@ -258,6 +258,8 @@ class LaneChangeEnv(AbstractEnv):
             )
         if self._low_level_callback is not None:
             self._low_level_callback(self)
+        if self.render_mode == "human":  # a frame per T_l, shown in real time
+            self.render()
 
     def _post_goal_window(self) -> None:
         """after_goal="idm": ``after_goal_duration`` more seconds with the ego on IDM in its lane,

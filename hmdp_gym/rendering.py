@@ -1,31 +1,85 @@
-"""Frames of ``hmdp-lane-change-v0`` through highway-env's viewer, the mode written on them.
+"""Frames of ``hmdp-lane-change-v0``: highway-env's road view with what explains it around it.
 
 The simulation runs on arrays (:mod:`hmdp_gym.traffic`); the env hands the renderer a
 :class:`Snapshot` of one instant, and the :class:`Renderer` copies it into a highway-env ``Road``
-of two ``StraightLane`` s and ``Vehicle`` s of its own, which highway-env's ``EnvViewer`` draws.
-Nothing is written into the env. highway-env's world y axis points to the right of the driving
-direction, so the right (original) lane sits at y = lane width and the left (target) lane at y = 0.
+of two ``StraightLane`` s and ``Vehicle`` s of its own, which highway-env's ``EnvViewer`` draws
+(offscreen, into the road view). Around the road view the frame has a header (time, mode, the
+ego's speed, the gaps to Or, Og and Ob), role labels on those vehicles, an overview of the road
+from 50 m behind the ego to the perception distance ahead (so the obstacle is on every frame) and a
+legend (:mod:`hmdp_gym.frame_panels`). Nothing is written into the env. highway-env's world y axis
+points to the right of the driving direction, so the right (original) lane sits at y = lane width
+and the left (target) lane at y = 0.
+
+``render_mode="human"`` shows the frames in a window in real time (``render_speed`` simulated
+seconds per second; 0: as fast as they can be drawn); in the window, ``+`` or the right arrow
+doubles the speed, ``-`` or the left arrow halves it.
 """
 
 from __future__ import annotations
 
+import os
+import tempfile
+import time
 from dataclasses import dataclass
 
 import numpy as np
+import pygame
 from highway_env.envs.common.graphics import EnvViewer
 from highway_env.road.lane import LineType, StraightLane
 from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.kinematics import Vehicle
 
-from hmdp_gym.roles import role_indices
+from hmdp_gym import frame_panels as panels
+from hmdp_gym.constants import VEHICLE_LENGTH
+from hmdp_gym.roles import role_gaps, role_indices
 
 ROAD_LENGTH = 10000.0  # [m]
 ROAD_START = -1000.0  # [m]
-EGO_COLOR = (50, 200, 0)
-ROLE_COLORS = {"Or": (200, 50, 50), "Og": (150, 150, 150), "Ob": (60, 90, 220)}
-OTHER_COLOR = (100, 200, 255)
-TEXT_COLOR = (10, 10, 10)
-FONT_SIZE = 22  # [px]
+FASTER_KEYS = (pygame.K_PLUS, pygame.K_EQUALS, pygame.K_KP_PLUS, pygame.K_RIGHT)
+SLOWER_KEYS = (pygame.K_MINUS, pygame.K_KP_MINUS, pygame.K_LEFT)
+MAX_LAG = 0.25  # a frame this late [s] (a slow decision) restarts the clock instead of rushing
+
+
+def quiet_sdl() -> None:
+    """Give SDL a private runtime directory when ``XDG_RUNTIME_DIR`` is unset or invalid, so that
+    it does not print "XDG_RUNTIME_DIR is invalid or not set" whenever a frame is drawn."""
+    current = os.environ.get("XDG_RUNTIME_DIR")
+    if not current or not os.path.isdir(current) or not os.access(current, os.W_OK):
+        os.environ["XDG_RUNTIME_DIR"] = tempfile.mkdtemp(prefix="hmdp-gym-sdl-")
+
+
+class Pacer:
+    """Holds each frame until its simulated time is due on the wall clock.
+
+    :param speed: simulated seconds per wall-clock second (1: real time; 0: no waiting)
+    """
+
+    def __init__(self, speed: float) -> None:
+        self.speed = float(speed)
+        self._origin: tuple[float, float] | None = None  # (wall time, simulated time) [s]
+
+    def wait(self, sim_time: float) -> None:
+        """Sleep until the frame at ``sim_time`` [s] is due; a new episode restarts the clock."""
+        now = time.perf_counter()
+        if self.speed <= 0 or self._origin is None or sim_time < self._origin[1]:
+            self._origin = (now, sim_time)
+            return
+        due = self._origin[0] + (sim_time - self._origin[1]) / self.speed
+        if due > now:
+            time.sleep(due - now)
+        elif now - due > MAX_LAG:
+            self._origin = (now, sim_time)
+
+    def change(self, factor: float) -> None:
+        """Multiply the speed by ``factor`` from now on (between 1/16 and 64 times real time)."""
+        self.speed = min(max(self.speed * factor, 1 / 16), 64.0) if self.speed > 0 else self.speed
+        self._origin = None
+
+    @property
+    def text(self) -> str:
+        if self.speed <= 0:
+            return "as fast as drawn"
+        return f"{'real time' if self.speed == 1 else f'{self.speed:g}x real time'}  (+/- to change)"
 
 
 @dataclass(frozen=True)
@@ -52,14 +106,19 @@ class Snapshot:
     vehicle_width: float
 
     @property
-    def label(self) -> str:
-        """The text written on the frame."""
-        text = f"t = {self.time:4.1f} s   mode: {self.mode}"
+    def status(self) -> str:
+        """What stands out: a collision, the goal, the post-goal window ("" otherwise)."""
         if self.ego_crashed:
-            return text + ("   post-goal window   COLLISION" if self.after_goal else "   COLLISION")
+            return "post-goal window   COLLISION" if self.after_goal else "COLLISION"
         if self.after_goal:
-            return text + "   goal reached: post-goal window (ego on IDM)"
-        return text + "   goal" if self.goal_reached else text
+            return "goal reached: post-goal window (ego on IDM)"
+        return "goal" if self.goal_reached else ""
+
+    @property
+    def label(self) -> str:
+        """The time, the mode and the status, as the frame writes them."""
+        text = f"t = {self.time:4.1f} s   mode: {self.mode}"
+        return f"{text}   {self.status}" if self.status else text
 
 
 @dataclass
@@ -78,10 +137,11 @@ class _ViewerScene:
 
 
 class Renderer:
-    """Draws :class:`Snapshot` s with highway-env's viewer.
+    """Draws :class:`Snapshot` s: the road view by highway-env's viewer, the panels around it.
 
-    :param config: the env's config (the highway-env viewer keys, lane and vehicle widths)
-    :param render_mode: ``"rgb_array"`` (frames returned) or ``"human"`` (a window)
+    :param config: the env's config (the highway-env viewer keys, lane and vehicle widths,
+        ``perception_distance``, ``render_speed``)
+    :param render_mode: ``"rgb_array"`` (frames returned) or ``"human"`` (a window, in real time)
     """
 
     def __init__(self, config: dict, render_mode: str | None) -> None:
@@ -90,7 +150,15 @@ class Renderer:
         self.viewer: EnvViewer | None = None
         self._scene: _ViewerScene | None = None
         self._others: list[Vehicle] = []
-        self._font = None
+        self._fonts: panels.Fonts | None = None
+        self._frame: pygame.Surface | None = None
+        self._window: pygame.Surface | None = None
+        self.pacer = Pacer(config["render_speed"])
+
+    def _viewer_config(self) -> dict:
+        """The env's config as the road view needs it: drawn offscreen, the road view's height."""
+        road = panels.road_height(self.config["screen_height"])
+        return {**self.config, "screen_height": road, "offscreen_rendering": True}
 
     def _build(self, snapshot: Snapshot) -> _ViewerScene:
         width = snapshot.lane_width
@@ -103,7 +171,7 @@ class Renderer:
             network.add_lane("a", "b", lane)
         road = Road(network=network, record_history=self.config["show_trajectories"])
         ego = Vehicle(road, [0.0, 0.0])
-        ego.color = EGO_COLOR
+        ego.color = panels.EGO_COLOR
         road.vehicles.append(ego)
         self._others = []
         for name in snapshot.names:
@@ -113,45 +181,98 @@ class Renderer:
             self._others.append(vehicle)
         for vehicle in road.vehicles:
             vehicle.WIDTH = snapshot.vehicle_width
-        return _ViewerScene(config=self.config, road=road, vehicle=ego, render_mode=self.render_mode)
+        return _ViewerScene(
+            config=self._viewer_config(), road=road, vehicle=ego, render_mode=self.render_mode
+        )
 
-    def _sync(self, snapshot: Snapshot) -> None:
+    def _sync(self, snapshot: Snapshot, roles: dict[int, str]) -> None:
         width = snapshot.lane_width
         x, lat, heading, speed = snapshot.ego
         ego = self._scene.vehicle
         ego.position = np.array([x, width - lat])
         ego.heading, ego.speed, ego.crashed = -heading, speed, snapshot.ego_crashed
-        found = role_indices(snapshot.x - x, snapshot.lane)
-        roles = {index: role for role, index in found.items() if index is not None}
         for i, vehicle in enumerate(self._others):
             vehicle.position = np.array([snapshot.x[i], width - snapshot.lane[i] * width])
             vehicle.heading, vehicle.speed = 0.0, snapshot.speed[i]
             vehicle.crashed = bool(snapshot.crashed[i])
-            vehicle.color = ROLE_COLORS.get(roles.get(i), OTHER_COLOR)
+            vehicle.color = panels.role_color(roles.get(i))
+
+    def _start(self) -> None:
+        """The viewer, fonts, the frame's surface and, in human mode, the window."""
+        quiet_sdl()
+        self.viewer = EnvViewer(self._scene)
+        # highway-env's viewer draws nothing under SDL_VIDEODRIVER=dummy (its headless recipe), but
+        # the road view is drawn offscreen and needs no display: draw it anyway.
+        self.viewer.enabled = True
+        self._fonts = panels.Fonts.load()
+        size = (self.config["screen_width"], self.config["screen_height"])
+        self._frame = pygame.Surface(size)
+        if self.render_mode == "human":
+            self._window = pygame.display.set_mode(size)
+            pygame.display.set_caption("hmdp-lane-change-v0")
 
     def draw(self, snapshot: Snapshot) -> np.ndarray | None:
         """Render one instant; an RGB array ``(H, W, 3)`` in ``rgb_array`` mode, else None."""
-        import pygame
-
         if self._scene is None or len(self._others) != len(snapshot.names):
             self._scene = self._build(snapshot)
             if self.viewer is not None:
                 self.viewer.env = self._scene
-        self._sync(snapshot)
+        ego_x = snapshot.ego[0]
+        found = role_indices(snapshot.x - ego_x, snapshot.lane)
+        roles = {index: role for role, index in found.items() if index is not None}
+        self._sync(snapshot, roles)
         if self.viewer is None:
-            self.viewer = EnvViewer(self._scene)
-            if self.viewer.offscreen:
-                # highway-env's viewer draws nothing under SDL_VIDEODRIVER=dummy (its headless
-                # recipe), but an offscreen frame needs no display: draw it anyway.
-                self.viewer.enabled = True
-            self._font = pygame.font.Font(None, FONT_SIZE)
+            self._start()
         self.viewer.display()
-        surface = self.viewer.sim_surface if self.viewer.offscreen else self.viewer.screen
-        surface.blit(self._font.render(snapshot.label, True, TEXT_COLOR), (8, 6))
-        if not self.viewer.offscreen:
-            pygame.display.flip()
-            self.viewer.handle_events()
-        return self.viewer.get_image() if self.render_mode == "rgb_array" else None
+        self._compose(snapshot, roles)
+        if self.render_mode != "human":
+            return np.moveaxis(pygame.surfarray.array3d(self._frame), 0, 1)
+        self._show(snapshot.time)
+        return None
+
+    def _compose(self, snapshot: Snapshot, roles: dict[int, str]) -> None:
+        """The frame: header, road view with role labels, overview, legend."""
+        frame, fonts, road_view = self._frame, self._fonts, self.viewer.sim_surface
+        top = panels.HEADER_HEIGHT
+        frame.blit(road_view, (0, top))
+        gaps = role_gaps(snapshot.x - snapshot.ego[0], snapshot.lane, VEHICLE_LENGTH)
+        human = (self.pacer.text, "") if self.render_mode == "human" else ("", "")
+        lines = panels.header_lines(snapshot.time, snapshot.mode, snapshot.ego[3], gaps)
+        panels.draw_header(frame, fonts, lines, snapshot.status, snapshot.ego_crashed, human)
+        anchors = {}
+        for index, role in roles.items():
+            vehicle = self._others[index]
+            x, y = road_view.pos2pix(vehicle.position[0], vehicle.position[1] - vehicle.WIDTH / 2)
+            if 0 <= x < road_view.get_width():
+                anchors[role] = (x, y + top)
+        panels.draw_role_labels(frame, fonts, anchors)
+        start = road_view.origin[0]  # the stretch of road the road view shows [m]
+        view = (start, start + road_view.get_width() / road_view.scaling)
+        vehicles = [
+            (float(x), int(lane), roles.get(i))
+            for i, (x, lane) in enumerate(zip(snapshot.x, snapshot.lane, strict=True))
+        ]
+        panels.draw_overview(
+            frame,
+            fonts,
+            top + road_view.get_height(),
+            ego_x=snapshot.ego[0],
+            ego_lat=snapshot.ego[1],
+            vehicles=vehicles,
+            ahead=float(self.config["perception_distance"]),
+            view=view,
+            lane_width=snapshot.lane_width,
+        )
+        panels.draw_legend(frame, fonts, frame.get_height() - panels.LEGEND_HEIGHT)
+
+    def _show(self, sim_time: float) -> None:
+        """Show the frame in the window when it is due; the keys change the speed."""
+        for event in pygame.event.get():
+            if event.type == pygame.KEYDOWN and event.key in FASTER_KEYS + SLOWER_KEYS:
+                self.pacer.change(2.0 if event.key in FASTER_KEYS else 0.5)
+        self.pacer.wait(sim_time)
+        self._window.blit(self._frame, (0, 0))
+        pygame.display.flip()
 
     def reset(self) -> None:
         """A new episode: the vehicles are rebuilt at the next frame."""
@@ -162,3 +283,4 @@ class Renderer:
             self.viewer.close()
         self.viewer = None
         self._scene = None
+        self._window = None

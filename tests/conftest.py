@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -12,11 +11,8 @@ import pytest
 
 import hmdp_gym
 
-# No display: SDL's dummy video driver, as on a server or in CI; a private runtime dir keeps SDL
-# from warning that XDG_RUNTIME_DIR is unset or invalid.
+# No display: SDL's dummy video driver, as on a server or in CI.
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-if not os.environ.get("XDG_RUNTIME_DIR") or not os.path.isdir(os.environ["XDG_RUNTIME_DIR"]):
-    os.environ["XDG_RUNTIME_DIR"] = tempfile.mkdtemp(prefix="hmdp-gym-xdg-")
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -29,6 +29,7 @@ import hmdp_gym  # noqa: E402
 from agents import make_agent  # noqa: E402
 from agents.evaluation.rollout import run_episode  # noqa: E402
 from hmdp_gym.constants import LANE_WIDTH, VEHICLE_LENGTH  # noqa: E402
+from hmdp_gym.frame_panels import LEGEND_HEIGHT  # noqa: E402
 from hmdp_gym.hmdp import Action, Mode  # noqa: E402
 
 AGENTS = {"hmdp-mpc": "HMDP-MPC", "rule-based": "Rule-based"}
@@ -152,10 +153,18 @@ def plot_ob_speed(runs: dict, file: Path) -> None:
 
 
 def save_strip(frames: dict, file: Path, title: str) -> None:
+    """The frames one above the other, the legend kept only under the last."""
     times = sorted(frames)
-    fig, axes = plt.subplots(len(times), 1, figsize=(9, 1.1 * len(times)))
-    for ax, t in zip(np.atleast_1d(axes), times, strict=True):
-        ax.imshow(frames[t][:105])
+    heights = [len(frames[t]) - (LEGEND_HEIGHT if t != times[-1] else 0) for t in times]
+    width = 9.0  # [in]
+    fig, axes = plt.subplots(
+        len(times),
+        1,
+        figsize=(width, width * sum(heights) / frames[times[0]].shape[1] + 0.4),
+        gridspec_kw={"height_ratios": heights},
+    )
+    for ax, t, height in zip(np.atleast_1d(axes), times, heights, strict=True):
+        ax.imshow(frames[t][:height])
         ax.set_axis_off()
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()

@@ -1,15 +1,22 @@
-"""Rendering: rgb_array frames with the mode written on them, headless, and RecordVideo's MP4."""
+"""Rendering: frames that explain themselves (header, legend, overview), headless, human mode in
+real time, and RecordVideo's MP4."""
 
 from __future__ import annotations
+
+import os
+import subprocess
+import sys
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import hmdp_gym
+from hmdp_gym import frame_panels as panels
+from hmdp_gym import rendering
 from hmdp_gym.hmdp import Mode
 
-TEXT_ROWS = slice(0, 24)  # the label "t = ... mode: ..." sits above the road [px]
+TEXT_ROWS = slice(0, 24)  # the first header line "t = ... mode: ... speed ..." [px]
 
 
 @pytest.fixture(autouse=True)
@@ -38,15 +45,123 @@ def _frame_after(action: Mode) -> np.ndarray:
 
 
 def test_rgb_array_frames_show_the_road():
-    env = _env(screen_width=640, screen_height=120)
+    env = _env(screen_width=640, screen_height=200)
     env.reset(seed=0)
     frame = env.render()
     env.close()
-    assert frame.shape == (120, 640, 3) and frame.dtype == np.uint8
+    assert frame.shape == (200, 640, 3) and frame.dtype == np.uint8
     colours = np.unique(frame.reshape(-1, 3), axis=0)
     assert len(colours) > 10, "not a blank frame: road, lane lines, vehicles and text drawn"
-    road = frame[TEXT_ROWS.stop :]
-    assert (road == [50, 200, 0]).all(axis=-1).any(), "the ego is drawn in its colour"
+    road = frame[panels.HEADER_HEIGHT : panels.HEADER_HEIGHT + panels.road_height(200)]
+    assert (road == panels.EGO_COLOR).all(axis=-1).any(), "the ego is drawn in its colour"
+
+
+def _first_frame(**config) -> tuple[np.ndarray, dict]:
+    env = _env(**config)
+    _, info = env.reset(seed=0)
+    frame = env.render()
+    env.close()
+    return frame, info
+
+
+def test_the_obstacle_150_m_ahead_is_on_the_first_frame_of_the_paper_scenario():
+    frame, _ = _first_frame()
+    top = panels.HEADER_HEIGHT + panels.road_height(frame.shape[0])
+    overview = frame[top : top + panels.OVERVIEW_HEIGHT]
+    columns = np.flatnonzero((overview == panels.ROLE_COLORS["Or"]).all(axis=-1).any(axis=0))
+    ego = np.flatnonzero((overview == panels.EGO_COLOR).all(axis=-1).any(axis=0))
+    scale = (frame.shape[1] - 16) / (panels.OVERVIEW_BEHIND + 200.0)  # [px/m], perception distance 200 m
+    assert len(columns) > 5 and len(ego) > 5
+    assert (columns.mean() - ego.mean()) / scale == pytest.approx(150.0, abs=2.0)  # Or's centre, 150 m ahead
+
+
+def test_the_legend_names_every_colour_and_the_header_the_speed_and_gaps():
+    frame, info = _first_frame()
+    legend = frame[-panels.LEGEND_HEIGHT :]
+    for text, colour in panels.LEGEND.values():
+        assert (legend == colour).all(axis=-1).sum() > 100, text  # its swatch
+    first, second = panels.header_lines(info["time"], info["mode"], info["ego"]["speed"], info["gaps"])
+    assert first == "t =  0.0 s   mode: Cruise   speed 25.0 m/s"
+    assert second == "gaps (bumper to bumper):   Or 145.0 m   Og 20.0 m   Ob 21.0 m"
+    header = frame[: panels.HEADER_HEIGHT]
+    assert ((header < 60).all(axis=-1).sum(axis=1) > 0).sum() > 20  # both lines of dark text are drawn
+
+
+def test_narrow_frames_keep_a_one_row_legend():
+    frame, _ = _first_frame(screen_width=panels.MIN_WIDTH)
+    legend = frame[-panels.LEGEND_HEIGHT :]
+    for _, colour in panels.LEGEND.values():
+        assert (legend == colour).all(axis=-1).any()
+
+
+@pytest.mark.parametrize(
+    "config, message",
+    [
+        ({"screen_height": 150}, r"config\.screen_height: expected an integer number of pixels >= 182"),
+        ({"screen_width": 300}, r"config\.screen_width: expected an integer number of pixels >= 480"),
+        ({"render_speed": -1.0}, r"config\.render_speed: expected a finite number >= 0"),
+        ({"real_time_rendering": True}, r"config\.real_time_rendering: replaced by config\.render_speed"),
+    ],
+)
+def test_bad_render_config_is_named(config, message):
+    with pytest.raises(ValueError, match=message):
+        gym.make(hmdp_gym.ENV_ID, config=config)
+
+
+class _Clock:
+    """A fake ``time`` for the renderer: ``sleep`` moves the clock on, nothing else does."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def perf_counter(self) -> float:
+        return self.now
+
+    def sleep(self, seconds: float) -> None:
+        self.now += seconds
+
+
+@pytest.mark.parametrize("speed, key", [(1.0, None), (4.0, None), (1.0, "K_PLUS")])
+def test_human_rendering_plays_in_real_time_unless_sped_up(speed, key, monkeypatch):
+    pygame = pytest.importorskip("pygame")
+    clock = _Clock()
+    monkeypatch.setattr(rendering, "time", clock)
+    env = gym.make(
+        hmdp_gym.ENV_ID,
+        config={"scenario": "paper", "low_level": "ideal", "after_goal": "terminate", "render_speed": speed},
+        render_mode="human",
+    )
+    env.reset(seed=0)
+    if key is not None:
+        pygame.event.post(pygame.event.Event(pygame.KEYDOWN, key=getattr(pygame, key)))
+    for action in [Mode.BRAKING] * 10:
+        env.step(int(action))
+    env.close()
+    simulated = 4.0  # 10 decisions of 0.4 s
+    if key is None:
+        assert clock.now == pytest.approx(simulated / speed)
+    else:  # the key doubles the speed from the first frame after the reset, at t = 0.1 s
+        assert clock.now == pytest.approx((simulated - 0.1) / 2)
+
+
+def test_rendering_prints_no_sdl_warning(tmp_path):
+    script = (
+        "import gymnasium as gym, hmdp_gym\n"
+        "env = gym.make('hmdp-lane-change-v0', config={'scenario': 'paper'}, render_mode='rgb_array')\n"
+        "env.reset(seed=0)\n"
+        "assert env.render().shape == (240, 900, 3)\n"
+    )
+    environment = {k: v for k, v in os.environ.items() if k not in ("XDG_RUNTIME_DIR", "SDL_VIDEODRIVER")}
+    result = subprocess.run(
+        [sys.executable, "-c", script],
+        capture_output=True,
+        text=True,
+        env=environment,
+        timeout=120,
+        cwd=tmp_path,
+    )
+    assert result.returncode == 0, result.stderr
+    assert "XDG_RUNTIME_DIR" not in result.stderr and "SDL" not in result.stderr
 
 
 def test_the_mode_is_written_on_the_frame():
