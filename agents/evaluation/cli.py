@@ -1,15 +1,18 @@
-"""``hmdp-benchmark``: every agent on every scenario suite, with tables, plots and videos.
+"""``hmdp-benchmark``: every agent on every scenario suite, with tables, plots, videos and a report.
 
 It runs ``--episodes`` episodes of every agent on every setting of every suite and writes, in
 ``--out``: ``episodes.jsonl`` (:mod:`agents.evaluation.store`), ``summary.csv`` / ``summary.md``
 per agent x suite and ``summary_by_setting.csv`` (:mod:`agents.evaluation.report`), ``run.json``
-(the package version, git commit, arguments, env config and seeds), ``plots/*.png``
-(:mod:`agents.evaluation.plots`) and with ``--video K`` the K worst episodes of each agent
-(:mod:`agents.evaluation.videos`).
+(:mod:`agents.evaluation.run_record`), ``plots/*.png`` (:mod:`agents.evaluation.plots`), with
+``--video K`` the K worst episodes of each agent (:mod:`agents.evaluation.videos`), and
+``report.html`` (:mod:`agents.evaluation.report_html`); then it prints a compact summary and where
+the files are (:mod:`agents.evaluation.terminal`). Arguments are checked first
+(:mod:`agents.evaluation.validation`).
 
 Resumable: ``--resume`` keeps the episodes already in ``episodes.jsonl`` and runs only the missing
-ones. Parallel: ``--workers N`` processes (default: all cores), or ``--backend ray`` on a Ray
-cluster (``--address`` to join one; ``pip install 'hmdp-gym[distributed]'``).
+ones; the summary covers every episode in the file (the rule: :mod:`agents.evaluation.run_record`).
+Parallel: ``--workers N`` processes (default: all cores), or ``--backend ray`` on a Ray cluster
+(``--address`` to join one; ``pip install 'hmdp-gym[distributed]'``).
 """
 
 from __future__ import annotations

@@ -72,7 +72,7 @@ COLLISIONS = Column(
     "rear-ended while lying wholly in the lane of the vehicle that hit it",
 )
 PHASES = Column(
-    "collisions before / during change / after goal",
+    "collisions before / during / after the change",
     lambda r: " / ".join(str(r[phase_column(p)]) for p in COLLISION_PHASES),
     tuple(phase_column(p) for p in COLLISION_PHASES),
     "the collisions by when they happened: before the lane change began, during it (a lane change or "

@@ -1,9 +1,8 @@
 """``report.html``: the benchmark's results as one page to open in a browser.
 
-The page holds the summary per agent x suite, one table per suite with a row per agent x
-setting, the plots (embedded as data URIs), the worst episodes' videos (beside it in ``videos/``,
-linked relatively), a glossary of every column and metric in plain words, and the run's
-provenance. It loads nothing from the network: the style is inline, and a short inline script
+The page holds the summary per agent x suite, the plots (embedded as data URIs), the worst
+episodes' videos (beside it in ``videos/``, linked relatively), one table per suite with a row per
+agent x setting, a glossary of every column and metric in plain words, and the run's provenance. It loads nothing from the network: the style is inline, and a short inline script
 only marks a video or image that could not be loaded (say, the page was moved without its
 ``videos/`` folder).
 """
@@ -188,9 +187,9 @@ def write_report(
     )
     sections = [
         ("summary", "Summary per agent and suite", html_table(rows, SUMMARY_COLUMNS, "summary")),
-        ("settings", "Per setting", settings),
         ("plots", "Plots", _plots(plots)),
         ("videos", "The worst episodes", _videos(out, videos)),
+        ("settings", "Per setting", settings),
         (
             "glossary",
             "Glossary",

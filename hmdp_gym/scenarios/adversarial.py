@@ -11,10 +11,11 @@ piecewise-linear speed profile (|acceleration| <= 10 m/s², speeds 0-45 m/s) and
   ego initiates at t = 0 and holds its speed. At t = 0 its bumper gap exceeds d_safe (15 m) and the
   rule-based agent's minimum safety spacing (its speed advantage over a full 2.4 s lane change),
   so a rule that sees only the current speeds and accelerations judges the gap safe.
-* ``braking-lead``: the target-lane lead Og, 25-40 m ahead, brakes at 7-9.5 m/s² down to
-  3-8 m/s at ``t_brake`` in 0.8-1.6 s, mid-change for an ego that initiates at t = 0.
-* ``closing-gap``: the ego aims at a gap between Og and Ob; at ``t_close`` in 0.3-1.0 s Og slows
-  and Ob speeds up (3-6 m/s², by 4-8 m/s each) until the gap between them has shrunk to 6-10 m
+* ``braking-lead``: the target-lane lead Og, 16-26 m ahead (bumper to bumper), brakes at
+  8-9.5 m/s² down to 2-6 m/s at ``t_brake`` in 0.3-1.0 s, mid-change for an ego that initiates
+  at t = 0.
+* ``closing-gap``: the ego aims at a gap between Og and Ob; at ``t_close`` in 0.2-0.6 s Og slows
+  and Ob speeds up (6-9 m/s², by 6-10 m/s each) until the gap between them has shrunk to 6-10 m
   bumper to bumper, too short for the ego's 5 m body; then both resume their common speed.
 
 **Collisions that are unavoidable by construction cannot occur.** The ego's own lane holds only

@@ -5,6 +5,7 @@ from __future__ import annotations
 import base64
 import csv
 import io
+import os
 import shutil
 import subprocess
 from html.parser import HTMLParser
@@ -23,9 +24,15 @@ CHROMIUM_FLAGS = (
     "--disable-background-networking", "--disable-component-update", "--disable-sync",
     "--virtual-time-budget=10000",  # [ms] of page time: media loads and error handlers run first
 )  # fmt: skip
-needs_chromium = pytest.mark.skipif(
-    CHROMIUM is None, reason="chromium is not installed (apt-get install chromium; .ci/run installs it)"
-)
+
+
+def _need_chromium() -> None:
+    """Skip without chromium, except in CI (``CI`` set), where .ci/run installs it: fail there."""
+    if CHROMIUM is None:
+        message = "chromium is not installed (apt-get install chromium; .ci/run installs it)"
+        if os.environ.get("CI"):
+            pytest.fail(message)
+        pytest.skip(message)
 
 
 def _chromium(page: Path, profile: Path, *args: str) -> str:
@@ -90,8 +97,8 @@ def _csv(path: Path) -> list[dict]:
 
 
 @pytest.mark.slow
-@needs_chromium
 def test_the_report_renders_in_a_browser_with_every_table_image_and_video(reference, tmp_path):
+    _need_chromium()
     page = _Page(_chromium(reference / "report.html", tmp_path / "profile", "--dump-dom"))
     rows, setting_rows = _csv(reference / "summary.csv"), _csv(reference / "summary_by_setting.csv")
     expected = {"summary": len(rows), "invocations": 1}
