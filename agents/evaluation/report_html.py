@@ -134,8 +134,10 @@ def _videos(out: Path, videos: Sequence[Video]) -> str:
         outcome = "collision" if metrics["collision"] else "success" if metrics["success"] else "no goal"
         ttc = metrics["min_ttc"]
         source = video.path.relative_to(out).as_posix()
+        poster = video.path.with_suffix(".png").relative_to(out).as_posix()
         figures.append(
-            f'<figure><video controls muted preload="metadata" src="{_e(source)}" data-file="{_e(source)}" '
+            f'<figure><video controls muted preload="metadata" src="{_e(source)}" poster="{_e(poster)}" '
+            f'data-file="{_e(source)}" '
             f'onerror="missing(this)"></video><figcaption><b>{_e(record["agent"])}</b>, episode '
             f"{_e(episode_id(record))} (seed {record['seed']}): {outcome}, min TTC "
             f'{"∞" if ttc is None else f"{ttc:.2f} s"}. <a href="{_e(source)}">{_e(source)}</a></figcaption></figure>'

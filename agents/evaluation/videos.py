@@ -42,7 +42,9 @@ class FrameRecorder:
 
 
 def record_video(task: EpisodeTask, path: Path) -> dict:
-    """Re-run ``task`` with rendering, a frame per low-level step, and write an MP4; returns the record."""
+    """Re-run ``task`` with rendering, a frame per low-level step, and write an MP4 and, beside it
+    with the suffix ``.png``, its last frame (the collision, or how the episode ended) as the
+    still a page shows before it plays; returns the record."""
     import imageio.v2 as imageio
 
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
@@ -53,6 +55,7 @@ def record_video(task: EpisodeTask, path: Path) -> dict:
     duration = record["metrics"]["duration"]
     fps = (len(frames) - 1) / duration if duration > 0 and len(frames) > 1 else 1.0  # real time
     imageio.mimwrite(path, frames, fps=fps, macro_block_size=1)
+    imageio.imwrite(path.with_suffix(".png"), frames[-1])
     return record
 
 

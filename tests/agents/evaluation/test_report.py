@@ -111,6 +111,7 @@ def test_the_report_renders_in_a_browser_with_every_table_image_and_video(refere
         assert image["src"] == "data:image/png;base64," + base64.b64encode(plot.read_bytes()).decode()
     videos = sorted(p.relative_to(reference).as_posix() for p in (reference / "videos").glob("*.mp4"))
     assert len(videos) == 2 and sorted(v["src"] for v in page.videos) == videos
+    assert all((reference / v["poster"]).is_file() for v in page.videos)  # a still before it plays
     assert page.notes == []  # the page marks a video or image it could not load: none here
     assert set(glossary()) | set(EPISODE_METRICS) <= set(page.terms)
     assert all(link.startswith(("#", "data:", "videos/")) for link in page.links)  # nothing from the network
