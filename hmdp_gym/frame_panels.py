@@ -109,14 +109,15 @@ def draw_overview(
     top: int,
     ego_x: float,
     ego_lat: float,
-    vehicles: list[tuple[float, int, str | None]],
+    ego_length: float,
+    vehicles: list[tuple[float, float, int, str | None]],
     ahead: float,
     view: tuple[float, float],
     lane_width: float,
 ) -> None:
     """A strip of the road from :data:`OVERVIEW_BEHIND` behind the ego to ``ahead`` metres ahead.
 
-    :param vehicles: (x [m], lane (0 right, 1 left), role or None) of each other vehicle
+    :param vehicles: (x [m], length [m], lane (0 right, 1 left), role or None) of each other vehicle
     :param view: the stretch of road the road view shows, (start, end) [m]
     """
     width = surface.get_width()
@@ -143,8 +144,11 @@ def draw_overview(
         (max(start, left), road_top - 3, min(end, right) - max(start, left), 2 * lane_px + 6),
         1,
     )
-    half_length = max(2, int(round(2.5 * scale)))
-    for x, lane, role in sorted(vehicles, key=lambda v: v[2] is not None):  # roles drawn on top
+
+    def half(length: float) -> int:  # half a body [px], at least 2
+        return max(2, int(round(0.5 * length * scale)))
+
+    for x, length, lane, role in sorted(vehicles, key=lambda v: v[3] is not None):  # roles drawn on top
         centre, y = px(x), lane_y(lane * lane_width)
         if centre < left or centre > right:
             if role is not None:  # a role out of range: an arrow at the edge with its distance
@@ -155,9 +159,11 @@ def draw_overview(
                 label = fonts.small.render(f"{role} {x - ego_x:+.0f} m", True, TEXT_COLOR)
                 surface.blit(label, (edge - sign * 10 - (label.get_width() if sign > 0 else 0), y - 6))
             continue
-        pygame.draw.rect(surface, role_color(role), (centre - half_length, y - 4, 2 * half_length, 8))
+        pygame.draw.rect(surface, role_color(role), (centre - half(length), y - 4, 2 * half(length), 8))
     ego = px(ego_x)
-    pygame.draw.rect(surface, EGO_COLOR, (ego - half_length, lane_y(ego_lat) - 4, 2 * half_length, 8))
+    pygame.draw.rect(
+        surface, EGO_COLOR, (ego - half(ego_length), lane_y(ego_lat) - 4, 2 * half(ego_length), 8)
+    )
     for metres in np.arange(-OVERVIEW_BEHIND, ahead + 1e-9, 50.0):
         x = px(ego_x + metres)
         pygame.draw.line(surface, TEXT_COLOR, (x, road_top + 2 * lane_px), (x, road_top + 2 * lane_px + 4))

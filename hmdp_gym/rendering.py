@@ -30,8 +30,7 @@ from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.kinematics import Vehicle
 
 from hmdp_gym import frame_panels as panels
-from hmdp_gym.constants import VEHICLE_LENGTH
-from hmdp_gym.roles import role_gaps, role_indices
+from hmdp_gym.roles import role_indices
 
 ROAD_LENGTH = 10000.0  # [m]
 ROAD_START = -1000.0  # [m]
@@ -84,10 +83,12 @@ class Pacer:
 
 @dataclass(frozen=True)
 class Snapshot:
-    """What one frame shows, copied out of the env; vehicle arrays have shape ``(n,)``.
+    """What one frame shows, copied out of the env: the ego and the vehicles present (arrays of
+    shape ``(n,)``), each drawn with its ``length`` and ``width`` [m].
 
     :param ego: ``(x [m], lat [m], heading [rad], speed [m/s])``
     :param crashed: per vehicle, stopped by a collision (the ego's partner included)
+    :param gaps: bumper-to-bumper gap to Or, Og, Ob [m] or None, as ``info["gaps"]``
     :param after_goal: the ego is in the post-goal window, driven by its IDM (config after_goal="idm")
     """
 
@@ -101,9 +102,12 @@ class Snapshot:
     x: np.ndarray
     lane: np.ndarray
     speed: np.ndarray
+    length: np.ndarray
+    width: np.ndarray
     crashed: np.ndarray
+    gaps: dict[str, float | None]
     lane_width: float
-    vehicle_width: float
+    vehicle_width: float  # the ego's [m]
 
     @property
     def status(self) -> str:
@@ -150,6 +154,7 @@ class Renderer:
         self.viewer: EnvViewer | None = None
         self._scene: _ViewerScene | None = None
         self._others: list[Vehicle] = []
+        self._names: tuple[str, ...] = ()
         self._fonts: panels.Fonts | None = None
         self._frame: pygame.Surface | None = None
         self._window: pygame.Surface | None = None
@@ -172,15 +177,16 @@ class Renderer:
         road = Road(network=network, record_history=self.config["show_trajectories"])
         ego = Vehicle(road, [0.0, 0.0])
         ego.color = panels.EGO_COLOR
+        ego.WIDTH = snapshot.vehicle_width
         road.vehicles.append(ego)
         self._others = []
-        for name in snapshot.names:
+        for name, length, width in zip(snapshot.names, snapshot.length, snapshot.width, strict=True):
             vehicle = Vehicle(road, [0.0, 0.0])
             vehicle.name = name
+            vehicle.LENGTH, vehicle.WIDTH = float(length), float(width)
             road.vehicles.append(vehicle)
             self._others.append(vehicle)
-        for vehicle in road.vehicles:
-            vehicle.WIDTH = snapshot.vehicle_width
+        self._names = snapshot.names
         return _ViewerScene(
             config=self._viewer_config(), road=road, vehicle=ego, render_mode=self.render_mode
         )
@@ -213,7 +219,7 @@ class Renderer:
 
     def draw(self, snapshot: Snapshot) -> np.ndarray | None:
         """Render one instant; an RGB array ``(H, W, 3)`` in ``rgb_array`` mode, else None."""
-        if self._scene is None or len(self._others) != len(snapshot.names):
+        if self._scene is None or self._names != snapshot.names:  # vehicles entered or left
             self._scene = self._build(snapshot)
             if self.viewer is not None:
                 self.viewer.env = self._scene
@@ -235,9 +241,8 @@ class Renderer:
         frame, fonts, road_view = self._frame, self._fonts, self.viewer.sim_surface
         top = panels.HEADER_HEIGHT
         frame.blit(road_view, (0, top))
-        gaps = role_gaps(snapshot.x - snapshot.ego[0], snapshot.lane, VEHICLE_LENGTH)
         human = (self.pacer.text, "") if self.render_mode == "human" else ("", "")
-        lines = panels.header_lines(snapshot.time, snapshot.mode, snapshot.ego[3], gaps)
+        lines = panels.header_lines(snapshot.time, snapshot.mode, snapshot.ego[3], snapshot.gaps)
         panels.draw_header(frame, fonts, lines, snapshot.status, snapshot.ego_crashed, human)
         anchors = {}
         for index, role in roles.items():
@@ -249,8 +254,10 @@ class Renderer:
         start = road_view.origin[0]  # the stretch of road the road view shows [m]
         view = (start, start + road_view.get_width() / road_view.scaling)
         vehicles = [
-            (float(x), int(lane), roles.get(i))
-            for i, (x, lane) in enumerate(zip(snapshot.x, snapshot.lane, strict=True))
+            (float(x), float(length), int(lane), roles.get(i))
+            for i, (x, length, lane) in enumerate(
+                zip(snapshot.x, snapshot.length, snapshot.lane, strict=True)
+            )
         ]
         panels.draw_overview(
             frame,
@@ -258,6 +265,7 @@ class Renderer:
             top + road_view.get_height(),
             ego_x=snapshot.ego[0],
             ego_lat=snapshot.ego[1],
+            ego_length=self._scene.vehicle.LENGTH,
             vehicles=vehicles,
             ahead=float(self.config["perception_distance"]),
             view=view,

@@ -92,6 +92,7 @@ def test_rl_agents_reject_a_nan_or_a_wrongly_shaped_observation(name, env):
     bad[13], bad[1] = obs[13], np.inf
     with pytest.raises(ValueError, match=r"^obs\[1\] \(speed\): expected a finite number, got inf$"):
         agent.act(bad, info)
-    with pytest.raises(ValueError, match=r"^obs: expected shape \(52,\), got \(51,\)$"):
+    (size,) = env.observation_space.shape
+    with pytest.raises(ValueError, match=rf"^obs: expected shape \({size},\), got \({size - 1},\)$"):
         agent.act(obs[:-1], info)
     assert 0 <= agent.act(obs, info) < 5
