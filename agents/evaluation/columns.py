@@ -172,6 +172,35 @@ SUMMARY_COLUMNS = [
 SETTING_COLUMNS = [AGENT, SETTING, EPISODES, COLLISIONS, COLLISION_RATE, SUCCESS, TIME_TO_GOAL, WORST_TTC]
 
 
+REAL_SUITE = "real"  # recorded traffic: its table shows what the recorded driver did
+RECORDED_PREFIX = "recorded_"  # summary keys of the recorded driver, e.g. its lane-change time
+
+
+def recorded_columns(rows: Sequence[dict]) -> list[Column]:
+    """A column for each summary key of the recorded driver (``recorded_*``) that rows have."""
+    keys = sorted({key for row in rows for key in row if key.startswith(RECORDED_PREFIX)})
+    return [
+        Column(
+            _header(key),
+            lambda r, key=key: number(r.get(key)),
+            (key,),
+            f"what the recorded human driver of the scenario did ({key}), to compare with the agent's",
+        )
+        for key in keys
+    ]
+
+
+def _header(key: str) -> str:
+    """``recorded_lane_change_time_s`` -> ``recorded lane change time [s]``."""
+    words, _, unit = key.rpartition("_")
+    return f"{words.replace('_', ' ')} [{unit}]" if unit in ("s", "m") and words else key.replace("_", " ")
+
+
+def real_traffic_columns(rows: Sequence[dict]) -> list[Column]:
+    """The real-traffic table: each agent's outcome and time to goal beside the recorded driver's."""
+    return [AGENT, SETTING, EPISODES, COLLISIONS, SUCCESS, TIME_TO_GOAL, *recorded_columns(rows), CLOSEST_GAP]
+
+
 def _percent(row: dict, key: str) -> str:
     return f"{100 * row[key]:.1f}%"
 
@@ -232,9 +261,9 @@ EPISODE_METRICS = {
 """Every metric of an episode (``info["metrics"]``), in plain words with its unit."""
 
 
-def glossary() -> dict[str, str]:
-    """Every summary column's header and meaning, in table order, each once."""
+def glossary(extra: Sequence[Column] = ()) -> dict[str, str]:
+    """Every summary column's header and meaning (and those of ``extra``), in table order, each once."""
     entries: dict[str, str] = {}
-    for column in [*SUMMARY_COLUMNS, *SETTING_COLUMNS]:
+    for column in [*SUMMARY_COLUMNS, *SETTING_COLUMNS, *extra]:
         entries.setdefault(column.header, column.meaning)
     return entries

@@ -1,8 +1,10 @@
 """``report.html``: the benchmark's results as one page to open in a browser.
 
-The page holds the summary per agent x suite, the plots (embedded as data URIs), the worst
-episodes' videos (beside it in ``videos/``, linked relatively), one table per suite with a row per
-agent x setting, a glossary of every column and metric in plain words, and the run's provenance. It loads nothing from the network: the style is inline, and a short inline script
+The page holds the summary per agent x suite, the real-traffic table (when the run has the
+``real`` suite: each agent beside the recorded driver), the plots (embedded as data URIs), the
+worst episodes' videos (beside it in ``videos/``, linked relatively), one table per suite with a
+row per agent x setting, a glossary of every column and metric in plain words, and the run's
+provenance. It loads nothing from the network: the style is inline, and a short inline script
 only marks a video or image that could not be loaded (say, the page was moved without its
 ``videos/`` folder).
 """
@@ -17,10 +19,12 @@ from pathlib import Path
 
 from agents.evaluation.columns import (
     EPISODE_METRICS,
+    REAL_SUITE,
     SETTING_COLUMNS,
     SUMMARY_COLUMNS,
     Column,
     glossary,
+    real_traffic_columns,
     shown,
 )
 from agents.evaluation.plots import episode_id
@@ -187,15 +191,18 @@ def write_report(
         f"<h3>{_e(suite)}</h3>{html_table(members, SETTING_COLUMNS, f'settings-{suite}')}"
         for suite, members in by_suite(setting_rows).items()
     )
+    real = [r for r in setting_rows if r["suite"] == REAL_SUITE]
+    real_columns = real_traffic_columns(real)
     sections = [
         ("summary", "Summary per agent and suite", html_table(rows, SUMMARY_COLUMNS, "summary")),
+        *([("real-traffic", "Real traffic", html_table(real, real_columns, "real-traffic"))] if real else []),
         ("plots", "Plots", _plots(plots)),
         ("videos", "The worst episodes", _videos(out, videos)),
         ("settings", "Per setting", settings),
         (
             "glossary",
             "Glossary",
-            "<h3>Columns</h3>" + _definitions(glossary(), "glossary-columns")
+            "<h3>Columns</h3>" + _definitions(glossary(real_columns if real else ()), "glossary-columns")
             + "<h3>Metrics of an episode (episodes.jsonl)</h3>" + _definitions(EPISODE_METRICS, "glossary-metrics")
             + "<h3>Vehicles and modes</h3>" + _definitions(ROLES_AND_MODES, "glossary-words"),
         ),

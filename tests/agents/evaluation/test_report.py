@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from agents.evaluation.columns import EPISODE_METRICS, glossary
+from agents.evaluation.report_html import write_report
 from agents.evaluation.statistics import summarise
 from agents.evaluation.terminal import MAX_WIDTH, print_summary
 
@@ -255,3 +256,27 @@ def test_plots_of_eight_agents_fit_their_content_and_fit_the_axes_to_the_data(tm
     legend_box = timeline.get_legend().get_window_extent(renderer)
     assert not legend_box.overlaps(timeline.get_window_extent(renderer))  # beside the data, not over it
     plt.close("all")
+
+
+def test_the_real_traffic_table_puts_the_recorded_driver_beside_each_agent(tmp_path):
+    records = [
+        _record(agent, setting, 0, collision=False) for agent in EIGHT_AGENTS[:2] for setting in SETTINGS
+    ]
+    for record in records[:3]:  # one agent's and one setting's episodes become recorded traffic
+        record["suite"] = "real"
+    rows, setting_rows = summarise(records), summarise(records, by=("agent", "suite", "setting"))
+    for row in setting_rows:
+        if row["suite"] == "real":
+            row["recorded_lane_change_time_s"] = 3.25  # what the recorded driver took
+    run = {
+        "version": "0", "git_commit": None, "arguments": {"seed": 0, "low_level": "mpc", "after_goal": "idm", "model": None},
+        "env_config": {"after_goal_duration": 5.0}, "episode_seed_rule": "rule", "invocations": [{"command": "c"}],
+    }  # fmt: skip
+    page = _Page(write_report(tmp_path, rows, setting_rows, run, [], [], {}).read_text())
+    assert page.tables["real-traffic"] == 3 and "recorded lane change time [s]" in page.terms
+    page = _Page(
+        write_report(
+            tmp_path, rows, [r for r in setting_rows if r["suite"] != "real"], run, [], [], {}
+        ).read_text()
+    )
+    assert "real-traffic" not in page.tables  # a run without recorded traffic has no such table
