@@ -68,7 +68,8 @@ h1 { margin: 24px 0 4px; } h2 { margin-top: 36px; border-bottom: 1px solid #d0d7
 nav a { margin-right: 14px; } .lead { color: #57606a; }
 .scroll { overflow-x: auto; }
 table { border-collapse: collapse; margin: 8px 0 16px; font-size: 13.5px; }
-th, td { padding: 4px 10px; border-bottom: 1px solid #e5e8eb; white-space: nowrap; }
+th, td { padding: 4px 6px; border-bottom: 1px solid #e5e8eb; white-space: nowrap; }
+.ci { color: #57606a; font-size: 12px; }
 th { background: #f3f5f7; text-align: left; vertical-align: bottom; white-space: normal; min-width: 4em; position: sticky; top: 0; cursor: help; }
 td.num { text-align: right; font-variant-numeric: tabular-nums; }
 tbody tr:nth-child(even) { background: #fafbfc; }
@@ -97,6 +98,12 @@ def _e(text: object) -> str:
     return html.escape(str(text), quote=True)
 
 
+def _cell(text: str) -> str:
+    """A cell's HTML: a 95% interval ``[low, high]`` after the value goes on a second, smaller line."""
+    value, bracket, interval = text.partition(" [")
+    return f'{_e(value)}<br><span class="ci">[{_e(interval)}</span>' if bracket else _e(text)
+
+
 def html_table(rows: Sequence[dict], columns: Sequence[Column], table_id: str) -> str:
     """A table of summary rows; each header carries its meaning as a tooltip."""
     columns = shown(columns, rows)
@@ -107,7 +114,7 @@ def html_table(rows: Sequence[dict], columns: Sequence[Column], table_id: str) -
         + "".join(
             f"<td>{_e(c.cell(r))}</td>"
             if c.header in text_columns
-            else f'<td class="num">{_e(c.cell(r))}</td>'
+            else f'<td class="num">{_cell(c.cell(r))}</td>'
             for c in columns
         )
         + "</tr>"
