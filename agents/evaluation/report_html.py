@@ -63,11 +63,11 @@ ROLES_AND_MODES = {
 
 STYLE = """
 body { font: 15px/1.45 system-ui, -apple-system, "Segoe UI", Roboto, sans-serif; color: #1b1f24;
-       max-width: 1280px; margin: 0 auto; padding: 0 24px 48px; background: #fff; }
+       max-width: 1280px; margin: 0 auto; padding: 0 16px 48px; background: #fff; }
 h1 { margin: 24px 0 4px; } h2 { margin-top: 36px; border-bottom: 1px solid #d0d7de; padding-bottom: 4px; }
 nav a { margin-right: 14px; } .lead { color: #57606a; }
 .scroll { overflow-x: auto; }
-table { border-collapse: collapse; margin: 8px 0 16px; font-size: 13.5px; }
+table { border-collapse: collapse; margin: 8px 0 16px; font-size: 13px; }
 th, td { padding: 4px 6px; border-bottom: 1px solid #e5e8eb; white-space: nowrap; }
 .ci { color: #57606a; font-size: 12px; }
 th { background: #f3f5f7; text-align: left; vertical-align: bottom; white-space: normal; min-width: 4em; position: sticky; top: 0; cursor: help; }
