@@ -7,6 +7,7 @@ from collections.abc import Sequence
 from agents import MODEL_AGENTS, REGISTRY
 from agents.evaluation.tasks import SUITE_DESCRIPTIONS
 from hmdp_gym import scenarios
+from hmdp_gym.config import SCENARIO_KINDS
 
 
 def _section(title: str, entries: dict[str, str]) -> str:
@@ -25,7 +26,7 @@ def benchmark_catalogue() -> str:
     """Agents, suites, and the settings of the random and adversarial suites (``--settings``)."""
     sections = [
         ("agents (--agents)", {name: spec.description for name, spec in REGISTRY.items()}),
-        ("suites (--suite; or scenario JSON files)", dict(SUITE_DESCRIPTIONS)),
+        ("suites (--suite; or scenario JSON or CommonRoad XML files)", dict(SUITE_DESCRIPTIONS)),
         *((f"{title} (--settings)", entries) for title, entries in _settings()),
     ]
     return "\n\n".join(_section(title, entries) for title, entries in sections)
@@ -36,7 +37,10 @@ def training_catalogue(algorithms: Sequence[str] = MODEL_AGENTS) -> str:
     (settings_title, settings), (kinds_title, kinds) = _settings()
     sections = [
         ("algorithms (--algo)", {name: REGISTRY[name].description for name in algorithms}),
-        ("scenarios (--scenario; or a scenario JSON file)", dict(SUITE_DESCRIPTIONS)),
+        (
+            "scenarios (--scenario; or a scenario JSON file)",
+            {kind: SUITE_DESCRIPTIONS[kind] for kind in SCENARIO_KINDS},
+        ),
         (f"{settings_title} (--traffic-settings)", settings),
         (f"{kinds_title} (--env-config '{{\"adversarial_kinds\": [...]}}')", kinds),
     ]

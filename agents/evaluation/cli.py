@@ -54,6 +54,7 @@ EPILOG = """examples:
   hmdp-benchmark --agents hmdp-mpc rule-based --suite adversarial --episodes 20 --video 2
   hmdp-benchmark --suite random --settings dense-sudden-stopped dense-sudden-slow --episodes 100 --resume
   hmdp-benchmark --suite paper my_scenario.json --low-level ideal
+  hmdp-benchmark --agents hmdp-mpc rule-based --suite real recording.xml   recorded traffic (CommonRoad)
   hmdp-benchmark --backend ray --address auto --episodes 500      on a running Ray cluster
 """
 
@@ -73,7 +74,8 @@ def _what_to_run(parser: argparse.ArgumentParser) -> None:
         nargs="+",
         default=list(DEFAULT_SUITES),
         metavar="SUITE",
-        help=f"suites: {', '.join(SUITES)} or scenario JSON files (default: random)",
+        help=f"suites: {', '.join(SUITES)} (recorded traffic), scenario JSON files or CommonRoad XML files "
+        "(default: random; --list describes each)",
     )
     group.add_argument(
         "--settings",
@@ -253,13 +255,13 @@ def _report(args, setup: Setup, run: dict) -> tuple[list[dict], list[Path], list
     setting_rows = summarise(records, by=("agent", "suite", "setting"))
     write_csv(out / "summary.csv", rows)
     write_csv(out / "summary_by_setting.csv", setting_rows)
-    write_markdown(out / "summary.md", rows, setting_rows, run)
+    write_markdown(out / "summary.md", rows, setting_rows, run, records)
     plots = [] if args.no_plots else make_plots(out, records, rows, setting_rows, args.timeline_episode)
     task_of = partial(
         task_of_record, files=run["scenario_files"], after_goal=args.after_goal, models=setup.models
     )
     videos = write_videos(out, records, args.video, task_of) if args.video else []
-    write_report(out, rows, setting_rows, run, plots, videos, provenance.versions())
+    write_report(out, rows, setting_rows, records, run, plots, videos, provenance.versions())
     return rows, plots, videos
 
 

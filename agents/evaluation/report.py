@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from agents.evaluation.columns import SETTING_COLUMNS, SUMMARY_COLUMNS, Column, glossary, shown
+from agents.evaluation.recorded import REFERENCE_NOTE, reference_rows
 
 
 def markdown_table(rows: Sequence[dict], columns: Sequence[Column] = SUMMARY_COLUMNS) -> str:
@@ -65,8 +66,18 @@ def run_line(run: dict, rows: Sequence[dict]) -> str:
     )
 
 
-def write_markdown(path: Path, rows: Sequence[dict], setting_rows: Sequence[dict], run: dict) -> None:
-    """``summary.md``: the tables, what their columns mean, and how to reproduce them."""
+def reference_table(records: Sequence[dict]) -> str:
+    """Recorded traffic: per situation, the recorded driver's lane change next to each agent's time to goal."""
+    header, rows = reference_rows(records)
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    return "\n".join(lines + ["| " + " | ".join(row) + " |" for row in rows])
+
+
+def write_markdown(
+    path: Path, rows: Sequence[dict], setting_rows: Sequence[dict], run: dict, records: Sequence[dict] = ()
+) -> None:
+    """``summary.md``: the tables (with recorded-traffic ``records``, which carry a ``reference``, the
+    recorded driver against the agents), what their columns mean, and how to reproduce them."""
     text = [
         "# hmdp-gym benchmark",
         "",
@@ -79,6 +90,9 @@ def write_markdown(path: Path, rows: Sequence[dict], setting_rows: Sequence[dict
     ]
     for suite, members in by_suite(setting_rows).items():
         text += [f"### {suite}", "", markdown_table(members, SETTING_COLUMNS), ""]
+    if any("reference" in r for r in records):
+        text += ["## Recorded traffic: the recorded driver and the agents", "", REFERENCE_NOTE, ""]
+        text += [reference_table(records), ""]
     text += ["## Columns", ""]
     text += [f"* **{header}**: {meaning}" for header, meaning in glossary().items()]
     text += [

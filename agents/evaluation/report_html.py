@@ -1,7 +1,7 @@
 """``report.html``: the benchmark's results as one page to open in a browser.
 
-The page holds the summary per agent x suite, the real-traffic table (when the run has the
-``real`` suite: each agent beside the recorded driver), the plots (embedded as data URIs), the
+The page holds the summary per agent x suite, the recorded-traffic table (when the run has
+recorded traffic: per situation, each agent beside the recorded driver), the plots (embedded as data URIs), the
 worst episodes' videos (beside it in ``videos/``, linked relatively), one table per suite with a
 row per agent x setting, a glossary of every column and metric in plain words, and the run's
 provenance. It loads nothing from the network: the style is inline, and a short inline script
@@ -19,15 +19,14 @@ from pathlib import Path
 
 from agents.evaluation.columns import (
     EPISODE_METRICS,
-    REAL_SUITE,
     SETTING_COLUMNS,
     SUMMARY_COLUMNS,
     Column,
     glossary,
-    real_traffic_columns,
     shown,
 )
 from agents.evaluation.plots import episode_id
+from agents.evaluation.recorded import REFERENCE_NOTE, reference_rows
 from agents.evaluation.report import by_suite, run_line
 from agents.evaluation.videos import Video
 from hmdp_gym.hmdp import Mode
@@ -123,6 +122,15 @@ def html_table(rows: Sequence[dict], columns: Sequence[Column], table_id: str) -
     return f'<div class="scroll"><table id="{_e(table_id)}"><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table></div>'
 
 
+def _recorded(records: Sequence[dict]) -> str:
+    """The recorded-traffic table: per situation, the recorded driver and each agent."""
+    header, rows = reference_rows(records)
+    head = "".join(f"<th>{_e(h)}</th>" for h in header)
+    body = "".join("<tr>" + "".join(f"<td>{_e(cell)}</td>" for cell in row) + "</tr>" for row in rows)
+    table = f'<table id="recorded-traffic"><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>'
+    return f'<p>{_e(REFERENCE_NOTE)}</p><div class="scroll">{table}</div>'
+
+
 def _plots(plots: Sequence[Path]) -> str:
     figures = []
     for path in plots:
@@ -188,28 +196,28 @@ def write_report(
     out: Path,
     rows: Sequence[dict],
     setting_rows: Sequence[dict],
+    records: Sequence[dict],
     run: dict,
     plots: Sequence[Path],
     videos: Sequence[Video],
     versions: dict[str, str],
 ) -> Path:
-    """Write ``out/report.html``; returns its path."""
+    """Write ``out/report.html`` from the summary rows and the episode ``records``; returns its path."""
     settings = "".join(
         f"<h3>{_e(suite)}</h3>{html_table(members, SETTING_COLUMNS, f'settings-{suite}')}"
         for suite, members in by_suite(setting_rows).items()
     )
-    real = [r for r in setting_rows if r["suite"] == REAL_SUITE]
-    real_columns = real_traffic_columns(real)
+    recorded = any("reference" in r for r in records)
     sections = [
         ("summary", "Summary per agent and suite", html_table(rows, SUMMARY_COLUMNS, "summary")),
-        *([("real-traffic", "Real traffic", html_table(real, real_columns, "real-traffic"))] if real else []),
+        *([("recorded", "Recorded traffic: the recorded driver and the agents", _recorded(records))] if recorded else []),
         ("plots", "Plots", _plots(plots)),
         ("videos", "The worst episodes", _videos(out, videos)),
         ("settings", "Per setting", settings),
         (
             "glossary",
             "Glossary",
-            "<h3>Columns</h3>" + _definitions(glossary(real_columns if real else ()), "glossary-columns")
+            "<h3>Columns</h3>" + _definitions(glossary(), "glossary-columns")
             + "<h3>Metrics of an episode (episodes.jsonl)</h3>" + _definitions(EPISODE_METRICS, "glossary-metrics")
             + "<h3>Vehicles and modes</h3>" + _definitions(ROLES_AND_MODES, "glossary-words"),
         ),

@@ -14,7 +14,7 @@ import hmdp_gym
 from agents import AGENT_NAMES, MODEL_AGENTS, make_agent
 from agents.evaluation import arguments
 from agents.evaluation.store import EPISODES_FILE
-from agents.evaluation.tasks import SETTING_SUITES, SUITES, suite_settings
+from agents.evaluation.tasks import SETTING_SUITES, SUITES, commonroad_situations, suite_settings
 from hmdp_gym.scenarios.schema import load_scenario_file
 
 
@@ -47,11 +47,20 @@ def _check_suites(parser: argparse.ArgumentParser, args: argparse.Namespace) -> 
     files: dict[str, str] = {}
     for item in arguments.check_names(parser, "--suite", args.suite):
         if item in SUITES:
-            suites[item] = suite_settings(item)
+            try:
+                suites[item] = suite_settings(item)
+            except ImportError as error:
+                parser.error(
+                    f"--suite: {item}: needs commonroad-io: pip install 'hmdp-gym[commonroad]' ({error})"
+                )
+            continue
+        if item.endswith(".xml"):
+            files.update(_commonroad_file(parser, item, files))
             continue
         if not (item.endswith(".json") or Path(item).exists()):
             parser.error(
-                f"--suite: unknown suite {item!r}; expected any of {list(SUITES)} or a scenario JSON file"
+                f"--suite: unknown suite {item!r}; expected any of {list(SUITES)}, a scenario JSON file "
+                "or a CommonRoad XML file"
             )
         try:
             load_scenario_file(item)
@@ -68,6 +77,20 @@ def _check_suites(parser: argparse.ArgumentParser, args: argparse.Namespace) -> 
     if args.settings is not None:
         _choose_settings(parser, arguments.check_names(parser, "--settings", args.settings), suites)
     return suites, files
+
+
+def _commonroad_file(parser: argparse.ArgumentParser, item: str, files: dict[str, str]) -> dict[str, str]:
+    """The lane-change situations of a CommonRoad file, as settings of the ``file`` suite."""
+    path = str(Path(item).resolve())
+    try:
+        names = [situation["name"] for situation in commonroad_situations(path)]
+    except ImportError as error:
+        parser.error(f"--suite: {item}: needs commonroad-io: pip install 'hmdp-gym[commonroad]' ({error})")
+    except ValueError as error:
+        parser.error(f"--suite: {error}")
+    if any(name in files for name in names):
+        parser.error(f"--suite: {item}: its situations are already in the run (the file twice?)")
+    return dict.fromkeys(names, path)
 
 
 def _choose_settings(parser: argparse.ArgumentParser, names: list[str], suites: dict[str, list[str]]) -> None:
@@ -97,7 +120,7 @@ def _check_execution(parser: argparse.ArgumentParser, args: argparse.Namespace) 
         parser.error("--address: only with --backend ray")
     if args.backend == "ray" and importlib.util.find_spec("ray") is None:
         parser.error("--backend: ray is not installed; pip install 'hmdp-gym[distributed]'")
-    if args.timeline_episode is not None and args.timeline_episode.count("/") != 2:
+    if args.timeline_episode is not None and args.timeline_episode.count("/") < 2:  # a setting may hold "/"
         parser.error(f"--timeline-episode: expected SUITE/SETTING/INDEX, got {args.timeline_episode!r}")
 
 

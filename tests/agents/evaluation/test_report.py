@@ -258,25 +258,26 @@ def test_plots_of_eight_agents_fit_their_content_and_fit_the_axes_to_the_data(tm
     plt.close("all")
 
 
-def test_the_real_traffic_table_puts_the_recorded_driver_beside_each_agent(tmp_path):
+def test_recorded_traffic_puts_the_recorded_driver_beside_each_agent(tmp_path):
     records = [
-        _record(agent, setting, 0, collision=False) for agent in EIGHT_AGENTS[:2] for setting in SETTINGS
+        _record(agent, setting, 0, collision=agent == "dqn")
+        for agent in ("rule-based", "dqn")
+        for setting in SETTINGS
     ]
-    for record in records[:3]:  # one agent's and one setting's episodes become recorded traffic
-        record["suite"] = "real"
+    for record in records:  # every situation recorded: when the recorded driver changed lanes
+        record.update(suite="real", reference={"start": 1.0, "crossing": 2.25, "end": 3.5})
+        record["metrics"].update(collision_phase="during-change" if record["metrics"]["collision"] else None,
+                                 collision_time=2.0 if record["metrics"]["collision"] else None)  # fmt: skip
     rows, setting_rows = summarise(records), summarise(records, by=("agent", "suite", "setting"))
-    for row in setting_rows:
-        if row["suite"] == "real":
-            row["recorded_lane_change_time_s"] = 3.25  # what the recorded driver took
     run = {
         "version": "0", "git_commit": None, "arguments": {"seed": 0, "low_level": "mpc", "after_goal": "idm", "model": None},
         "env_config": {"after_goal_duration": 5.0}, "episode_seed_rule": "rule", "invocations": [{"command": "c"}],
     }  # fmt: skip
-    page = _Page(write_report(tmp_path, rows, setting_rows, run, [], [], {}).read_text())
-    assert page.tables["real-traffic"] == 3 and "recorded lane change time [s]" in page.terms
-    page = _Page(
-        write_report(
-            tmp_path, rows, [r for r in setting_rows if r["suite"] != "real"], run, [], [], {}
-        ).read_text()
-    )
-    assert "real-traffic" not in page.tables  # a run without recorded traffic has no such table
+    text = write_report(tmp_path, rows, setting_rows, records, run, [], [], {}).read_text()
+    assert _Page(text).tables["recorded-traffic"] == len(SETTINGS)  # a row per situation
+    row = f"<tr><td>real: {SETTINGS[0]}</td><td>1.0 / 2.2 / 3.5</td><td>4.00</td><td>collision (during-change, 2.0 s)</td></tr>"
+    assert row in text  # the recorded driver's start / crossing / end, then each agent's time to goal or fate
+    for record in records:
+        del record["reference"]
+    text = write_report(tmp_path, rows, setting_rows, records, run, [], [], {}).read_text()
+    assert "recorded-traffic" not in _Page(text).tables  # without recorded traffic, no such table
