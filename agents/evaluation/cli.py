@@ -119,9 +119,7 @@ def _episodes(parser: argparse.ArgumentParser) -> None:
         "--after-goal",
         choices=AFTER_GOAL,
         default=AFTER_GOAL_DEFAULT,
-        help="what follows the goal: idm (a post-goal window of the env's after_goal_duration with the ego "
-        "on IDM, then the end), terminate (the end) or agent (the agent decides on until the scenario's "
-        f"duration) (default: {AFTER_GOAL_DEFAULT}, the env's)",
+        help=f"at the goal: idm (post-goal window, ego on IDM), terminate or agent (default: {AFTER_GOAL_DEFAULT})",
     )
 
 

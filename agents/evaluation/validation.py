@@ -14,7 +14,7 @@ import hmdp_gym
 from agents import AGENT_NAMES, MODEL_AGENTS, make_agent
 from agents.evaluation import arguments
 from agents.evaluation.store import EPISODES_FILE
-from agents.evaluation.tasks import SETTING_SUITES, SUITES, commonroad_situations, suite_settings
+from agents.evaluation.tasks import SETTING_SUITES, SUITES, commonroad_settings, suite_settings
 from hmdp_gym.scenarios.schema import load_scenario_file
 
 
@@ -46,21 +46,18 @@ def _check_suites(parser: argparse.ArgumentParser, args: argparse.Namespace) -> 
     suites: dict[str, list[str]] = {}
     files: dict[str, str] = {}
     for item in arguments.check_names(parser, "--suite", args.suite):
-        if item in SUITES:
-            try:
+        try:
+            if item in SUITES:
                 suites[item] = suite_settings(item)
-            except ImportError as error:
-                parser.error(
-                    f"--suite: {item}: needs commonroad-io: pip install 'hmdp-gym[commonroad]' ({error})"
-                )
-            continue
-        if item.endswith(".xml"):
-            files.update(_commonroad_file(parser, item, files))
-            continue
+                continue
+            if item.endswith(".xml"):  # a CommonRoad file: a setting per lane-change situation
+                files.update(commonroad_settings(str(Path(item).resolve())))
+                continue
+        except ValueError as error:
+            parser.error(f"--suite: {item}: {error}")
         if not (item.endswith(".json") or Path(item).exists()):
             parser.error(
-                f"--suite: unknown suite {item!r}; expected any of {list(SUITES)}, a scenario JSON file "
-                "or a CommonRoad XML file"
+                f"--suite: unknown suite {item!r}; expected any of {list(SUITES)} or a JSON or CommonRoad file"
             )
         try:
             load_scenario_file(item)
@@ -77,20 +74,6 @@ def _check_suites(parser: argparse.ArgumentParser, args: argparse.Namespace) -> 
     if args.settings is not None:
         _choose_settings(parser, arguments.check_names(parser, "--settings", args.settings), suites)
     return suites, files
-
-
-def _commonroad_file(parser: argparse.ArgumentParser, item: str, files: dict[str, str]) -> dict[str, str]:
-    """The lane-change situations of a CommonRoad file, as settings of the ``file`` suite."""
-    path = str(Path(item).resolve())
-    try:
-        names = [situation["name"] for situation in commonroad_situations(path)]
-    except ImportError as error:
-        parser.error(f"--suite: {item}: needs commonroad-io: pip install 'hmdp-gym[commonroad]' ({error})")
-    except ValueError as error:
-        parser.error(f"--suite: {error}")
-    if any(name in files for name in names):
-        parser.error(f"--suite: {item}: its situations are already in the run (the file twice?)")
-    return dict.fromkeys(names, path)
 
 
 def _choose_settings(parser: argparse.ArgumentParser, names: list[str], suites: dict[str, list[str]]) -> None:
