@@ -23,6 +23,13 @@ from hmdp_gym import scenarios
 from hmdp_gym.config import env_defaults
 
 SUITES = ("paper", "random", "nominal", "adversarial", "real")
+SUITE_DESCRIPTIONS = {
+    "paper": "the paper's case study: a stopped car 150 m ahead, Ob surging behind in the target lane",
+    "random": "seeded random traffic in 18 named settings (density x surge x obstacle)",
+    "nominal": "seeded traffic that moves exactly as the planner's model predicts",
+    "adversarial": "seeded families of scripted target-lane traffic that turns against the lane change",
+    "real": "recorded traffic: every lane change of the shipped NGSIM US-101 CommonRoad recordings",
+}
 FIXED_SUITES = ("paper", "real", "file")  # deterministic single scenarios: one episode per agent
 SETTING_SUITES = ("random", "adversarial")  # suites with named settings to choose from
 AFTER_GOAL_DEFAULT = env_defaults()["after_goal"]
@@ -105,6 +112,26 @@ def env_config(task: EpisodeTask) -> dict:
     else:
         raise ValueError(f"suite: unknown suite {task.suite!r}")
     return config
+
+
+def task_of_record(
+    record: dict, files: dict[str, str], after_goal: str, models: dict[str, str]
+) -> EpisodeTask:
+    """The task that ran an ``episodes.jsonl`` record (to replay it, say for a video).
+
+    :param files: scenario file stem -> path; :param models: RL agent -> model file (run.json's)
+    """
+    return EpisodeTask(
+        agent=record["agent"],
+        suite=record["suite"],
+        setting=record["setting"],
+        index=record["index"],
+        seed=record["seed"],
+        low_level=record["low_level"],
+        scenario_file=files.get(record["setting"]) if record["suite"] == "file" else None,
+        after_goal=after_goal,
+        model_path=models.get(record["agent"]),
+    )
 
 
 def plan_tasks(
