@@ -14,7 +14,12 @@ file and replayed.
 
 from __future__ import annotations
 
-from hmdp_gym.scenarios.adversarial import adversarial_kinds, adversarial_scenario
+from hmdp_gym.scenarios.adversarial import (
+    adversarial_kinds,
+    adversarial_scenario,
+    describe_kind,
+    validate_kinds,
+)
 from hmdp_gym.scenarios.commonroad import NoLaneChangeError, from_commonroad, real_situations, shipped_files
 from hmdp_gym.scenarios.generators import (
     describe_setting,
@@ -31,6 +36,7 @@ __all__ = [
     "Scenario",
     "adversarial_kinds",
     "adversarial_scenario",
+    "describe_kind",
     "describe_setting",
     "from_commonroad",
     "load_scenario_file",
@@ -42,5 +48,6 @@ __all__ = [
     "scenario_to_dict",
     "shipped_files",
     "traffic_settings",
+    "validate_kinds",
     "validate_settings",
 ]

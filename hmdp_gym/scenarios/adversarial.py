@@ -11,10 +11,11 @@ piecewise-linear speed profile (|acceleration| <= 10 m/s², speeds 0-45 m/s) and
   ego initiates at t = 0 and holds its speed. At t = 0 its bumper gap exceeds d_safe (15 m) and the
   rule-based agent's minimum safety spacing (its speed advantage over a full 2.4 s lane change),
   so a rule that sees only the current speeds and accelerations judges the gap safe.
-* ``braking-lead``: the target-lane lead Og, 25-40 m ahead, brakes at 7-9.5 m/s² down to
-  3-8 m/s at ``t_brake`` in 0.8-1.6 s, mid-change for an ego that initiates at t = 0.
-* ``closing-gap``: the ego aims at a gap between Og and Ob; at ``t_close`` in 0.3-1.0 s Og slows
-  and Ob speeds up (3-6 m/s², by 4-8 m/s each) until the gap between them has shrunk to 6-10 m
+* ``braking-lead``: the target-lane lead Og, 16-26 m ahead (bumper to bumper), brakes at
+  8-9.5 m/s² down to 2-6 m/s at ``t_brake`` in 0.3-1.0 s, mid-change for an ego that initiates
+  at t = 0.
+* ``closing-gap``: the ego aims at a gap between Og and Ob; at ``t_close`` in 0.2-0.6 s Og slows
+  and Ob speeds up (6-9 m/s², by 6-10 m/s each) until the gap between them has shrunk to 6-10 m
   bumper to bumper, too short for the ego's 5 m body; then both resume their common speed.
 
 **Collisions that are unavoidable by construction cannot occur.** The ego's own lane holds only
@@ -211,6 +212,11 @@ GENERATORS: dict[str, Callable[[np.random.Generator], dict]] = {
     "braking-lead": braking_lead_scenario,
     "closing-gap": closing_gap_scenario,
 }
+DESCRIPTIONS = {
+    "emerging-rear": "a target-lane vehicle far behind surges at 9-10 m/s² as the lane change begins",
+    "braking-lead": "the target-lane lead brakes at 8-9.5 m/s² mid-change",
+    "closing-gap": "the target-lane vehicles around the gap converge until it is too short",
+}
 
 
 def adversarial_kinds() -> list[str]:
@@ -218,12 +224,31 @@ def adversarial_kinds() -> list[str]:
     return list(GENERATORS)
 
 
+def describe_kind(kind: str) -> str:
+    """One line describing an adversarial kind."""
+    validate_kinds(kind, "kind")
+    return DESCRIPTIONS[kind]
+
+
+def validate_kinds(value: object, path: str = "adversarial_kinds") -> list[str]:
+    """None (all), one kind or a list of kinds -> list of kinds; errors name the bad entry."""
+    if value is None:
+        return adversarial_kinds()
+    names = [value] if isinstance(value, str) else value
+    if not isinstance(names, (list, tuple)) or len(names) == 0:
+        raise ValueError(f"{path}: expected a kind or a non-empty list of kinds, got {value!r}")
+    for i, name in enumerate(names):
+        if name not in GENERATORS:
+            where = path if isinstance(value, str) else f"{path}[{i}]"
+            raise ValueError(
+                f"{where}: unknown adversarial kind {name!r}; expected one of {adversarial_kinds()}"
+            )
+    return list(names)
+
+
 def adversarial_scenario(kind: str, rng: np.random.Generator | int) -> dict:
     """The schema dict of one adversarial scenario of ``kind``, drawn from ``rng`` (or a seed)."""
-    if kind not in GENERATORS:
-        raise ValueError(
-            f"kind: unknown adversarial scenario {kind!r}, expected one of {adversarial_kinds()}"
-        )
+    validate_kinds(kind, "kind")
     if not isinstance(rng, np.random.Generator):
         rng = np.random.default_rng(rng)
     return GENERATORS[kind](rng)
