@@ -13,7 +13,9 @@ The assumptions (the README's safety section states and discusses them):
 * bounded surprise: a vehicle's acceleration stays within ``surprise`` of the acceleration the
   ego senses now (measured over the last T_l);
 * a follower reacts: a vehicle behind the ego in a lane the ego's body overlaps brakes for it at
-  ``response_deceleration`` at the latest ``reaction_time`` after the ego's body entered its lane.
+  ``response_deceleration`` at the latest ``reaction_time`` after the ego's body entered its lane
+  — unless it is seen surging (accelerating harder than ``surge_acceleration``): then it may
+  keep accelerating for ever.
 
 Positions are relative to the ego's position at the decision (x = 0), as in
 :mod:`agents.planning.abstract_model`.
@@ -44,6 +46,8 @@ class SafetyAssumptions:
     :param reaction_time: a follower brakes for the ego this long after the ego's body entered
         its lane [s] (one simulation step to see it, one to act)
     :param response_deceleration: ... at least this hard [m/s²] (as hard as the ego can brake)
+    :param surge_acceleration: a follower sensed accelerating harder than this is surging and is
+        not trusted to react [m/s²] (highway-env's IDM drivers accelerate at up to 3 m/s²)
     :param margin: bumper gap kept to every vehicle in the worst case [m]
     :param lateral_margin: added to the ego's half width when deciding which lanes it overlaps
         [m] (its heading turns its corners outwards during a lane change)
@@ -54,6 +58,7 @@ class SafetyAssumptions:
     max_deceleration: float = 10.0
     reaction_time: float = 0.2
     response_deceleration: float = 8.0
+    surge_acceleration: float = 3.0
     margin: float = 0.5
     lateral_margin: float = 0.3
 
@@ -114,7 +119,8 @@ class WorstCase:
         self.low, self.low_speed = _integrate(x0, v0, a_low, times)
         self.high, _ = _integrate(x0, v0, a_high, times)
         self.behind = scene.dx < 0.0
-        self.followers = np.flatnonzero(self.behind)
+        surging = scene.others_acceleration > s.surge_acceleration
+        self.followers = np.flatnonzero(self.behind & ~surging)  # those trusted to react
         self.reactive_high = self._reactive(x0, v0, a_high, times)
 
     def _reactive(self, x0, v0, a_high, times) -> np.ndarray:
