@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from hmdp_gym import frame_panels, hmdp, scenarios
-from hmdp_gym.constants import D_SAFE, LANE_WIDTH, T_QLC, VEHICLE_WIDTH
+from hmdp_gym.constants import D_SAFE, EMERGENCY_DECELERATION, LANE_WIDTH, T_QLC, VEHICLE_WIDTH
 from hmdp_gym.mpc import MPC_DEFAULTS
 from hmdp_gym.mpc import validate_config as validate_mpc_config
 from hmdp_gym.replay import REPLAY_MODES
@@ -58,6 +58,8 @@ def env_defaults() -> dict:
         "t_qlc": T_QLC,  # duration of a full lane change [s]
         "de": hmdp.DE,  # Braking acceleration [m/s²]
         "ac": hmdp.AC,  # Acceleration acceleration [m/s²]
+        "emergency_deceleration": EMERGENCY_DECELERATION,  # hardest braking, when needed [m/s²]
+        "emergency_braking": True,  # Braking stops in time, any mode brakes at the limit as a last resort
         "d_safe": D_SAFE,  # safety distance, bumper to bumper [m] (read by planners)
         "costs": dict(hmdp.DEFAULT_COSTS),  # J per mode; c0 is Cruise before the goal
         "collision_reward": -100.0,  # added to the reward on collision
@@ -133,6 +135,10 @@ def validate_config(config: dict) -> None:
     number("collision_reward")
     if number("de") >= 0:
         raise ValueError(f"config.de: Braking must decelerate (< 0), got {config['de']!r}")
+    if number("emergency_deceleration") > config["de"]:
+        raise ValueError(
+            f"config.emergency_deceleration: must be <= de ({config['de']!r}), got {config['emergency_deceleration']!r}"
+        )
     if number("ac") <= 0:
         raise ValueError(f"config.ac: Acceleration must accelerate (> 0), got {config['ac']!r}")
     if config["duration"] is not None:
@@ -158,10 +164,9 @@ def validate_config(config: dict) -> None:
         )
     if config["replay"] not in REPLAY_MODES:
         raise ValueError(f"config.replay: expected one of {list(REPLAY_MODES)}, got {config['replay']!r}")
-    if not isinstance(config["record_low_level"], bool):
-        raise ValueError(
-            f"config.record_low_level: expected true or false, got {config['record_low_level']!r}"
-        )
+    for key in ("record_low_level", "emergency_braking"):
+        if not isinstance(config[key], bool):
+            raise ValueError(f"config.{key}: expected true or false, got {config[key]!r}")
     config["costs"] = (
         hmdp.validate_costs(config["costs"])
         if isinstance(config["costs"], dict)

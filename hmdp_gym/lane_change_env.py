@@ -21,6 +21,7 @@ from highway_env.envs.common.abstract import AbstractEnv
 
 from hmdp_gym import hmdp, observation, scenarios
 from hmdp_gym.after_goal import EgoFollower, window_steps
+from hmdp_gym.braking import braking_acceleration, emergency_acceleration
 from hmdp_gym.collision import at_fault
 from hmdp_gym.config import (
     UNUSED_BASE_KEYS,
@@ -310,9 +311,30 @@ class LaneChangeEnv(AbstractEnv):
             raise ValueError(f"callback: expected a callable or None, got {callback!r}")
         self._low_level_callback = callback
 
+    def _commanded_acceleration(self) -> float:
+        """The longitudinal acceleration the low level applies this step [m/s²] (:mod:`hmdp_gym.braking`).
+
+        With ``emergency_braking`` (default), Braking's is de or harder when the vehicle ahead in
+        its lane needs it, and any mode brakes at the limit when the vehicle ahead in a lane the
+        ego's body overlaps leaves no later chance; without it, the mode's acceleration exactly
+        (the paper's model: de, 0 or ac).
+        """
+        cfg = self.config
+        acceleration = self.reference.acceleration
+        if not cfg["emergency_braking"]:
+            return acceleration
+        ego_x, ego_lat, speed = float(self.ego_state[0]), float(self.ego_state[1]), float(self.ego_state[3])
+        near, limit = self._view(), cfg["emergency_deceleration"]
+        if self.mode == Mode.BRAKING:
+            gap, leader_speed = _leader(near, near.lane == self.reference.lane, ego_x)
+            acceleration = braking_acceleration(speed, gap, leader_speed, cfg["de"], limit)
+        right, left = _lanes_overlapped(ego_lat, cfg["lane_width"], cfg["vehicle_width"])
+        gap, leader_speed = _leader(near, ((near.lane == 0) & right) | ((near.lane == 1) & left), ego_x)
+        return float(emergency_acceleration(acceleration, speed, gap, leader_speed, self.dt, limit))
+
     def _ideal_step(self, t1: float) -> None:
         x1, v1, acc = longitudinal_step(
-            self.ego_state[0], self.ego_state[3], self.reference.acceleration, self.dt
+            self.ego_state[0], self.ego_state[3], self._commanded_acceleration(), self.dt
         )
         self.ego_acceleration = float(acc)
         lat = float(self.reference.lat(t1))
@@ -323,7 +345,7 @@ class LaneChangeEnv(AbstractEnv):
         horizon = self.controller.horizon
         steps = np.arange(horizon + 1)
         times = t1 + self.dt * steps[:-1]
-        acc = self.reference.acceleration
+        acc = self._commanded_acceleration()
         ref_speed = np.minimum(np.maximum(self.ref_speed + acc * self.dt * steps[1:], 0.0), MAX_SPEED)
         steering, acceleration = self.controller.control(
             self.ego_state,
@@ -491,3 +513,14 @@ def _as_mode(action: Any) -> Mode:
     if not 0 <= int(action) < hmdp.N_MODES:
         raise ValueError(f"action: expected an integer mode in 0..{hmdp.N_MODES - 1}, got {action!r}")
     return Mode(int(action))
+
+
+def _leader(near: Surroundings, candidates: np.ndarray, ego_x: float) -> tuple[float, float]:
+    """Bumper gap [m] and speed [m/s] of the nearest present vehicle ahead among ``candidates``
+    (inf gap if none)."""
+    x = near.table[:, 0]
+    ahead = candidates & (x >= ego_x)
+    if not ahead.any():
+        return math.inf, 0.0
+    j = np.flatnonzero(ahead)[np.argmin(x[ahead])]
+    return float(x[j] - ego_x - 0.5 * (VEHICLE_LENGTH + near.length[j])), float(near.table[j, 2])

@@ -24,11 +24,12 @@ EMPTY = {"ego": {"lane": "right", "x": 0.0, "speed": 25.0}, "vehicles": [], "dur
 
 
 def _run(scenario: dict, plan, **config):
-    """Play ``plan`` (a mode per decision) until the episode ends; the env, every info, every reward."""
-    env = gym.make(
-        hmdp_gym.ENV_ID,
-        config={"scenario": scenario, "low_level": "ideal", "record_low_level": True, **config},
-    )
+    """Play ``plan`` (a mode per decision) until the episode ends; the env, every info, every reward.
+
+    The low level's emergency brake is off: these scripted collisions must happen.
+    """
+    base = {"scenario": scenario, "low_level": "ideal", "record_low_level": True, "emergency_braking": False}
+    env = gym.make(hmdp_gym.ENV_ID, config={**base, **config})
     _, info = env.reset(seed=0)
     infos, rewards = [info], []
     for mode in plan:

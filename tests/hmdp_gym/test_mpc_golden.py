@@ -91,8 +91,15 @@ def status_code(status: str) -> int:
 
 
 def golden_env(mpc: dict) -> gym.Env:
-    # Recorded with episodes that end at the goal (the MPC does not drive the post-goal window).
-    config = {"scenario": "random", "record_low_level": True, "mpc": mpc, "after_goal": "terminate"}
+    # Recorded with episodes that end at the goal (the MPC does not drive the post-goal window) and
+    # before the low level had its emergency brake: the golden pins the MPC, not those rules.
+    config = {
+        "scenario": "random",
+        "record_low_level": True,
+        "mpc": mpc,
+        "after_goal": "terminate",
+        "emergency_braking": False,
+    }
     return gym.make(hmdp_gym.ENV_ID, config=config)
 
 

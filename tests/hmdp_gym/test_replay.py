@@ -118,7 +118,8 @@ def test_vehicle_sizes_set_gaps_and_collisions():
             "behavior": "profile",
             "length": length,
         }
-        return _records({"ego": {"x": 0.0, "speed": 20.0}, "vehicles": [truck]}, [Mode.CRUISE] * 10)
+        scenario = {"ego": {"x": 0.0, "speed": 20.0}, "vehicles": [truck]}
+        return _records(scenario, [Mode.CRUISE] * 10, emergency_braking=False)  # the crash must happen
 
     _, car_info = run(5.0)
     _, truck_info = run(15.0)
@@ -128,7 +129,7 @@ def test_vehicle_sizes_set_gaps_and_collisions():
     assert truck_info["metrics"]["collision_time"] == pytest.approx(2.6)
     env = gym.make(hmdp_gym.ENV_ID, config={"scenario": {"ego": {"x": 0.0, "speed": 20.0}, "vehicles": [
         {"name": "Truck", "lane": "right", "x": 60.0, "speed": 0.0, "behavior": "profile", "length": 15.0}]},
-        "low_level": "ideal"})  # fmt: skip
+        "low_level": "ideal", "emergency_braking": False})  # fmt: skip
     env.reset(seed=0)
     obs, _, _, _, info = env.step(int(Mode.CRUISE))
     assert info["gaps"]["Or"] == pytest.approx(60.0 - 20.0 * 0.4 - 10.0)  # bumper to bumper: (5 + 15) / 2

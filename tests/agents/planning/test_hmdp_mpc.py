@@ -84,7 +84,7 @@ def check_theorems(infos, diagnostics, observations, costs) -> None:
 
 # The theorems are about reaching the goal; what follows it is not the HMDP's (the nominal scenarios'
 # scripted vehicles react to nothing, so one may rear-end the ego after the goal).
-THEOREM_CONFIG = {"low_level": "ideal", "after_goal": "terminate"}
+THEOREM_CONFIG = {"low_level": "ideal", "after_goal": "terminate", "emergency_braking": False}
 
 
 def test_theorems_hold_on_nominal_scenarios():

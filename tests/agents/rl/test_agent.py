@@ -79,8 +79,9 @@ RECORDED = json.loads((Path(__file__).parent / "shipped_model_actions.json").rea
 @pytest.mark.parametrize("algo", ALGOS)
 def test_shipped_models_act_as_before_the_observation_gained_length(algo):
     """The shipped models take the features they were trained on (their config has no layout: the
-    old vehicle rows), so they act as they did before the env's observation gained ``length``."""
-    env = gym.make(hmdp_gym.ENV_ID, config=RECORDED["config"])
+    old vehicle rows), so they act as they did before the env's observation gained ``length`` (in
+    the env of then: no emergency brake in the low level)."""
+    env = gym.make(hmdp_gym.ENV_ID, config={**RECORDED["config"], "emergency_braking": False})
     agent = make_agent(algo, env)
     assert agent.model_input.layout.vehicle_features == LEGACY_VEHICLE_FEATURES
     assert env.observation_space.shape[0] > agent.model_input.layout.size
