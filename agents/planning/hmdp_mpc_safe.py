@@ -26,7 +26,6 @@ there is none (the assumptions were broken), the paper planner's last resort (la
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 
 import gymnasium as gym
@@ -39,30 +38,14 @@ from agents.planning.abstract_model import (
     EgoBatch,
     OthersPrediction,
 )
-from agents.planning.fallback import AFTER_GOAL, Ending, WorstCaseDriver
+from agents.planning.fail_safe import FailSafeCheck, ending_from_config
 from agents.planning.gap_acceptance import GapAcceptance, comfortable, safe_baseline_modes
 from agents.planning.hmdp_mpc import HMDPMPCAgent, Plan, _advance, _fallback_plan
-from agents.planning.safety import SafetyAssumptions, WorstCase
+from agents.planning.safety import SafetyAssumptions
 from hmdp_gym.braking import STOP_MARGIN
 from hmdp_gym.observation import Scene
 
 NOMINAL_D_SAFE = STOP_MARGIN  # distance the nominal constraints keep [m]: where Braking stops
-
-
-def ending_from_config(config: dict) -> Ending:
-    """How the env goes on after the goal, from its static config."""
-    after_goal = config.get("after_goal")
-    if after_goal is None:  # an env of the goal-terminated protocol
-        after_goal = "terminate" if config.get("terminate_on_goal", True) else "agent"
-    if after_goal not in AFTER_GOAL:
-        raise ValueError(f"config.after_goal: expected one of {list(AFTER_GOAL)}, got {after_goal!r}")
-    return Ending(
-        after_goal=after_goal,
-        window=float(config.get("after_goal_duration", 5.0)),
-        de=float(config["de"]),
-        emergency=float(config.get("emergency_deceleration", config["de"])),
-        emergency_braking=bool(config.get("emergency_braking", False)),
-    )
 
 
 class HMDPMPCSafeAgent(HMDPMPCAgent):
@@ -91,7 +74,7 @@ class HMDPMPCSafeAgent(HMDPMPCAgent):
         super().__init__(env, horizon=horizon, rollout_steps=rollout_steps, costs=costs, **model)
         self.assumptions = SafetyAssumptions.from_kwargs(assumptions or {})
         self.ending = ending_from_config(self.config)
-        self._strict = replace(self.assumptions, margin=2.0 * self.assumptions.margin)
+        self.check = FailSafeCheck(self.params, self.ending, self.assumptions, horizon)
         self._verified, self._source = False, None
         self._gaps = GapAcceptance(self.params, self.assumptions, self.ending)
         self._stored: list[int] = []  # the verified fallback's modes for the coming periods
@@ -109,13 +92,12 @@ class HMDPMPCSafeAgent(HMDPMPCAgent):
     # ------------------------------------------------------------------ the plan
     def plan(self, scene: Scene) -> Plan:
         p = self.params
-        worst = self._worst = WorstCase(scene, p, self._grid_steps(scene), self.assumptions)
-        self._driver = WorstCaseDriver(worst, p, self.ending)
+        self.check.prepare(scene)
         steps = (self.horizon + self.rollout_steps) * p.substeps
         others = self._others = OthersPrediction(scene, p, steps, hold=self.horizon * p.period)
         constraints = Constraints(others, p)
         root = EgoBatch.from_scene(scene, p)
-        found = self._expand_safe(root, scene, worst, constraints)
+        found = self._expand_safe(root, constraints)
         leaves, sequences, running, goal_step, fallbacks, viable, easy = found
         plan = None
         if len(leaves):
@@ -152,17 +134,8 @@ class HMDPMPCSafeAgent(HMDPMPCAgent):
         """π̄: begin a lane change into a gap that survives the worst case (:mod:`gap_acceptance`)."""
         return safe_baseline_modes(batch, k, others, self.params, self._gaps)
 
-    def _grid_steps(self, scene: Scene) -> int:
-        """Grid length that covers the plan and the longest fallback after it [T_l steps]."""
-        p = self.params
-        top_speed = min(scene.speed + max(p.ac, 0.0) * self.horizon * p.period, 45.0)
-        tail = p.t_qlc + 2 * p.period + top_speed / abs(p.de)
-        if self.ending.after_goal == "idm":
-            tail = max(tail, p.t_qlc + p.period + self.ending.window)
-        return self.horizon * p.substeps + int(math.ceil(tail / p.dt)) + p.substeps
-
     # ------------------------------------------------------------------ search
-    def _expand_safe(self, root: EgoBatch, scene: Scene, worst: WorstCase, constraints: Constraints):
+    def _expand_safe(self, root: EgoBatch, constraints: Constraints):
         """The mode sequences f allows whose every period leaves a verified fallback.
 
         Returns the leaves, their sequences ``(L, N)``, running costs, goal steps (as the paper
@@ -194,13 +167,13 @@ class HMDPMPCSafeAgent(HMDPMPCAgent):
             xs, lats, settled = _advance(children, p)
             executed = executed.take(parent)
             executed.switch(child_mode, p)
-            xs_w, lats_w = self._driver.period(executed, k)
+            xs_w, lats_w = self.check.driver.period(executed, k)
             sequences = np.column_stack([sequences[parent], child_mode])
             running, goal_step = running[parent], goal_step[parent]
             easy = easy[parent] & comfortable(children, (i + 1) * n, self._others, p)
             history = (np.vstack([history[0][:, parent], xs_w]), np.vstack([history[1][:, parent], lats_w]))
             keep = ~constraints.violated(k, xs, lats, settled)
-            safe, finishable, found = self._fail_safe(executed, (i + 1) * n, history, lat0, starting)
+            safe, finishable, found = self.check.nodes(executed, (i + 1) * n, history, lat0, starting)
             if i == 0:
                 fallbacks = found
             else:
@@ -219,52 +192,3 @@ class HMDPMPCSafeAgent(HMDPMPCAgent):
             if len(batch) == 0:
                 break
         return batch, sequences, running, goal_step, fallbacks, viable, easy
-
-    def _fail_safe(self, nodes: EgoBatch, k: int, history, lat0, starting: np.ndarray):
-        """Which nodes (decision instants at grid index k) have a fallback no vehicle can touch.
-
-        A node that begins a lane change needs its fallback to keep the strict (hysteresis)
-        margin. Returns ``(B,)`` bool: safe (some fallback is), finishable (the lane change in
-        progress can be completed, True where none is), and per node the modes of its fallback
-        (finishing preferred).
-        """
-        b = len(nodes)
-        changing = np.flatnonzero((nodes.mode == QLC) & nodes.m_active & ~nodes.lateral_complete())
-        finishable = np.ones(b, dtype=bool)
-        found: list[list[int]] = [[] for _ in range(b)]
-        margin = np.where(starting, self._strict.margin, self.assumptions.margin)
-        if len(changing):
-            ok, modes = self._try("complete", nodes, changing, k, history, lat0, margin)
-            finishable[changing] = ok
-            for j in np.flatnonzero(ok).tolist():
-                found[changing[j]] = modes[:, j].tolist()
-        rest = np.flatnonzero(~finishable | ~np.isin(np.arange(b), changing))
-        ok, modes = self._try("stop", nodes, rest, k, history, lat0, margin)
-        safe = finishable & np.isin(np.arange(b), changing)
-        safe[rest[ok]] = True
-        for j in np.flatnonzero(ok).tolist():
-            if not found[rest[j]]:
-                found[rest[j]] = modes[:, j].tolist()
-        return safe, finishable, found
-
-    def _try(self, policy: str, nodes: EgoBatch, rows: np.ndarray, k: int, history, lat0, margin):
-        """Simulate ``policy`` from the nodes ``rows`` and check their whole trajectories."""
-        if not len(rows):
-            return np.zeros(0, dtype=bool), np.zeros((0, 0), dtype=np.int64)
-        trajectory = self._driver.fallback(nodes.take(rows), k, policy)
-        xs = np.vstack([history[0][:, rows], trajectory.xs])
-        lats = np.vstack([history[1][:, rows], trajectory.lats])
-        return self._clear(xs, lats, lat0, trajectory, margin[rows]), trajectory.modes
-
-    def _clear(self, xs, lats, lat0, trajectory, margin) -> np.ndarray:
-        """Whether plan-plus-fallback trajectories on the grid k = 1.. stay clear, ``(B,)``."""
-        worst = self._worst
-        entry = worst.entries(np.vstack([np.broadcast_to(lat0, (1, xs.shape[1])), lats]))
-        bad = worst.collisions(xs, lats, entry, start=1, margin=margin)
-        active = np.vstack(
-            [np.ones((xs.shape[0] - trajectory.active.shape[0], xs.shape[1]), dtype=bool), trajectory.active]
-        )
-        ok = ~(bad & active).any(axis=0)
-        return ok & (
-            ~trajectory.at_rest | worst.rest_clear(trajectory.x_rest, trajectory.lane_rest, entry, margin)
-        )
