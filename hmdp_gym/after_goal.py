@@ -16,8 +16,8 @@ import math
 import numpy as np
 
 from hmdp_gym.constants import IDM_MAX_ACCELERATION
-from hmdp_gym.ego import longitudinal_step
-from hmdp_gym.traffic import idm_acceleration, idm_denominator
+from hmdp_gym.ego import longitudinal_step_scalar
+from hmdp_gym.traffic import idm_acceleration_scalar, idm_denominator
 
 
 class EgoFollower:
@@ -35,7 +35,7 @@ class EgoFollower:
         self.brake_limit = brake_limit
         self.length = length
         self.max_acceleration = IDM_MAX_ACCELERATION
-        self._denominator = idm_denominator(self.max_acceleration)
+        self._denominator = float(idm_denominator(self.max_acceleration))
 
     def acceleration(
         self, x: float, speed: float, others_x, others_speed, others_lane, others_length
@@ -50,7 +50,7 @@ class EgoFollower:
                 gap_j = xj - x - 0.5 * (self.length + length)
                 if gap_j < gap:
                     gap, lead_speed = gap_j, vj
-        acc = idm_acceleration(
+        acc = idm_acceleration_scalar(
             max(speed, 0.0),
             self.desired_speed,
             gap,
@@ -65,8 +65,8 @@ class EgoFollower:
         """The ego state ``[x, lat, heading, speed]`` after ``dt`` at ``acceleration`` (exact double
         integrator with a standstill stop), lateral position held, heading along the lane; and the
         acceleration applied [m/s²]."""
-        x1, v1, applied = longitudinal_step(state[0], state[3], acceleration, dt)
-        return np.array([float(x1), float(state[1]), 0.0, float(v1)]), float(applied)
+        x1, v1, applied = longitudinal_step_scalar(float(state[0]), float(state[3]), acceleration, dt)
+        return np.array([x1, float(state[1]), 0.0, v1]), applied
 
 
 def window_steps(duration: float, dt: float) -> int:

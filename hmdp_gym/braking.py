@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from hmdp_gym.numpy_rules import maximum, minimum
+
 LEADER_MAX_DECELERATION = 10.0
 """Hardest braking of any vehicle [m/s²]: the scenario schema's bound on scripted profiles."""
 STOP_MARGIN = 2.0
@@ -63,3 +65,23 @@ def emergency_acceleration(acceleration, speed, gap, leader_speed, dt: float, em
     with np.errstate(divide="ignore", invalid="ignore"):
         late = (room <= 0.0) | (after * after > 2.0 * abs(emergency) * room)
     return np.where(late & (speed > 0.0), np.minimum(acceleration, emergency), acceleration)
+
+
+def braking_acceleration_scalar(
+    speed: float, gap: float, leader_speed: float, de: float, emergency: float
+) -> float:
+    """:func:`braking_acceleration` for floats, the same arithmetic in the same order [m/s²]."""
+    room = gap - STOP_MARGIN + leader_speed * leader_speed / (2.0 * LEADER_MAX_DECELERATION)
+    needed = -(speed * speed) / (2.0 * room) if room > 0.0 else emergency
+    return maximum(emergency, minimum(de, needed))
+
+
+def emergency_acceleration_scalar(
+    acceleration: float, speed: float, gap: float, leader_speed: float, dt: float, emergency: float
+) -> float:
+    """:func:`emergency_acceleration` for floats, the same arithmetic in the same order [m/s²]."""
+    after = maximum(speed + acceleration * dt, 0.0)
+    room = gap - STOP_MARGIN + leader_speed * leader_speed / (2.0 * LEADER_MAX_DECELERATION)
+    room = room - 0.5 * (speed + after) * dt
+    late = room <= 0.0 or after * after > 2.0 * abs(emergency) * room
+    return minimum(acceleration, emergency) if late and speed > 0.0 else acceleration

@@ -1,55 +1,75 @@
 """Collisions between the ego's body and the other vehicles': oriented rectangles, separating axes,
-each vehicle with its own length and width; and whose fault a collision is."""
+each vehicle with its own length and width; and whose fault a collision is.
+
+The geometry is compiled (numba, cached): it runs at every low-level step against every vehicle.
+"""
 
 from __future__ import annotations
 
 import math
 
+from numba import njit
 
+
+@njit(cache=True)
+def _projections_apart(ax, ay, ego_corners, other_corners) -> bool:
+    """Whether the two corner sets' projections on axis (ax, ay) are disjoint (touching counts)."""
+    p1_min = p1_max = ax * ego_corners[0][0] + ay * ego_corners[0][1]
+    p2_min = p2_max = ax * other_corners[0][0] + ay * other_corners[0][1]
+    for k in range(1, 4):
+        p1 = ax * ego_corners[k][0] + ay * ego_corners[k][1]
+        p2 = ax * other_corners[k][0] + ay * other_corners[k][1]
+        p1_min, p1_max = min(p1_min, p1), max(p1_max, p1)
+        p2_min, p2_max = min(p2_min, p2), max(p2_max, p2)
+    return p1_max <= p2_min or p2_max <= p1_min
+
+
+@njit(cache=True)
 def rectangles_intersect(
     dx: float, dy: float, heading: float, ego_length: float, ego_width: float, length: float, width: float
 ) -> bool:
     """Separating-axis test: the ego's rectangle at the origin rotated by ``heading`` [rad], the
     other's axis-aligned with its centre at (dx, dy) [m]; sizes [m]. Touching is no intersection."""
     c, s = math.cos(heading), math.sin(heading)
-    axes = ((1.0, 0.0), (0.0, 1.0), (c, s), (-s, c))
     half_l, half_w = 0.5 * ego_length, 0.5 * ego_width
-    ego_corners = [
-        (c * a - s * b, s * a + c * b)
-        for a, b in ((half_l, half_w), (half_l, -half_w), (-half_l, half_w), (-half_l, -half_w))
-    ]
+    ego_corners = (
+        (c * half_l - s * half_w, s * half_l + c * half_w),
+        (c * half_l - s * -half_w, s * half_l + c * -half_w),
+        (c * -half_l - s * half_w, s * -half_l + c * half_w),
+        (c * -half_l - s * -half_w, s * -half_l + c * -half_w),
+    )
     half_l, half_w = 0.5 * length, 0.5 * width
-    other_corners = [
-        (dx + a, dy + b)
-        for a, b in ((half_l, half_w), (half_l, -half_w), (-half_l, half_w), (-half_l, -half_w))
-    ]
-    for ax, ay in axes:
-        p1 = [ax * x + ay * y for x, y in ego_corners]
-        p2 = [ax * x + ay * y for x, y in other_corners]
-        if max(p1) <= min(p2) or max(p2) <= min(p1):
+    other_corners = (
+        (dx + half_l, dy + half_w),
+        (dx + half_l, dy + -half_w),
+        (dx + -half_l, dy + half_w),
+        (dx + -half_l, dy + -half_w),
+    )
+    for ax, ay in ((1.0, 0.0), (0.0, 1.0), (c, s), (-s, c)):
+        if _projections_apart(ax, ay, ego_corners, other_corners):
             return False
     return True
 
 
-def first_hit(ego: tuple[float, float, float, float], ego_size: tuple[float, float], others) -> int | None:
-    """The first of ``others`` whose body intersects the ego's, or None.
+@njit(cache=True)
+def first_hit(ego, ego_length, ego_width, index, x, lat, length, width) -> int:
+    """The first vehicle (its ``index`` entry) whose body intersects the ego's, or -1.
 
-    :param ego: ``(x, lat, heading, speed)`` [m, m, rad, m/s]
-    :param ego_size: ``(length, width)`` [m]
-    :param others: rows ``(index, x, lat, length, width)`` [-, m, m, m, m]; the index is returned
+    :param ego: ``[x, lat, heading, speed]`` [m, m, rad, m/s]; ``ego_length``, ``ego_width`` [m]
+    :param x, lat, length, width: the vehicles' centres and sizes [m], shape ``(n,)``
     """
-    ego_x, ego_lat, heading = ego[0], ego[1], ego[2]
-    ego_length, ego_width = ego_size
-    for index, x, lat, length, width in others:
-        dx, dy = x - ego_x, lat - ego_lat
-        reach = 0.5 * (ego_length + ego_width + length + width)  # no intersection beyond it on an axis [m]
+    for k in range(x.shape[0]):
+        dx, dy = x[k] - ego[0], lat[k] - ego[1]
+        reach = 0.5 * (
+            ego_length + ego_width + length[k] + width[k]
+        )  # no intersection beyond it on an axis [m]
         if (
             abs(dx) < reach
             and abs(dy) < reach
-            and rectangles_intersect(dx, dy, heading, ego_length, ego_width, length, width)
+            and rectangles_intersect(dx, dy, ego[2], ego_length, ego_width, length[k], width[k])
         ):
-            return index
-    return None
+            return index[k]
+    return -1
 
 
 def at_fault(

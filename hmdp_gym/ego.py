@@ -7,12 +7,14 @@ lane), ``speed`` [m/s]. The state vector is ``[x, lat, heading, speed]``, shape 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from hmdp_gym.constants import COMPLETE_TOLERANCE, ELAPSED_DECIMALS, MAX_SPEED, MIN_SPEED, VEHICLE_LENGTH
 from hmdp_gym.hmdp import Mode, mode_acceleration
+from hmdp_gym.numpy_rules import clip, minimum
 
 
 def bicycle_step(state: np.ndarray, steering: float, acceleration: float, dt: float) -> np.ndarray:
@@ -79,6 +81,17 @@ def longitudinal_step(x, v, acc, dt):
     return x_next, v_next, (v_next - v) / dt
 
 
+def longitudinal_step_scalar(x: float, v: float, acc: float, dt: float) -> tuple[float, float, float]:
+    """:func:`longitudinal_step` for floats, the same arithmetic in the same order [m, m/s, m/s²]."""
+    if acc > 0.0:
+        acc = minimum(acc, (MAX_SPEED - v) / dt)
+    stops = acc < 0.0 and v + acc * dt < 0.0
+    t_move = v / -acc if stops else dt
+    x_next = x + v * t_move + 0.5 * acc * (t_move * t_move)
+    v_next = 0.0 if stops else v + acc * dt
+    return x_next, v_next, (v_next - v) / dt
+
+
 def manoeuvre_time(t, start):
     """Time into a manoeuvre [s], rounded to ELAPSED_DECIMALS.
 
@@ -90,32 +103,86 @@ def manoeuvre_time(t, start):
     return np.round(np.asarray(t, dtype=float) - start, ELAPSED_DECIMALS)
 
 
+ELAPSED_SCALE = 10.0**ELAPSED_DECIMALS
+"""numpy rounds to d decimals as rint(x · 10^d) / 10^d [1/s]."""
+
+
+def manoeuvre_time_scalar(t: float, start: float) -> float:
+    """:func:`manoeuvre_time` for floats, bit for bit, without numpy's per-call cost [s].
+
+    ``round`` of a float is round-half-even, as ``rint``; ``copysign`` keeps the zero's sign.
+    """
+    scaled = (t - start) * ELAPSED_SCALE
+    return math.copysign(float(round(scaled)), scaled) / ELAPSED_SCALE
+
+
 @dataclass
 class LateralManoeuvre:
-    """A quintic path from ``start_lat`` to ``target_lat`` begun at ``start_time`` [m, m, s]."""
+    """A quintic path from ``start_lat`` to ``target_lat`` begun at ``start_time`` [m, m, s].
+
+    At a float time the path is computed in floats, at an array of times it is :meth:`profile`'s:
+    each bit for bit what :func:`quintic` and :func:`quintic_rate` give on a numpy scalar and on
+    an array respectively (numpy's array ``power`` rounds differently from the C library's
+    ``pow``, which a numpy scalar and a float use).
+    """
 
     start_lat: float
     target_lat: float
     start_time: float
     duration: float
 
+    def _phase(self, t: float) -> float:
+        """Fraction of the manoeuvre done at absolute time t [s] (unclipped)."""
+        return manoeuvre_time_scalar(t, self.start_time) / self.duration
+
     def lat(self, t: float | np.ndarray) -> float | np.ndarray:
         """Reference lateral position at absolute time t [m]."""
-        if self.duration <= 0.0:
-            return np.full_like(np.asarray(t, dtype=float), self.target_lat)
-        s = manoeuvre_time(t, self.start_time) / self.duration
-        return self.start_lat + (self.target_lat - self.start_lat) * quintic(s)
+        if np.ndim(t) == 0:
+            return self.lat_at(float(t))
+        return self.profile(np.asarray(t, dtype=float))[0]
 
     def lat_rate(self, t: float | np.ndarray) -> float | np.ndarray:
         """Reference lateral speed at absolute time t [m/s]."""
+        if np.ndim(t) == 0:
+            return self.lat_rate_at(float(t))
+        return self.profile(np.asarray(t, dtype=float))[1]
+
+    def lat_at(self, t: float) -> float:
+        """Reference lateral position at absolute time t [s], a float [m]."""
         if self.duration <= 0.0:
-            return np.zeros_like(np.asarray(t, dtype=float))
-        s = manoeuvre_time(t, self.start_time) / self.duration
-        return (self.target_lat - self.start_lat) * quintic_rate(s) / self.duration
+            return self.target_lat
+        c = clip(self._phase(t), 0.0, 1.0)
+        return self.start_lat + (self.target_lat - self.start_lat) * (c**3 * (10.0 - 15.0 * c + 6.0 * c**2))
+
+    def lat_rate_at(self, t: float) -> float:
+        """Reference lateral speed at absolute time t [s], a float [m/s]."""
+        if self.duration <= 0.0:
+            return 0.0
+        s = self._phase(t)
+        rate = 30.0 * s**2 * (1.0 - s) ** 2 if 0.0 <= s <= 1.0 else 0.0
+        return (self.target_lat - self.start_lat) * rate / self.duration
+
+    def profile(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Reference lateral position [m] and speed [m/s] at the absolute times ``times`` (1-d) [s]."""
+        if self.duration <= 0.0:
+            return np.full(times.shape, float(self.target_lat)), np.zeros(times.shape)
+        phases = [self._phase(t) for t in times.tolist()]
+        clipped = [clip(s, 0.0, 1.0) for s in phases]
+        cubes = np.power(np.array(clipped), 3).tolist()  # numpy's array power, as quintic's s**3
+        span, duration = self.target_lat - self.start_lat, self.duration
+        lat = [
+            self.start_lat + span * (c3 * (10.0 - 15.0 * c + 6.0 * (c * c)))
+            for c, c3 in zip(clipped, cubes, strict=True)
+        ]
+        rate = [
+            span * (30.0 * (s * s) * ((1.0 - s) * (1.0 - s)) if 0.0 <= s <= 1.0 else 0.0) / duration
+            for s in phases
+        ]
+        return np.array(lat), np.array(rate)
 
     def complete(self, t: float) -> bool:
         # A small tolerance absorbs the rounding of t accumulated over low-level steps.
-        return float(manoeuvre_time(t, self.start_time)) >= self.duration - COMPLETE_TOLERANCE
+        return manoeuvre_time_scalar(t, self.start_time) >= self.duration - COMPLETE_TOLERANCE
 
 
 class ModeReference:
@@ -164,12 +231,22 @@ class ModeReference:
     def lat(self, t: float | np.ndarray) -> float | np.ndarray:
         if self.manoeuvre is not None:
             return self.manoeuvre.lat(t)
+        if np.ndim(t) == 0:
+            return self.lane * self.lane_width
         return np.full_like(np.asarray(t, dtype=float), self.lane * self.lane_width)
 
     def lat_rate(self, t: float | np.ndarray) -> float | np.ndarray:
         if self.manoeuvre is not None:
             return self.manoeuvre.lat_rate(t)
+        if np.ndim(t) == 0:
+            return 0.0
         return np.zeros_like(np.asarray(t, dtype=float))
+
+    def profile(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Reference lateral position [m] and speed [m/s] at the times ``times`` (1-d) [s]."""
+        if self.manoeuvre is not None:
+            return self.manoeuvre.profile(times)
+        return np.full(times.shape, float(self.lane * self.lane_width)), np.zeros(times.shape)
 
     @property
     def acceleration(self) -> float:

@@ -20,9 +20,7 @@ from gymnasium import spaces
 from highway_env.envs.common.abstract import AbstractEnv
 
 from hmdp_gym import hmdp, observation, scenarios
-from hmdp_gym.after_goal import EgoFollower, window_steps
-from hmdp_gym.braking import braking_acceleration, emergency_acceleration
-from hmdp_gym.collision import at_fault
+from hmdp_gym.after_goal import EgoFollower
 from hmdp_gym.config import (
     UNUSED_BASE_KEYS,
     env_defaults,
@@ -30,10 +28,11 @@ from hmdp_gym.config import (
     parse_scenario_config,
     validate_config,
 )
-from hmdp_gym.constants import MAX_SPEED, VEHICLE_LENGTH
-from hmdp_gym.ego import ModeReference, bicycle_step, longitudinal_step, manoeuvre_time
+from hmdp_gym.constants import VEHICLE_LENGTH
+from hmdp_gym.ego import ModeReference, manoeuvre_time_scalar
 from hmdp_gym.hmdp import Mode
-from hmdp_gym.metrics import EpisodeMetrics, _lanes_overlapped, collision_phase
+from hmdp_gym.low_level import LowLevel
+from hmdp_gym.metrics import EpisodeMetrics
 from hmdp_gym.mpc import MPCController
 from hmdp_gym.rendering import Renderer, Snapshot
 from hmdp_gym.scenarios.schema import LANES, Scenario, parse_scenario
@@ -43,7 +42,7 @@ from hmdp_gym.traffic import Traffic
 LowLevelCallback = Callable[["LaneChangeEnv"], None]
 
 
-class LaneChangeEnv(AbstractEnv):
+class LaneChangeEnv(LowLevel, AbstractEnv):
     """Two-lane road, an obstacle ahead, a lane change to make among moving traffic.
 
     Action space: ``Discrete(5)``, the mode requested next (0 Cruise, 1 Braking, 2 QLC,
@@ -223,84 +222,7 @@ class LaneChangeEnv(AbstractEnv):
             self.render()
         return obs, float(reward), bool(terminated), bool(truncated), info
 
-    # ----------------------------------------------------------------- low level
-    def _low_level_step(self) -> None:
-        dt = self.dt
-        t1 = self.time + dt
-        # Simultaneous update, as highway-env's Road.act() then Road.step(): the traffic reacts to
-        # the ego's state at t (position, speed and the lanes its body overlaps), not to its next one.
-        ego_x, ego_lat, ego_speed = (
-            float(self.ego_state[0]),
-            float(self.ego_state[1]),
-            float(self.ego_state[3]),
-        )
-        overlapped = _lanes_overlapped(ego_lat, self.config["lane_width"], self.config["vehicle_width"])
-        if self.follower is not None:
-            self._follower_step()
-        elif self.controller is None:
-            self._ideal_step(t1)
-        else:
-            self._mpc_step(t1)
-        self.traffic.step(dt, ego=(ego_x, ego_speed, overlapped))
-        self._surroundings = None
-        self.traffic.mark_same_lane_collisions()
-        self.time = t1
-        self.reference.update(t1)
-        view = self._view()
-        self.metrics.update_low_level(
-            t1, self.ego_state, self.ego_acceleration, view.table, view.lane, view.length
-        )
-        if self.config["record_low_level"]:
-            self._trace.append(self._low_level_record())
-        hit = self._view().first_hit(self.ego_state, self.config["vehicle_width"])
-        if hit is not None:
-            self.crashed = True
-            self._last_hit = hit
-            self.metrics.record_collision(
-                self._at_fault(hit), self.time, self.traffic.names[hit], self._phase()
-            )
-        if self._low_level_callback is not None:
-            self._low_level_callback(self)
-        if self.render_mode == "human":  # a frame per T_l, shown in real time
-            self.render()
-
-    def _post_goal_window(self) -> None:
-        """after_goal="idm": ``after_goal_duration`` more seconds with the ego on IDM in its lane,
-        ended early by a collision or where a recorded scenario's recording ends (README, The environment)."""
-        cfg = self.config
-        self.follower = EgoFollower(
-            lane=self.reference.lane,
-            desired_speed=float(self.ego_state[3]),
-            brake_limit=-float(cfg["mpc"]["min_acceleration"]),
-            length=VEHICLE_LENGTH,
-        )
-        self.metrics.start_window()
-        duration = min(cfg["after_goal_duration"], self._window_end - self.time)
-        for _ in range(window_steps(duration, self.dt)):
-            self._low_level_step()
-            if self.crashed:
-                break
-
-    def _follower_step(self) -> None:
-        view = self._view()
-        acc = self.follower.acceleration(
-            float(self.ego_state[0]),
-            float(self.ego_state[3]),
-            view.table[:, 0].tolist(),
-            view.table[:, 2].tolist(),
-            view.lane.tolist(),
-            view.length.tolist(),
-        )
-        self.ego_state, self.ego_acceleration = self.follower.step(self.ego_state, acc, self.dt)
-
-    def _phase(self) -> str:
-        """The ego's phase now, as :func:`hmdp_gym.metrics.collision_phase` defines it."""
-        changing = self.mode in (Mode.QLC, Mode.RETURN) and not self.reference.lateral_complete(self.time)
-        cfg = self.config
-        return collision_phase(
-            self.goal_reached, changing, float(self.ego_state[1]), cfg["lane_width"], cfg["vehicle_width"]
-        )
-
+    # ----------------------------------------------------------------- low-level hooks
     def set_low_level_callback(self, callback: LowLevelCallback | None) -> None:
         """Call ``callback(env)`` after every low-level step (T_l) from now on; None removes it.
 
@@ -311,111 +233,12 @@ class LaneChangeEnv(AbstractEnv):
             raise ValueError(f"callback: expected a callable or None, got {callback!r}")
         self._low_level_callback = callback
 
-    def _commanded_acceleration(self) -> float:
-        """The longitudinal acceleration the low level applies this step [m/s²] (:mod:`hmdp_gym.braking`).
-
-        With ``emergency_braking`` (default), Braking's is de or harder when the vehicle ahead in
-        its lane needs it, and any mode brakes at the limit when the vehicle ahead in a lane the
-        ego's body overlaps leaves no later chance; without it, the mode's acceleration exactly
-        (the paper's model: de, 0 or ac).
-        """
-        cfg = self.config
-        acceleration = self.reference.acceleration
-        if not cfg["emergency_braking"]:
-            return acceleration
-        ego_x, ego_lat, speed = float(self.ego_state[0]), float(self.ego_state[1]), float(self.ego_state[3])
-        near, limit = self._view(), cfg["emergency_deceleration"]
-        if self.mode == Mode.BRAKING:
-            gap, leader_speed = _leader(near, near.lane == self.reference.lane, ego_x)
-            acceleration = braking_acceleration(speed, gap, leader_speed, cfg["de"], limit)
-        right, left = _lanes_overlapped(ego_lat, cfg["lane_width"], cfg["vehicle_width"])
-        gap, leader_speed = _leader(near, ((near.lane == 0) & right) | ((near.lane == 1) & left), ego_x)
-        return float(emergency_acceleration(acceleration, speed, gap, leader_speed, self.dt, limit))
-
-    def _ideal_step(self, t1: float) -> None:
-        x1, v1, acc = longitudinal_step(
-            self.ego_state[0], self.ego_state[3], self._commanded_acceleration(), self.dt
-        )
-        self.ego_acceleration = float(acc)
-        lat = float(self.reference.lat(t1))
-        heading = math.atan2(float(self.reference.lat_rate(t1)), max(float(v1), 1e-6))
-        self.ego_state = np.array([float(x1), lat, heading, float(v1)])
-
-    def _mpc_step(self, t1: float) -> None:
-        horizon = self.controller.horizon
-        steps = np.arange(horizon + 1)
-        times = t1 + self.dt * steps[:-1]
-        acc = self._commanded_acceleration()
-        ref_speed = np.minimum(np.maximum(self.ref_speed + acc * self.dt * steps[1:], 0.0), MAX_SPEED)
-        steering, acceleration = self.controller.control(
-            self.ego_state,
-            np.asarray(self.reference.lat(times), dtype=float),
-            np.asarray(self.reference.lat_rate(times), dtype=float),
-            ref_speed,
-            self._mpc_obstacles(),
-        )
-        previous_speed = self.ego_state[3]
-        self.ego_state = bicycle_step(self.ego_state, steering, acceleration, self.dt)
-        self.ego_acceleration = (self.ego_state[3] - previous_speed) / self.dt
-        self.ref_speed = float(ref_speed[0])
-
-    def _mpc_obstacles(self) -> np.ndarray:
-        """What the MPC keeps clear of: all vehicles but those behind in the lane the ego holds.
-
-        A follower in the ego's own lane is left to its driver (as the planner's C3 and the
-        ``collision_at_fault`` rule do); otherwise it would push the ego forward or sideways.
-        """
-        view = self._view()
-        if self.reference.manoeuvre is not None and not self.reference.lateral_complete(self.time):
-            return view.table
-        return view.table[~view.followers(self.reference.lane, self.ego_state[0])]
-
-    def _view(self) -> Surroundings:
-        """The vehicles present now, built once per low-level step (MPC, metrics, observation, ...)."""
-        if self._surroundings is None:
-            self._surroundings = Surroundings(self.traffic, self._lane_lat)
-        return self._surroundings
-
-    def _at_fault(self, index: int) -> bool:
-        """The ego is not at fault when rear-ended while its body lies wholly in the hitter's lane, nor
-        when the hitter entered its lane in this very step (a recorded lane change into the ego)."""
-        traffic = self.traffic
-        entered = traffic.enter[index]
-        if entered > 0.0 and entered > self.time - self.dt + 1e-9:
-            return False
-        ego_x, ego_lat = float(self.ego_state[0]), float(self.ego_state[1])
-        return at_fault(
-            ego_x,
-            ego_lat,
-            float(traffic.x[index]),
-            float(self._lane_lat[index]),
-            self.config["lane_width"],
-            self.config["vehicle_width"],
-        )
-
-    def _low_level_record(self) -> dict:
-        """One T_l step for plots: time [s], whether the post-goal window runs, ego state and every
-        present vehicle's x [m], speed [m/s] and lane."""
-        x, lat, heading, speed = (float(v) for v in self.ego_state)
-        return {
-            "time": round(self.time, 10),
-            "after_goal": self.follower is not None,
-            "ego": {
-                "x": x,
-                "y": lat,
-                "heading": heading,
-                "speed": speed,
-                "acceleration": float(self.ego_acceleration),
-            },
-            "vehicles": self._view().record(),
-        }
-
     # ----------------------------------------------------------------- observation / info
     def _manoeuvre_features(self) -> tuple[float, float, float]:
         m = self.reference.manoeuvre
         if m is None or self.mode not in (Mode.QLC, Mode.RETURN):
             return (0.0, 0.0, 0.0)
-        return (min(float(manoeuvre_time(self.time, m.start_time)), m.duration), m.duration, m.start_lat)
+        return (min(manoeuvre_time_scalar(self.time, m.start_time), m.duration), m.duration, m.start_lat)
 
     def _observe(self) -> np.ndarray:
         view = self._view()
@@ -513,14 +336,3 @@ def _as_mode(action: Any) -> Mode:
     if not 0 <= int(action) < hmdp.N_MODES:
         raise ValueError(f"action: expected an integer mode in 0..{hmdp.N_MODES - 1}, got {action!r}")
     return Mode(int(action))
-
-
-def _leader(near: Surroundings, candidates: np.ndarray, ego_x: float) -> tuple[float, float]:
-    """Bumper gap [m] and speed [m/s] of the nearest present vehicle ahead among ``candidates``
-    (inf gap if none)."""
-    x = near.table[:, 0]
-    ahead = candidates & (x >= ego_x)
-    if not ahead.any():
-        return math.inf, 0.0
-    j = np.flatnonzero(ahead)[np.argmin(x[ahead])]
-    return float(x[j] - ego_x - 0.5 * (VEHICLE_LENGTH + near.length[j])), float(near.table[j, 2])

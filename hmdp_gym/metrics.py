@@ -9,8 +9,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
-from hmdp_gym.roles import ROLE_LANES, ROLES, role_gaps
+from hmdp_gym.roles import ROLES, role_slots
 
 # RSS safe longitudinal distance (Shalev-Shwartz et al. 2017), same-direction traffic.
 RSS_RESPONSE_TIME = 0.5  # ρ: response time of the rear vehicle [s]
@@ -26,16 +27,17 @@ def rss_safe_distance(v_rear: np.ndarray, v_front: np.ndarray) -> np.ndarray:
     return np.maximum(d, 0.0)
 
 
+@njit(cache=True)
 def _rss_safe_distance_scalar(v_rear: float, v_front: float) -> float:
     """:func:`rss_safe_distance` for two floats, the same arithmetic in the same order [m]."""
     rho, a, b_min, b_max = RSS_RESPONSE_TIME, RSS_ACCEL_MAX, RSS_BRAKE_MIN, RSS_BRAKE_MAX
     w = v_rear + rho * a
-    d = v_rear * rho + 0.5 * a * rho**2 + w * w / (2 * b_min) - v_front * v_front / (2 * b_max)
+    d = v_rear * rho + 0.5 * a * (rho * rho) + w * w / (2 * b_min) - v_front * v_front / (2 * b_max)
     return d if d > 0.0 else 0.0
 
 
-def _lanes_overlapped(lat: float, lane_width: float, vehicle_width: float) -> tuple[bool, bool]:
-    """:func:`lanes_overlapped` as a tuple of two bools (no array allocation)."""
+def lanes_overlapped(lat: float, lane_width: float, vehicle_width: float) -> tuple[bool, bool]:
+    """Which lanes (0 right, 1 left) the ego's body at lateral position ``lat`` overlaps [m]."""
     half = 0.5 * vehicle_width
     return (lat - half < 0.5 * lane_width, lat + half > 0.5 * lane_width)
 
@@ -52,18 +54,101 @@ def collision_phase(
     overlaps the target lane; else ``"before-change"``."""
     if goal_reached:
         return "after-goal"
-    if changing or _lanes_overlapped(lat, lane_width, vehicle_width)[1]:
+    if changing or lanes_overlapped(lat, lane_width, vehicle_width)[1]:
         return "during-change"
     return "before-change"
 
 
-def lanes_overlapped(lat: float, lane_width: float, vehicle_width: float) -> np.ndarray:
-    """Which lanes (0 right, 1 left) the ego's body overlaps laterally, bool shape ``(2,)``."""
-    half = 0.5 * vehicle_width
-    return np.array(
-        [lat - half < 0.5 * lane_width, lat + half > 0.5 * lane_width],
-        dtype=bool,
-    )
+# The per-step accumulators of EpisodeMetrics, entries of its state vector.
+_MIN_GAP = 0  # 0, 1, 2: the minimum gap to Or, Og, Ob [m]
+_REAR, _TTC, _RSS, _AFTER_GAP, _AFTER_TTC = 3, 4, 5, 6, 7  # [m, s, s, m, s]
+_STEPS, _SPEED_SUM, _JERK, _LATERAL = 8, 9, 10, 11  # [-, m/s, m/s³, m/s²]
+_PREVIOUS_ACC, _PREVIOUS_LAT, _PREVIOUS_LAT_RATE = 12, 13, 14  # [m/s², m, m/s]
+_STATE_SIZE = 15
+
+
+@njit(cache=True)
+def _py_min(a: float, b: float) -> float:
+    """Python's ``min(a, b)``: the first unless the second is smaller (so ``min(0.0, -0.0)`` is 0.0)."""
+    return b if b < a else a
+
+
+@njit(cache=True)
+def _py_max(a: float, b: float) -> float:
+    """Python's ``max(a, b)``: the first unless the second is larger."""
+    return b if b > a else a
+
+
+@njit(cache=True)
+def _update_motion(ego, acc, dt, state) -> None:
+    """Jerk, lateral acceleration and mean speed of one step of the agent's own driving."""
+    state[_STEPS] += 1.0
+    state[_SPEED_SUM] += ego[3]
+    if state[_STEPS] >= 2.0:
+        state[_JERK] = _py_max(state[_JERK], abs(acc - state[_PREVIOUS_ACC]) / dt)
+    state[_PREVIOUS_ACC] = acc
+    if state[_STEPS] >= 2.0:
+        lat_rate = (ego[1] - state[_PREVIOUS_LAT]) / dt
+        if state[_STEPS] >= 3.0:
+            state[_LATERAL] = _py_max(state[_LATERAL], abs(lat_rate - state[_PREVIOUS_LAT_RATE]) / dt)
+        state[_PREVIOUS_LAT_RATE] = lat_rate
+    state[_PREVIOUS_LAT] = ego[1]
+
+
+@njit(cache=True)
+def _update_gaps(ego, others, lanes, lengths, slots, params, after_goal, state) -> None:
+    """Role gaps, the rear gap over the lane line, TTC and RSS of one step against ``others``.
+
+    :param slots: the rows of Or, Og and Ob (:func:`hmdp_gym.roles.role_slots`; -1: none)
+    :param params: ``[lane width, ego length, ego width, dt]`` [m, m, m, s]
+    """
+    lane_width, ego_length, ego_width, dt = params[0], params[1], params[2], params[3]
+    m = others.shape[0]
+    dx, reach = np.empty(m), np.empty(m)
+    for j in range(m):
+        dx[j] = others[j, 0] - ego[0]
+        reach[j] = 0.5 * ego_length + 0.5 * lengths[j]
+    ego_lat, ego_speed = ego[1], ego[3]
+    right = ego_lat - 0.5 * ego_width < 0.5 * lane_width
+    left = ego_lat + 0.5 * ego_width > 0.5 * lane_width
+    for role in range(3):
+        j = slots[role]
+        if j >= 0 and (right if role == 0 else left):
+            state[_MIN_GAP + role] = _py_min(state[_MIN_GAP + role], abs(dx[j]) - reach[j])
+    if left and ego_lat > 0.5 * ego_width:  # body over the lane line, not just touching
+        rear = -1
+        for j in range(m):
+            if (
+                lanes[j] == 1
+                and dx[j] < 0
+                and (rear < 0 or dx[j] > dx[rear] or (dx[j] == dx[rear] and reach[j] > reach[rear]))
+            ):
+                rear = j
+        if rear >= 0:
+            state[_REAR] = _py_min(state[_REAR], -dx[rear] - reach[rear])
+    mine, unsafe = False, False
+    step_gap = step_ttc = math.inf
+    for j in range(m):
+        if not ((lanes[j] == 0 and right) or (lanes[j] == 1 and left)):
+            continue
+        mine = True
+        d, v = dx[j], others[j, 2]
+        gap = abs(d) - reach[j]
+        step_gap = _py_min(step_gap, gap)
+        if d >= 0:  # the ego is the rear vehicle
+            closing, v_rear, v_front = ego_speed - v, ego_speed, v
+        else:
+            closing, v_rear, v_front = v - ego_speed, v, ego_speed
+        if closing > 1e-9:
+            step_ttc = _py_min(step_ttc, _py_max(gap, 0.0) / closing)
+        unsafe = unsafe or gap < _rss_safe_distance_scalar(v_rear, v_front)
+    if mine:
+        state[_TTC] = _py_min(state[_TTC], step_ttc)
+        if unsafe:
+            state[_RSS] += dt
+        if after_goal:
+            state[_AFTER_GAP] = _py_min(state[_AFTER_GAP], step_gap)
+            state[_AFTER_TTC] = _py_min(state[_AFTER_TTC], step_ttc)
 
 
 class EpisodeMetrics:
@@ -73,7 +158,8 @@ class EpisodeMetrics:
     lane: a vehicle alongside in the other lane is not a gap. After the goal (:meth:`record_goal`)
     the safety metrics go on and the post-goal minimum gap and TTC are also kept apart; the motion
     metrics (jerk, lateral acceleration, mean speed) describe the agent's driving, so they stop
-    when the ego is handed to the IDM of the post-goal window (:meth:`start_window`).
+    when the ego is handed to the IDM of the post-goal window (:meth:`start_window`). The
+    per-step accumulators live in one state vector updated by compiled kernels.
 
     :param lane_width: [m]
     :param vehicle_length: the ego's length [m]
@@ -82,35 +168,22 @@ class EpisodeMetrics:
     """
 
     def __init__(self, lane_width: float, vehicle_length: float, vehicle_width: float, dt: float) -> None:
-        self.lane_width = lane_width
-        self.length = vehicle_length
-        self.width = vehicle_width
         self.dt = dt
+        self._params = np.array([lane_width, vehicle_length, vehicle_width, dt])
         self.collision = False
         self.collision_at_fault = False
         self.collision_time: float | None = None
         self.collision_with: str | None = None
         self.collision_phase: str | None = None
         self.goal_time: float | None = None
-        self.after_goal_min_gap = math.inf
-        self.after_goal_min_ttc = math.inf
         self.in_window = False
         self.success = False
         self.time_to_goal: float | None = None
         self.aborts = 0
-        self.min_gap = {role: math.inf for role in ROLES}
-        self.min_gap_rear_during_change = math.inf
-        self.min_ttc = math.inf
-        self.rss_seconds = 0.0
-        self.max_jerk = 0.0
-        self.max_lateral_acceleration = 0.0
         self.cost = 0.0
-        self._speed_sum = 0.0
-        self._steps = 0
-        self._prev_acc: float | None = None
-        self._prev_lat: float | None = None
-        self._prev_lat_rate: float | None = None
         self.time = 0.0
+        self._state = np.zeros(_STATE_SIZE)
+        self._state[[_MIN_GAP, _MIN_GAP + 1, _MIN_GAP + 2, _REAR, _TTC, _AFTER_GAP, _AFTER_TTC]] = math.inf
 
     def update_low_level(
         self,
@@ -124,78 +197,23 @@ class EpisodeMetrics:
         """One low-level step; gaps are bumper to bumper with each vehicle's length.
 
         :param ego: ``[x, lat, heading, speed]``
-        :param others: ``(n, 3)`` rows ``[x, lat, speed]``
+        :param others: ``(n, 3)`` rows ``[x, lat, speed]`` (more columns are ignored)
         :param lanes: ``(n,)`` lane of each vehicle
         :param lengths: ``(n,)`` length of each vehicle [m]
         """
         self.time = t
-        after_goal = self.goal_time is not None
+        ego = np.asarray(ego, dtype=float)
         if not self.in_window:
-            self._steps += 1
-            self._speed_sum += ego[3]
-            self._update_motion(ego, ego_acceleration)
+            _update_motion(ego, float(ego_acceleration), self.dt, self._state)
         if len(others) == 0:
             return
-        # Plain loops over lists: with a dozen vehicles they beat numpy's per-call overhead.
-        ego_x, ego_lat = float(ego[0]), float(ego[1])
-        dx = [x - ego_x for x in others[:, 0].tolist()]
-        lane_list = lanes.tolist() if isinstance(lanes, np.ndarray) else list(lanes)
-        half = 0.5 * self.length
-        reach = [half + 0.5 * length for length in np.asarray(lengths).tolist()]
-        overlapped = _lanes_overlapped(ego_lat, self.lane_width, self.width)
-        for role, gap in role_gaps(dx, lane_list, reach).items():
-            if gap is not None and overlapped[ROLE_LANES[role]]:
-                self.min_gap[role] = min(self.min_gap[role], gap)
-        if overlapped[1] and ego_lat > 0.5 * self.width:  # body over the lane line, not just touching
-            rear_left = [
-                (d, r) for d, r, lane in zip(dx, reach, lane_list, strict=True) if lane == 1 and d < 0
-            ]
-            if rear_left:
-                d, r = max(rear_left)
-                self.min_gap_rear_during_change = min(self.min_gap_rear_during_change, -d - r)
-        mine = [i for i, lane in enumerate(lane_list) if overlapped[lane]]
-        if mine:
-            speeds = others[:, 2].tolist()
-            gap, ttc = self._update_ttc_rss_lists(
-                [dx[i] for i in mine], [speeds[i] for i in mine], [reach[i] for i in mine], float(ego[3])
-            )
-            if after_goal:
-                self.after_goal_min_gap = min(self.after_goal_min_gap, gap)
-                self.after_goal_min_ttc = min(self.after_goal_min_ttc, ttc)
-
-    def _update_motion(self, ego: np.ndarray, acc: float) -> None:
-        if self._prev_acc is not None:
-            self.max_jerk = max(self.max_jerk, abs(acc - self._prev_acc) / self.dt)
-        self._prev_acc = acc
-        if self._prev_lat is not None:
-            lat_rate = (ego[1] - self._prev_lat) / self.dt
-            if self._prev_lat_rate is not None:
-                lat_acc = abs(lat_rate - self._prev_lat_rate) / self.dt
-                self.max_lateral_acceleration = max(self.max_lateral_acceleration, lat_acc)
-            self._prev_lat_rate = lat_rate
-        self._prev_lat = ego[1]
-
-    def _update_ttc_rss_lists(
-        self, dx: list[float], speeds: list[float], reach: list[float], ego_speed: float
-    ) -> tuple[float, float]:
-        """TTC and RSS of one step over vehicles at ``dx`` [m] with ``speeds`` [m/s], touching the
-        ego at centre distance ``reach`` [m]; returns the step's smallest bumper gap [m] and TTC [s]."""
-        unsafe = False
-        step_gap = step_ttc = math.inf
-        for d, v, r in zip(dx, speeds, reach, strict=True):
-            gap = abs(d) - r
-            step_gap = min(step_gap, gap)
-            if d >= 0:  # the ego is the rear vehicle
-                closing, v_rear, v_front = ego_speed - v, ego_speed, v
-            else:
-                closing, v_rear, v_front = v - ego_speed, v, ego_speed
-            if closing > 1e-9:
-                step_ttc = min(step_ttc, max(gap, 0.0) / closing)
-            unsafe = unsafe or gap < _rss_safe_distance_scalar(v_rear, v_front)
-        self.min_ttc = min(self.min_ttc, step_ttc)
-        if unsafe:
-            self.rss_seconds += self.dt
-        return step_gap, step_ttc
+        others = np.asarray(others, dtype=float)
+        lanes = np.asarray(lanes, dtype=np.int64)
+        lengths = np.asarray(lengths, dtype=float)
+        slots = role_slots(others[:, 0], float(ego[0]), lanes)
+        _update_gaps(
+            ego, others, lanes, lengths, slots, self._params, self.goal_time is not None, self._state
+        )
 
     def update_decision(self, mode_cost: float, abandoned: bool) -> None:
         """One decision period: its HMDP cost J and whether it was an Abandon."""
@@ -223,9 +241,10 @@ class EpisodeMetrics:
 
     def summary(self) -> dict[str, float | int | bool | None]:
         """Flat dict of the episode's metrics; infinities (never observed) become None."""
+        state = self._state.tolist()
 
         def finite(value: float) -> float | None:
-            return None if math.isinf(value) else float(value)
+            return None if math.isinf(value) else value
 
         result = {
             "collision": self.collision,
@@ -236,18 +255,18 @@ class EpisodeMetrics:
             "success": self.success,
             "time_to_goal": self.time_to_goal,
             "aborts": self.aborts,
-            "min_ttc": finite(self.min_ttc),
-            "rss_seconds": round(self.rss_seconds, 10),
-            "max_jerk": float(self.max_jerk),
-            "max_lateral_acceleration": float(self.max_lateral_acceleration),
-            "mean_speed": float(self._speed_sum / max(self._steps, 1)),
+            "min_ttc": finite(state[_TTC]),
+            "rss_seconds": round(state[_RSS], 10),
+            "max_jerk": state[_JERK],
+            "max_lateral_acceleration": state[_LATERAL],
+            "mean_speed": state[_SPEED_SUM] / max(int(state[_STEPS]), 1),
             "cost": float(self.cost),
-            "min_gap_rear_during_change": finite(self.min_gap_rear_during_change),
+            "min_gap_rear_during_change": finite(state[_REAR]),
             "duration": self.time,
             "after_goal_time": None if self.goal_time is None else round(self.time - self.goal_time, 10),
-            "after_goal_min_gap": finite(self.after_goal_min_gap),
-            "after_goal_min_ttc": finite(self.after_goal_min_ttc),
+            "after_goal_min_gap": finite(state[_AFTER_GAP]),
+            "after_goal_min_ttc": finite(state[_AFTER_TTC]),
         }
-        for role in ROLES:
-            result[f"min_gap_{role}"] = finite(self.min_gap[role])
+        for k, role in enumerate(ROLES):
+            result[f"min_gap_{role}"] = finite(state[_MIN_GAP + k])
         return result

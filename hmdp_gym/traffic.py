@@ -5,19 +5,17 @@ towards a desired speed (which may follow a profile) and react to their leader, 
 once its body overlaps their lane; ``"profile"`` vehicles follow their speed profile exactly and
 react to nothing; ``"replay"`` vehicles follow their recording (:mod:`hmdp_gym.replay`). Vehicles
 never change lane, so the leader search is a sort per lane, not highway-env's all-pairs neighbour
-search. A vehicle exists from its ``enter`` to its ``exit`` time; gaps are bumper to bumper with
-each vehicle's own length.
+search (compiled, :mod:`hmdp_gym.traffic_kernels`). A vehicle exists from its ``enter`` to its
+``exit`` time; gaps are bumper to bumper with each vehicle's own length.
 """
 
 from __future__ import annotations
 
-import bisect
-import itertools
-import math
-
 import numpy as np
 
+from hmdp_gym import traffic_kernels as kernels
 from hmdp_gym.constants import VEHICLE_LENGTH
+from hmdp_gym.numpy_rules import maximum, minimum
 from hmdp_gym.replay import Replay
 from hmdp_gym.scenarios.schema import Scenario
 
@@ -50,6 +48,24 @@ def idm_acceleration(speed, target, gap, lead_speed, acc_max, denominator, brake
     return np.minimum(np.maximum(acc, -brake_max), acc_max)
 
 
+def idm_acceleration_scalar(
+    speed: float,
+    target: float,
+    gap: float,
+    lead_speed: float,
+    acc_max: float,
+    denominator: float,
+    brake_max: float,
+) -> float:
+    """:func:`idm_acceleration` of floats, bit for bit what numpy gives on them (whose scalar
+    ``**`` is the C library's ``pow``, as a float's) [m/s²]."""
+    acc = acc_max * (1.0 - (speed / target) ** IDM_DELTA)
+    desired = IDM_DISTANCE_WANTED + speed * IDM_TIME_WANTED + speed * (speed - lead_speed) / denominator
+    ratio = desired / maximum(gap, 1e-2)
+    acc = acc - acc_max * ratio**2
+    return minimum(maximum(acc, -brake_max), acc_max)
+
+
 EGO_HALF_LENGTH = 0.5 * VEHICLE_LENGTH  # the ego's half length [m]
 EgoOccupancy = tuple[float, float, "tuple[bool, bool] | np.ndarray"]
 """``(x [m], speed [m/s], lanes_occupied)`` of the ego; lanes_occupied indexable by lane (0, 1)."""
@@ -75,7 +91,7 @@ class Traffic:
         self.speed = np.array([v.initial_speed for v in specs], dtype=float)
         self.length = np.array([v.length for v in specs], dtype=float)  # [m]
         self.width = np.array([v.width for v in specs], dtype=float)  # [m]
-        self._half = (0.5 * self.length).tolist()
+        self.half = 0.5 * self.length  # [m]
         self.enter = np.array([v.enter for v in specs], dtype=float)  # [s]
         self.exit = np.array([v.exit for v in specs], dtype=float)  # [s]
         self.replay = Replay(specs, replay)
@@ -89,142 +105,122 @@ class Traffic:
         self.crashed = np.zeros(self.n, dtype=bool)
         self.time = 0.0
         self._x0 = self.x.copy()
-        self._profile_index = np.flatnonzero(self.is_profile)
-        self._constant_target = all(p.is_constant for p in self.profiles)
-        self._target = np.array([p.speed(0.0) for p in self.profiles], dtype=float)
-        # Static index sets: vehicles never change lane or behaviour.
-        self._lane_members = [np.flatnonzero(self.lane == lane).tolist() for lane in (0, 1)]
-        self._idm_index = np.flatnonzero([v.behavior == "idm" for v in specs])
-        self._idm_list = self._idm_index.tolist()
-        idm_acc_max = self.acc_max[self._idm_index]
-        self._idm_acc_max = idm_acc_max
-        self._idm_denominator = idm_denominator(idm_acc_max)
-        self._idm_target = self._target[self._idm_index]
-        self._idm_target_floor = np.maximum(self._idm_target, 1e-3)
-        # A slice (a view, no gather) when the IDM vehicles are contiguous, as in random scenarios.
-        contiguous = len(self._idm_list) > 0 and self._idm_list == list(
-            range(self._idm_list[0], self._idm_list[-1] + 1)
-        )
-        self._idm_select = slice(self._idm_list[0], self._idm_list[-1] + 1) if contiguous else self._idm_index
-        # IDM vehicles whose desired speed varies: (position in the IDM subset, profile).
-        self._idm_dynamic = [
-            (k, self.profiles[i]) for k, i in enumerate(self._idm_list) if not self.profiles[i].is_constant
-        ]
-        # Profile vehicles: constant ones move at their speed; the others integrate the profile.
-        self._profile_constant = [int(i) for i in self._profile_index if self.profiles[i].is_constant]
-        self._profile_dynamic = [int(i) for i in self._profile_index if not self.profiles[i].is_constant]
-        self._constant_x0 = self._x0[self._profile_constant]
-        self._constant_speed = self.speed[self._profile_constant]
-        self._constant_enter = self.enter[self._profile_constant]
+        self._setup_kernels(specs)
         # The sensed acceleration at t = 0 is each vehicle's acceleration at that instant.
         self.sensed_acceleration = self._initial_acceleration()
         self.acceleration = self.sensed_acceleration.copy()
 
+    def _setup_kernels(self, specs) -> None:
+        """Static index sets (vehicles never change lane or behaviour) and the kernels' buffers."""
+        self._order = np.arange(self.n)  # (lane, x, index) order, kept sorted by the kernels
+        self._gap = np.empty(self.n)  # bumper gap to each vehicle's leader [m]
+        self._lead_speed = np.empty(self.n)  # its speed [m/s]
+        self._previous_speed = np.empty(self.n)
+        self._idm_index = np.flatnonzero([v.behavior == "idm" for v in specs])
+        self._idm_acc_max = self.acc_max[self._idm_index]
+        self._idm_denominator = idm_denominator(self._idm_acc_max)
+        self._idm_target = np.array([self.profiles[i].speed(0.0) for i in self._idm_index], dtype=float)
+        self._idm_target_floor = np.maximum(self._idm_target, 1e-3)
+        self._free = np.empty(len(self._idm_index))  # the IDM's free-road term of each
+        # IDM vehicles whose desired speed varies: (position in the IDM subset, profile).
+        self._idm_dynamic = [
+            (k, self.profiles[i])
+            for k, i in enumerate(self._idm_index.tolist())
+            if not self.profiles[i].is_constant
+        ]
+        profile_index = np.flatnonzero(self.is_profile)
+        # Profile vehicles: constant ones move at their speed; the others integrate the profile.
+        self._profile_constant = np.array(
+            [i for i in profile_index.tolist() if self.profiles[i].is_constant], dtype=np.int64
+        )
+        self._profile_dynamic = [int(i) for i in profile_index if not self.profiles[i].is_constant]
+        self._constant_x0 = self._x0[self._profile_constant]
+        self._constant_speed = self.speed[self._profile_constant]
+        self._constant_enter = self.enter[self._profile_constant]
+        self._initial_index = np.array([*profile_index.tolist(), *self.replay.index], dtype=np.int64)
+
     def _initial_acceleration(self) -> np.ndarray:
         acc = np.zeros(self.n)
-        for i in (*self._profile_index, *self.replay.index):
+        for i in self._initial_index.tolist():
             acc[i] = self.profiles[i].acceleration(0.0)
-        if len(self._idm_list):
-            acc[self._idm_index] = self._idm_subset_acceleration(None)
+        if len(self._idm_index):
+            self._leaders(None)
+            self._idm(acc, apply=False, dt=1.0)
         return acc
 
-    def target_speeds(self, t: float) -> np.ndarray:
-        """Desired speed of every vehicle at time t [m/s], shape ``(n,)``."""
-        if self._constant_target:
-            return self._target
-        return np.array([p.speed(t) for p in self.profiles])
-
-    def _idm_targets(self, t: float) -> np.ndarray:
-        """Desired speed of the IDM vehicles at time t [m/s], shape ``(n_idm,)``."""
+    def _idm_targets(self) -> np.ndarray:
+        """Desired speed of the IDM vehicles now, at least 1 mm/s [m/s], shape ``(n_idm,)``."""
         if not self._idm_dynamic:
-            return self._idm_target
+            return self._idm_target_floor
         target = self._idm_target.copy()
         for k, profile in self._idm_dynamic:
-            target[k] = profile.speed(t)
-        return target
+            target[k] = profile.speed(self.time)
+        return np.maximum(target, 1e-3)
 
-    def _members(self, lane: int) -> list[int]:
-        """The vehicles present in ``lane`` now."""
-        members = self._lane_members[lane]
-        return [i for i in members if self.present[i]] if self._varying else members
-
-    def _leader_lists(self, ego: EgoOccupancy | None) -> tuple[list[float], list[float]]:
-        """Bumper gap to the leader and its speed for every vehicle, as lists (inf gap if none)."""
-        xs = self.x.tolist()
-        vs = self.speed.tolist()
-        half = self._half
-        gap = [math.inf] * self.n
-        lead_speed = [0.0] * self.n
-        for lane in (0, 1):
-            # Sorted by x, ties by index: the order of a stable argsort over the lane's members.
-            order = sorted(self._members(lane), key=xs.__getitem__)
-            if ego is not None and ego[2][lane]:
-                # The ego goes after every vehicle at its x (it was appended before the stable sort).
-                order.insert(bisect.bisect_right([xs[j] for j in order], ego[0]), -1)
-            for follower, leader in itertools.pairwise(order):
-                if follower < 0:
-                    continue
-                if leader < 0:
-                    gap[follower] = ego[0] - xs[follower] - (EGO_HALF_LENGTH + half[follower])
-                    lead_speed[follower] = ego[1]
-                else:
-                    gap[follower] = xs[leader] - xs[follower] - (half[leader] + half[follower])
-                    lead_speed[follower] = vs[leader]
-        return gap, lead_speed
+    def _leaders(self, ego: EgoOccupancy | None) -> None:
+        """Fill ``_gap`` and ``_lead_speed``: each vehicle's leader now (inf gap if none)."""
+        if ego is None:
+            occupancy = np.array([0.0, 0.0, EGO_HALF_LENGTH, 0.0, 0.0])
+        else:
+            occupancy = np.array([ego[0], ego[1], EGO_HALF_LENGTH, float(ego[2][0]), float(ego[2][1])])
+        kernels.leaders(
+            self._order,
+            self.lane,
+            self.present,
+            self.x,
+            self.speed,
+            self.half,
+            occupancy,
+            self._gap,
+            self._lead_speed,
+        )
 
     def _leader_gaps(self, ego: EgoOccupancy | None) -> tuple[np.ndarray, np.ndarray]:
         """Bumper-to-bumper gap [m] and speed [m/s] of each vehicle's leader (inf gap if none).
 
         :param ego: ``(x, speed, lanes_occupied)`` of the ego, lanes_occupied a bool pair
         """
-        gap, lead_speed = self._leader_lists(ego)
-        return np.array(gap, dtype=float), np.array(lead_speed, dtype=float)
+        self._leaders(ego)
+        return self._gap.copy(), self._lead_speed.copy()
 
-    def _idm_subset_acceleration(self, ego: EgoOccupancy | None, leaders=None) -> np.ndarray:
-        """IDM acceleration of the IDM vehicles [m/s²], shape ``(n_idm,)`` (crashes not applied).
-
-        :param leaders: :meth:`_leader_lists` of this instant, if already at hand
-        """
-        target = (
-            np.maximum(self._idm_targets(self.time), 1e-3) if self._idm_dynamic else self._idm_target_floor
+    def _idm(self, acceleration: np.ndarray, apply: bool, dt: float) -> None:
+        """IDM accelerations of the IDM vehicles behind the leaders of :meth:`_leaders` into
+        ``acceleration``; with ``apply``, also their Euler step of ``dt`` [s] (crashed ones stop)."""
+        kernels.free_ratio(self._idm_index, self.speed, self._idm_targets(), self._free)
+        np.power(self._free, IDM_DELTA, out=self._free)  # numpy's power, as idm_acceleration's
+        params = np.array(
+            [IDM_DISTANCE_WANTED, IDM_TIME_WANTED, IDM_BRAKE_MAX, dt, float(apply), float(apply)]
         )
-        speed = np.maximum(self.speed[self._idm_select], 0.0)
-        gap_list, lead_list = self._leader_lists(ego) if leaders is None else leaders
-        gap = np.array([gap_list[i] for i in self._idm_list])
-        lead_speed = np.array([lead_list[i] for i in self._idm_list])
-        return idm_acceleration(speed, target, gap, lead_speed, self._idm_acc_max, self._idm_denominator)
-
-    def _idm_acceleration(self, ego: EgoOccupancy | None) -> np.ndarray:
-        """IDM acceleration [m/s²] of every vehicle, shape ``(n,)``; 0 for profile vehicles."""
-        acc = np.zeros(self.n)
-        if len(self._idm_list):
-            acc[self._idm_index] = self._idm_subset_acceleration(ego)
-        return acc
+        kernels.idm_step(
+            self._idm_index,
+            self._free,
+            self._idm_acc_max,
+            self._idm_denominator,
+            self._gap,
+            self._lead_speed,
+            self.crashed,
+            params,
+            self.x,
+            self.speed,
+            acceleration,
+        )
 
     def step(self, dt: float, ego: EgoOccupancy | None = None) -> None:
         """Advance all vehicles by ``dt`` [s]; ``ego`` as in :meth:`_leader_gaps`."""
-        previous_speed = self.speed.copy()
+        self._previous_speed[:] = self.speed
         replay = self.replay
         if replay:
             replay.react(self.x.tolist(), self.lane.tolist(), self.present.tolist(), ego)
-        leaders = self._leader_lists(ego) if len(self._idm_list) or replay.switched else None
-        if len(self._idm_list):
-            index = self._idm_select
-            speed = self.speed[index]  # may be a view: read before self.speed is written below
-            acc = self._idm_subset_acceleration(ego, leaders)
-            if self.crashed.any():
-                acc = np.where(self.crashed[index], -speed / dt, acc)
-            self.acceleration[index] = acc
-            # Euler, as highway-env's Vehicle.step: position first, then speed.
-            self.x[index] = self.x[index] + speed * dt
-            self.speed[index] = np.maximum(speed + acc * dt, 0.0)
+        if len(self._idm_index) or replay.switched:
+            self._leaders(ego)
+        if len(self._idm_index):
+            self._idm(self.acceleration, apply=True, dt=dt)
         if replay.switched:
-            self._switched_step(dt, leaders)
+            self._switched_step(dt)
         t1 = self.time + dt
-        if self._profile_constant:
-            self.x[self._profile_constant] = (
-                self._constant_x0 + (t1 - self._constant_enter) * self._constant_speed
-            )
+        kernels.constant_profiles(
+            self._profile_constant, self._constant_x0, self._constant_enter, self._constant_speed, t1, self.x
+        )
         for i in self._profile_dynamic:
             self.x[i] = self._x0[i] + self.profiles[i].distance(self.enter[i], t1)
             self.speed[i] = self.profiles[i].speed(t1)
@@ -233,16 +229,16 @@ class Traffic:
         if self._varying:
             self._update_presence(self.time, t1)
         self.time = t1
-        self.sensed_acceleration = (self.speed - previous_speed) / dt
+        kernels.sensed_acceleration(self.speed, self._previous_speed, dt, self.sensed_acceleration)
 
-    def _switched_step(self, dt: float, leaders: tuple[list[float], list[float]]) -> None:
+    def _switched_step(self, dt: float) -> None:
         """Recorded vehicles that left their recording: one IDM (Euler) step towards their recorded speed."""
         index = self.replay.switched
         speed = np.maximum(self.speed[index], 0.0)
         target = np.maximum([self.replay.desired_speed(i, self.time) for i in index], 1e-3)
         acc_max = self.acc_max[index]
-        gap = np.array([leaders[0][i] for i in index])
-        lead_speed = np.array([leaders[1][i] for i in index])
+        gap = self._gap[index]
+        lead_speed = self._lead_speed[index]
         acc = idm_acceleration(speed, target, gap, lead_speed, acc_max, idm_denominator(acc_max))
         acc = np.where(self.crashed[index], -speed / dt, acc)
         self.acceleration[index] = acc
@@ -256,19 +252,9 @@ class Traffic:
         if waiting.any():
             self.x[waiting] = self._x0[waiting]
             self.speed[waiting] = [self.profiles[i].speed(self.enter[i]) for i in np.flatnonzero(waiting)]
-        self.present = (self.enter - 1e-9 <= t1) & (t1 < self.exit - 1e-9)
+        self.present[:] = (self.enter - 1e-9 <= t1) & (t1 < self.exit - 1e-9)
         self.active = np.flatnonzero(self.present)
 
     def mark_same_lane_collisions(self) -> None:
         """Vehicles whose bodies overlap in a lane are crashed (they stop)."""
-        xs = self.x.tolist()
-        half = self._half
-        for lane in (0, 1):
-            members = self._members(lane)
-            if len(members) < 2:
-                continue
-            order = sorted(members, key=xs.__getitem__)
-            for behind, ahead in itertools.pairwise(order):
-                if xs[ahead] - xs[behind] < half[ahead] + half[behind]:
-                    self.crashed[behind] = True
-                    self.crashed[ahead] = True
+        kernels.mark_collisions(self._order, self.lane, self.present, self.x, self.half, self.crashed)

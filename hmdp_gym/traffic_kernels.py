@@ -1,0 +1,155 @@
+"""Compiled kernels of the traffic's step (numba, cached on disk): the leader search, the IDM and
+the same-lane collision check of :class:`hmdp_gym.traffic.Traffic`.
+
+Each kernel computes, operation for operation, what the numpy and list code it replaced computed
+(``tests/hmdp_gym/test_env_golden.py`` pins whole episodes bit for bit): only IEEE additions,
+multiplications, divisions and comparisons, numpy's ``maximum`` / ``minimum`` rules for ties
+(:func:`hmdp_gym.mpc_kernels.np_max`), and the IDM's free-road power ``(v / v0)**4`` left to
+numpy in the caller (numpy's SIMD ``power`` rounds differently from the C library's ``pow``).
+
+Vehicles are kept in ``order``, a permutation of their indices sorted by (lane, x, index); every
+call re-sorts it by insertion, which costs one pass while the order has not changed (vehicles keep
+their lanes, so it changes only when one passes another).
+
+numba's on-disk cache checks only the file a kernel is defined in: it would keep using an old
+version of a kernel it calls from another module, or of a global it reads from one. So the
+kernels here call only kernels of this file (numpy's min / max rules are restated below, as in
+:mod:`hmdp_gym.mpc_kernels`), and constants from elsewhere come in as arguments.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+
+@njit(cache=True)
+def np_max(a: float, b: float) -> float:
+    """``np.maximum(a, b)`` for scalars: a NaN wins, and so does the second operand of a tie."""
+    return a if a > b or a != a else b
+
+
+@njit(cache=True)
+def np_min(a: float, b: float) -> float:
+    """``np.minimum(a, b)`` for scalars."""
+    return a if a < b or a != a else b
+
+
+@njit(cache=True)
+def _before(a, b, lane, x) -> bool:
+    """Whether vehicle a comes before vehicle b in (lane, x, index) order."""
+    if lane[a] != lane[b]:
+        return lane[a] < lane[b]
+    if x[a] != x[b]:
+        return x[a] < x[b]
+    return a < b
+
+
+@njit(cache=True)
+def sort_order(order, lane, x) -> None:
+    """Insertion sort of ``order`` (vehicle indices) by (lane, x, index), in place."""
+    for k in range(1, order.shape[0]):
+        item = order[k]
+        j = k - 1
+        while j >= 0 and _before(item, order[j], lane, x):
+            order[j + 1] = order[j]
+            j -= 1
+        order[j + 1] = item
+
+
+@njit(cache=True)
+def leaders(order, lane, present, x, speed, half, ego, gap, lead_speed) -> None:
+    """Bumper gap to each vehicle's leader in its lane [m] and the leader's speed [m/s] (inf, 0 if none).
+
+    The ego, ``ego = [x, speed, half length, in lane 0, in lane 1]`` [m, m/s, m, -, -], is a leader
+    in the lanes it overlaps; it goes after every vehicle at its x. Absent vehicles are skipped.
+    """
+    sort_order(order, lane, x)
+    gap[:] = math.inf
+    lead_speed[:] = 0.0
+    ego_x, ego_speed, ego_half = ego[0], ego[1], ego[2]
+    for this_lane in range(2):
+        ego_inserted = ego[3 + this_lane] == 0.0  # only lanes the ego overlaps hold it
+        follower = -2  # none yet; -1 is the ego
+        for k in range(order.shape[0]):
+            i = order[k]
+            if lane[i] != this_lane or not present[i]:
+                continue
+            if not ego_inserted and x[i] > ego_x:
+                ego_inserted = True
+                if follower >= 0:
+                    gap[follower] = ego_x - x[follower] - (ego_half + half[follower])
+                    lead_speed[follower] = ego_speed
+                follower = -1
+            if follower >= 0:
+                gap[follower] = x[i] - x[follower] - (half[i] + half[follower])
+                lead_speed[follower] = speed[i]
+            follower = i
+        if not ego_inserted and follower >= 0:
+            gap[follower] = ego_x - x[follower] - (ego_half + half[follower])
+            lead_speed[follower] = ego_speed
+
+
+@njit(cache=True)
+def free_ratio(index, speed, target, out) -> None:
+    """``max(v, 0) / v0`` of the vehicles ``index`` (desired speeds ``target`` [m/s]), out ``(len(index),)``."""
+    for k in range(index.shape[0]):
+        out[k] = np_max(speed[index[k]], 0.0) / target[k]
+
+
+@njit(cache=True)
+def idm_step(index, free, acc_max, denominator, gap, lead_speed, crashed, params, x, speed, acceleration):
+    """One IDM step of the vehicles ``index``, or (``params[5] == 0``) only their accelerations.
+
+    :param free: the free-road term ``(max(v, 0) / v0)**4`` of each, computed by numpy
+    :param params: ``[s0, T, braking limit, dt, crash stop, apply]`` [m, s, m/s², s, -, -]:
+        with ``crash stop`` a crashed vehicle stops within the step; with ``apply`` the Euler
+        step (position first, then speed) is applied to ``x`` and ``speed``
+    :param acceleration: out, the accelerations [m/s²]
+    """
+    s0, headway, brake_max, dt = params[0], params[1], params[2], params[3]
+    crash_stop, apply = params[4] != 0.0, params[5] != 0.0
+    for k in range(index.shape[0]):
+        i = index[k]
+        v = np_max(speed[i], 0.0)
+        acc = acc_max[k] * (1.0 - free[k])
+        desired = s0 + v * headway + v * (v - lead_speed[i]) / denominator[k]
+        ratio = desired / np_max(gap[i], 1e-2)
+        acc = acc - acc_max[k] * (ratio * ratio)
+        acc = np_min(np_max(acc, -brake_max), acc_max[k])
+        if crash_stop and crashed[i]:
+            acc = -speed[i] / dt
+        acceleration[i] = acc
+        if apply:
+            x[i] = x[i] + speed[i] * dt
+            speed[i] = np_max(speed[i] + acc * dt, 0.0)
+
+
+@njit(cache=True)
+def constant_profiles(index, x0, enter, constant_speed, t1, x) -> None:
+    """Positions of the vehicles ``index`` that drive at constant speed, at time t1 [s]."""
+    for k in range(index.shape[0]):
+        x[index[k]] = x0[k] + (t1 - enter[k]) * constant_speed[k]
+
+
+@njit(cache=True)
+def sensed_acceleration(speed, previous_speed, dt, out) -> None:
+    """The accelerations sensed looking back over the step, ``(v - v_previous) / dt`` [m/s²]."""
+    for i in range(speed.shape[0]):
+        out[i] = (speed[i] - previous_speed[i]) / dt
+
+
+@njit(cache=True)
+def mark_collisions(order, lane, present, x, half, crashed) -> None:
+    """Every present vehicle whose body overlaps the next one's in its lane is crashed (both)."""
+    sort_order(order, lane, x)
+    behind = -1
+    for k in range(order.shape[0]):
+        i = order[k]
+        if not present[i]:
+            continue
+        if behind >= 0 and lane[behind] == lane[i] and x[i] - x[behind] < half[i] + half[behind]:
+            crashed[behind] = True
+            crashed[i] = True
+        behind = i
