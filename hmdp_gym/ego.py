@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from hmdp_gym.constants import COMPLETE_TOLERANCE, ELAPSED_DECIMALS, MAX_SPEED, MIN_SPEED, VEHICLE_LENGTH
 from hmdp_gym.hmdp import Mode, mode_acceleration
@@ -116,6 +117,33 @@ def manoeuvre_time_scalar(t: float, start: float) -> float:
     return math.copysign(float(round(scaled)), scaled) / ELAPSED_SCALE
 
 
+@njit(cache=True)
+def _phases(times, start_time, duration, scale) -> tuple[np.ndarray, np.ndarray]:
+    """Fractions of a manoeuvre done at ``times`` [s]: as they are and clipped to [0, 1].
+
+    The manoeuvre time is :func:`manoeuvre_time`'s, rint(x · 10^d) / 10^d with ``scale`` = 10^d.
+    """
+    phases, clipped = np.empty(times.shape[0]), np.empty(times.shape[0])
+    for k in range(times.shape[0]):
+        s = np.rint((times[k] - start_time) * scale) / scale / duration
+        phases[k] = s
+        clipped[k] = 0.0 if s < 0.0 else 1.0 if s > 1.0 else s
+    return phases, clipped
+
+
+@njit(cache=True)
+def _quintic_profile(phases, clipped, cubes, start_lat, span, duration) -> tuple[np.ndarray, np.ndarray]:
+    """Lateral position [m] and speed [m/s] of a quintic path of ``span`` [m] over ``duration`` [s]:
+    :func:`quintic` and :func:`quintic_rate` of an array, with the cubes numpy's."""
+    lat, rate = np.empty(phases.shape[0]), np.empty(phases.shape[0])
+    for k in range(phases.shape[0]):
+        c, s = clipped[k], phases[k]
+        lat[k] = start_lat + span * (cubes[k] * (10.0 - 15.0 * c + 6.0 * (c * c)))
+        inside = 30.0 * (s * s) * ((1.0 - s) * (1.0 - s)) if 0.0 <= s <= 1.0 else 0.0
+        rate[k] = span * inside / duration
+    return lat, rate
+
+
 @dataclass
 class LateralManoeuvre:
     """A quintic path from ``start_lat`` to ``target_lat`` begun at ``start_time`` [m, m, s].
@@ -166,19 +194,10 @@ class LateralManoeuvre:
         """Reference lateral position [m] and speed [m/s] at the absolute times ``times`` (1-d) [s]."""
         if self.duration <= 0.0:
             return np.full(times.shape, float(self.target_lat)), np.zeros(times.shape)
-        phases = [self._phase(t) for t in times.tolist()]
-        clipped = [clip(s, 0.0, 1.0) for s in phases]
-        cubes = np.power(np.array(clipped), 3).tolist()  # numpy's array power, as quintic's s**3
-        span, duration = self.target_lat - self.start_lat, self.duration
-        lat = [
-            self.start_lat + span * (c3 * (10.0 - 15.0 * c + 6.0 * (c * c)))
-            for c, c3 in zip(clipped, cubes, strict=True)
-        ]
-        rate = [
-            span * (30.0 * (s * s) * ((1.0 - s) * (1.0 - s)) if 0.0 <= s <= 1.0 else 0.0) / duration
-            for s in phases
-        ]
-        return np.array(lat), np.array(rate)
+        phases, clipped = _phases(times, self.start_time, self.duration, ELAPSED_SCALE)
+        cubes = np.power(clipped, 3)  # numpy's array power, as quintic's s**3 of an array
+        span = self.target_lat - self.start_lat
+        return _quintic_profile(phases, clipped, cubes, self.start_lat, span, self.duration)
 
     def complete(self, t: float) -> bool:
         # A small tolerance absorbs the rounding of t accumulated over low-level steps.

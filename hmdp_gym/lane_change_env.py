@@ -120,6 +120,7 @@ class LaneChangeEnv(LowLevel, AbstractEnv):
         self.traffic = Traffic(self.scenario, cfg["replay"])
         self._lane_lat = self.traffic.lane * cfg["lane_width"]  # lanes never change [m]
         self._surroundings: Surroundings | None = None
+        self._mask_key: tuple | None = None  # (time, mode, lane, manoeuvre) of the cached action mask
         self.crashed = False
         self._last_hit: int | None = None
         self.goal_reached = False
@@ -164,11 +165,16 @@ class LaneChangeEnv(LowLevel, AbstractEnv):
 
     def action_masks(self) -> np.ndarray:
         """Boolean mask of the modes f allows next (sb3-contrib's MaskablePPO convention)."""
-        return hmdp.allowed_modes(
-            self.mode,
-            lateral_complete=self.reference.lateral_complete(self.time),
-            at_target=self.reference.at_target(self.time),
-        )
+        reference = self.reference
+        key = (self.time, self.mode, reference.lane, reference.manoeuvre)
+        if self._mask_key != key:  # asked for 2-3 times per decision at the same instant
+            lateral_complete, at_target = (
+                reference.lateral_complete(self.time),
+                reference.at_target(self.time),
+            )
+            self._mask = hmdp.allowed_modes(self.mode, lateral_complete=lateral_complete, at_target=at_target)
+            self._mask_key = (self.time, self.mode, reference.lane, reference.manoeuvre)
+        return self._mask.copy()
 
     def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
         if self.scenario is None:

@@ -294,6 +294,7 @@ class MPCController:
         self._sens = np.empty((n, 4, nu))
         self._error = np.empty(3 * n)
         self._weighted = np.empty((3 * n, nu))
+        self._obstacles = np.empty((c["max_obstacles"], 4))  # the obstacles kept, refreshed every call
 
     def _build_solver_settings(self) -> None:
         """OSQP's extension module (the default algebra) and the settings every set-up uses."""
@@ -342,7 +343,10 @@ class MPCController:
         if obstacles.ndim != 2 or obstacles.shape[1] != 4:
             raise ValueError(f"obstacles: expected shape (M, 4), got {obstacles.shape}")
         c = self.config
-        return obstacles[kernels.nearest_in_range(x, obstacles, c["ellipse_range"], c["max_obstacles"])]
+        count = kernels.select_obstacles(
+            x, obstacles, c["ellipse_range"], c["max_obstacles"], self._obstacles
+        )
+        return self._obstacles[:count]
 
     # -- control -----------------------------------------------------------------------------
 

@@ -268,6 +268,15 @@ def nearest_in_range(x, obstacles, ellipse_range, max_obstacles):
 
 
 @njit(cache=True)
+def select_obstacles(x, obstacles, ellipse_range, max_obstacles, out):
+    """The rows of :func:`nearest_in_range`'s obstacles, in its order, into ``out``; returns how many."""
+    indices = nearest_in_range(x, obstacles, ellipse_range, max_obstacles)
+    for k in range(indices.shape[0]):
+        out[k, :] = obstacles[indices[k], :]
+    return indices.shape[0]
+
+
+@njit(cache=True)
 def ellipse_rows(sens, offset, nominal, obstacles, times, shape, rows_used, ax_inputs, lower_ellipse):
     """Fill the ellipse rows ``n·S u + s >= h - n·(offset - p_j)`` of A and l; return the rows used.
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from hmdp_gym.hmdp import N_MODES, Mode
 
@@ -103,43 +104,72 @@ def encode(
     obs[3 + N_MODES : N_EGO - 1] = lc
     obs[N_EGO - 1] = ref_lane
     if len(others):
-        dx = others[:, 0] - ego[0]
-        near = _observed(dx, others[:, 1], perception_distance, vehicles_count)
         rows = obs[N_EGO:].reshape(vehicles_count, N_VEHICLE)
-        k = len(near)
-        rows[:k, 0] = 1.0
-        rows[:k, 1] = dx[near]
-        rows[:k, 2] = others[near, 1] - ego[1]
-        rows[:k, 3] = others[near, 2] - ego[3]
-        rows[:k, 4] = others[near, 3]
-        rows[:k, 5] = lengths[near]
+        ego_row = np.asarray(ego, dtype=float)[[0, 1, 3]]  # x, lat, speed
+        others, lengths = np.asarray(others, dtype=float), np.asarray(lengths, dtype=float)
+        _fill_rows(ego_row, others, lengths, float(perception_distance), rows)
     return obs
 
 
-def _observed(dx: np.ndarray, lat: np.ndarray, perception_distance: float, count: int) -> np.ndarray:
+@njit(cache=True)
+def _by_distance(indices, distance) -> None:
+    """Stable insertion sort of ``indices`` by ``distance[index]``, in place (ties keep their order)."""
+    for k in range(1, indices.shape[0]):
+        item = indices[k]
+        j = k - 1
+        while j >= 0 and distance[item] < distance[indices[j]]:
+            indices[j + 1] = indices[j]
+            j -= 1
+        indices[j + 1] = item
+
+
+@njit(cache=True)
+def _observed(dx, lat, perception_distance, count) -> np.ndarray:
     """Indices of the observed vehicles, nearest first.
 
     The nearest vehicle ahead and behind in each lane come first (so a stopped car beyond a
     dense platoon is never crowded out), then the nearest others by |dx|, up to ``count``.
     """
-    in_range = np.flatnonzero(np.abs(dx) <= perception_distance)
-    by_distance = in_range[np.argsort(np.abs(dx[in_range]), kind="stable")]
-    left = lat[by_distance] > 0.0
-    ahead = dx[by_distance] >= 0.0
-    chosen: list[int] = []
-    for lane_mask in (~left, left):
-        for side in (ahead, ~ahead):
-            first = np.flatnonzero(lane_mask & side)
-            if first.size:
-                chosen.append(int(by_distance[first[0]]))
-    chosen = chosen[:count]
-    for index in by_distance:
-        if len(chosen) >= count:
+    distance = np.abs(dx)
+    in_range = np.flatnonzero(distance <= perception_distance)
+    _by_distance(in_range, distance)
+    chosen = np.empty(count, dtype=np.int64)
+    k = 0
+    for left in (False, True):
+        for ahead in (True, False):
+            for index in in_range:
+                if (lat[index] > 0.0) == left and (dx[index] >= 0.0) == ahead:
+                    if k < count:
+                        chosen[k] = index
+                        k += 1
+                    break
+    for index in in_range:
+        if k >= count:
             break
-        if index not in chosen:
-            chosen.append(int(index))
-    chosen_array = np.array(chosen, dtype=np.int64)
-    return chosen_array[np.argsort(np.abs(dx[chosen_array]), kind="stable")]
+        if not (chosen[:k] == index).any():
+            chosen[k] = index
+            k += 1
+    chosen = chosen[:k]
+    _by_distance(chosen, distance)
+    return chosen
+
+
+@njit(cache=True)
+def _fill_rows(ego, others, lengths, perception_distance, rows) -> None:
+    """The observed vehicles' rows ``[1, dx, dy, dv, acceleration, length]``, nearest first.
+
+    :param ego: ``[x, lat, speed]`` of the ego; ``rows``: out, ``(K, N_VEHICLE)`` zeros
+    """
+    dx = others[:, 0] - ego[0]
+    near = _observed(dx, others[:, 1], perception_distance, rows.shape[0])
+    for k in range(near.shape[0]):
+        j = near[k]
+        rows[k, 0] = 1.0
+        rows[k, 1] = dx[j]
+        rows[k, 2] = others[j, 1] - ego[1]
+        rows[k, 3] = others[j, 2] - ego[2]
+        rows[k, 4] = others[j, 3]
+        rows[k, 5] = lengths[j]
 
 
 def decode(obs: np.ndarray) -> Scene:

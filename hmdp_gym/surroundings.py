@@ -17,7 +17,7 @@ from numba import njit
 
 from hmdp_gym.collision import first_hit
 from hmdp_gym.constants import VEHICLE_LENGTH
-from hmdp_gym.roles import role_gaps
+from hmdp_gym.roles import ROLES, role_slots
 from hmdp_gym.scenarios.schema import LANES
 from hmdp_gym.traffic import Traffic
 
@@ -92,8 +92,12 @@ class Surroundings:
 
     def gaps(self, ego_x: float) -> dict[str, float | None]:
         """Bumper-to-bumper gap to Or, Og and Ob [m] (None where there is none)."""
-        reach = 0.5 * (VEHICLE_LENGTH + self.length)  # centre distance at which bumpers touch [m]
-        return role_gaps(self.table[:, 0] - ego_x, self.lane, reach)
+        x = self.table[:, 0]
+        gaps: dict[str, float | None] = {}
+        for role, j in zip(ROLES, role_slots(x, ego_x, self.lane), strict=True):
+            # |dx| minus the centre distance at which the bumpers touch [m]
+            gaps[role] = None if j < 0 else float(abs(x[j] - ego_x) - 0.5 * (VEHICLE_LENGTH + self.length[j]))
+        return gaps
 
     def leader(self, ego_x: float, in_right: bool, in_left: bool) -> tuple[float, float]:
         """Bumper gap [m] and speed [m/s] of the nearest vehicle ahead (centre at or ahead of the

@@ -122,6 +122,7 @@ class Traffic:
         self._idm_target = np.array([self.profiles[i].speed(0.0) for i in self._idm_index], dtype=float)
         self._idm_target_floor = np.maximum(self._idm_target, 1e-3)
         self._free = np.empty(len(self._idm_index))  # the IDM's free-road term of each
+        self._idm_params: tuple = (None, None)  # ((dt, apply), the kernel's parameters)
         # IDM vehicles whose desired speed varies: (position in the IDM subset, profile).
         self._idm_dynamic = [
             (k, self.profiles[i])
@@ -188,9 +189,11 @@ class Traffic:
         ``acceleration``; with ``apply``, also their Euler step of ``dt`` [s] (crashed ones stop)."""
         kernels.free_ratio(self._idm_index, self.speed, self._idm_targets(), self._free)
         np.power(self._free, IDM_DELTA, out=self._free)  # numpy's power, as idm_acceleration's
-        params = np.array(
-            [IDM_DISTANCE_WANTED, IDM_TIME_WANTED, IDM_BRAKE_MAX, dt, float(apply), float(apply)]
-        )
+        key = (dt, apply)
+        if self._idm_params[0] != key:
+            values = [IDM_DISTANCE_WANTED, IDM_TIME_WANTED, IDM_BRAKE_MAX, dt, float(apply), float(apply)]
+            self._idm_params = (key, np.array(values))
+        params = self._idm_params[1]
         kernels.idm_step(
             self._idm_index,
             self._free,
