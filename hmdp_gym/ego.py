@@ -27,11 +27,12 @@ def bicycle_step(state: np.ndarray, steering: float, acceleration: float, dt: fl
     :param dt: [s]
     :return: the next state, shape ``(4,)``
     """
-    x, lat, heading, speed = state
-    beta = np.arctan(0.5 * np.tan(steering))
-    x = x + speed * np.cos(heading + beta) * dt
-    lat = lat + speed * np.sin(heading + beta) * dt
-    heading = heading + speed * np.sin(beta) / (VEHICLE_LENGTH / 2) * dt
+    x, lat, heading, speed = np.asarray(state, dtype=float).tolist()  # floats: cheap arithmetic
+    # numpy's tan, arctan, cos and sin (its SIMD tan and arctan round unlike the C library's)
+    beta = float(np.arctan(0.5 * np.tan(steering)))
+    x = x + speed * float(np.cos(heading + beta)) * dt
+    lat = lat + speed * float(np.sin(heading + beta)) * dt
+    heading = heading + speed * float(np.sin(beta)) / (VEHICLE_LENGTH / 2) * dt
     speed = min(max(speed + acceleration * dt, MIN_SPEED), MAX_SPEED)
     return np.array([x, lat, heading, speed])
 
@@ -261,11 +262,11 @@ class ModeReference:
             return 0.0
         return np.zeros_like(np.asarray(t, dtype=float))
 
-    def profile(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Reference lateral position [m] and speed [m/s] at the times ``times`` (1-d) [s]."""
+    def profile(self, t: float, dt: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Reference lateral position [m] and speed [m/s] at the times t + k·dt, k < n [s]."""
         if self.manoeuvre is not None:
-            return self.manoeuvre.profile(times)
-        return np.full(times.shape, float(self.lane * self.lane_width)), np.zeros(times.shape)
+            return self.manoeuvre.profile(np.array([t + dt * k for k in range(n)]))
+        return np.full(n, float(self.lane * self.lane_width)), np.zeros(n)
 
     @property
     def acceleration(self) -> float:

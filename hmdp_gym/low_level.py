@@ -140,11 +140,11 @@ class LowLevel:
     def _mpc_step(self, t1: float) -> None:
         horizon, dt = self.controller.horizon, self.dt
         acc = self._commanded_acceleration()
-        times = np.array([t1 + dt * k for k in range(horizon)])
+        step = acc * dt
         ref_speed = np.array(
-            [minimum(maximum(self.ref_speed + acc * dt * k, 0.0), MAX_SPEED) for k in range(1, horizon + 1)]
+            [minimum(maximum(self.ref_speed + step * k, 0.0), MAX_SPEED) for k in range(1, horizon + 1)]
         )
-        ref_lat, ref_lat_rate = self.reference.profile(times)
+        ref_lat, ref_lat_rate = self.reference.profile(t1, dt, horizon)
         steering, acceleration = self.controller.control(
             self.ego_state, ref_lat, ref_lat_rate, ref_speed, self._mpc_obstacles()
         )

@@ -214,13 +214,21 @@ class MPCController:
         self._solver = None  # OSQP's extension solver, set up at the next call
         self.last_plan: np.ndarray | None = None
         self.last_input = np.zeros(2)
-        self.last_prediction: np.ndarray | None = None
+        self._prediction: tuple | None = None
         self.last_status = "unsolved"
         self.last_iterations = 0
         self.last_slack = 0.0
         self.solve_count = 0
         self.fallback_count = 0
         self.approximate_count = 0
+
+    @property
+    def last_prediction(self) -> np.ndarray | None:
+        """States ``(N, 4)`` the linearised model predicts for the last plan (None before a call)."""
+        if self._prediction is None:
+            return None
+        offset, sens, plan = self._prediction
+        return offset + sens @ plan.ravel()
 
     # -- QP data -----------------------------------------------------------------------------
 
@@ -410,7 +418,7 @@ class MPCController:
             self.fallback_count += 1
             plan = nominal_u.copy() if has_plan else self._feedback(state)
         self.last_plan = plan
-        self.last_prediction = offset + sens @ plan.ravel()
+        self._prediction = (offset, sens.copy(), plan)  # last_prediction, computed when asked for
         self.last_input = plan[0].copy()
         return float(plan[0, 0]), float(plan[0, 1])
 
@@ -450,7 +458,7 @@ class MPCController:
         self.last_status = info.status
         self.last_iterations = info.iter
         solution = self._solver.solution.x
-        if not math.isfinite(solution.sum()):
+        if not math.isfinite(np.add.reduce(solution)):  # ndarray.sum's reduction, without its wrapper
             self._solver = None  # set up afresh at the next call: no warm start from NaNs
             return None
         if self.last_status not in ACCEPTED_STATUS:
@@ -459,7 +467,7 @@ class MPCController:
             if info.prim_res > self.config["solver_accept_residual"]:
                 return None
             self.approximate_count += 1
-        self.last_slack = float(solution[self.n_inputs :].max()) if self.n_slacks else 0.0
+        self.last_slack = float(np.maximum.reduce(solution[self.n_inputs :])) if self.n_slacks else 0.0
         plan = np.empty((self.horizon, 2))
         kernels.clip_plan(solution, self._lower_inputs, self._upper_inputs, plan)
         return plan

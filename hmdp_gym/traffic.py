@@ -115,6 +115,8 @@ class Traffic:
         self._order = np.arange(self.n)  # (lane, x, index) order, kept sorted by the kernels
         self._gap = np.empty(self.n)  # bumper gap to each vehicle's leader [m]
         self._lead_speed = np.empty(self.n)  # its speed [m/s]
+        # The kernels' view of the vehicles (arrays updated in place, never rebound).
+        self._vehicles = (self._order, self.lane, self.present, self.x, self.speed, self.half)
         self._previous_speed = np.empty(self.n)
         self._idm_index = np.flatnonzero([v.behavior == "idm" for v in specs])
         self._idm_acc_max = self.acc_max[self._idm_index]
@@ -135,9 +137,8 @@ class Traffic:
             [i for i in profile_index.tolist() if self.profiles[i].is_constant], dtype=np.int64
         )
         self._profile_dynamic = [int(i) for i in profile_index if not self.profiles[i].is_constant]
-        self._constant_x0 = self._x0[self._profile_constant]
-        self._constant_speed = self.speed[self._profile_constant]
-        self._constant_enter = self.enter[self._profile_constant]
+        constant = self._profile_constant
+        self._constant = (constant, self._x0[constant], self.enter[constant], self.speed[constant])
         self._initial_index = np.array([*profile_index.tolist(), *self.replay.index], dtype=np.int64)
 
     def _initial_acceleration(self) -> np.ndarray:
@@ -146,7 +147,10 @@ class Traffic:
             acc[i] = self.profiles[i].acceleration(0.0)
         if len(self._idm_index):
             self._leaders(None)
-            self._idm(acc, apply=False, dt=1.0)
+            self._free_terms()
+            kernels.idm_step(
+                self._idm_arguments(acc, 1.0, apply=False), self._gap, self._lead_speed, self.x, self.speed
+            )
         return acc
 
     def _idm_targets(self) -> np.ndarray:
@@ -158,23 +162,30 @@ class Traffic:
             target[k] = profile.speed(self.time)
         return np.maximum(target, 1e-3)
 
+    def _free_terms(self) -> None:
+        """Fill ``_free``: the IDM's free-road term ``(max(v, 0) / v0)**4`` of each IDM vehicle now."""
+        kernels.free_ratio(self._idm_index, self.speed, self._idm_targets(), self._free)
+        np.power(self._free, IDM_DELTA, out=self._free)  # numpy's power, as idm_acceleration's
+
+    def _idm_arguments(self, acceleration: np.ndarray, dt: float, apply: bool) -> tuple:
+        """:func:`~hmdp_gym.traffic_kernels.idm_step`'s ``idm`` (its parameters cached), the
+        accelerations written to ``acceleration``, a step of ``dt`` [s] applied or not."""
+        key = (dt, apply)
+        if self._idm_params[0] != key:
+            values = [IDM_DISTANCE_WANTED, IDM_TIME_WANTED, IDM_BRAKE_MAX, dt, float(apply), float(apply)]
+            self._idm_params = (key, np.array(values))
+        free = (self._idm_index, self._free, self._idm_acc_max, self._idm_denominator)
+        return (*free, self.crashed, self._idm_params[1], acceleration)
+
+    def _occupancy(self, ego: EgoOccupancy | None) -> np.ndarray:
+        """The ego as the leader search takes it: ``[x, speed, half length, in lane 0, in lane 1]``."""
+        if ego is None:
+            return np.array([0.0, 0.0, EGO_HALF_LENGTH, 0.0, 0.0])
+        return np.array([ego[0], ego[1], EGO_HALF_LENGTH, float(ego[2][0]), float(ego[2][1])])
+
     def _leaders(self, ego: EgoOccupancy | None) -> None:
         """Fill ``_gap`` and ``_lead_speed``: each vehicle's leader now (inf gap if none)."""
-        if ego is None:
-            occupancy = np.array([0.0, 0.0, EGO_HALF_LENGTH, 0.0, 0.0])
-        else:
-            occupancy = np.array([ego[0], ego[1], EGO_HALF_LENGTH, float(ego[2][0]), float(ego[2][1])])
-        kernels.leaders(
-            self._order,
-            self.lane,
-            self.present,
-            self.x,
-            self.speed,
-            self.half,
-            occupancy,
-            self._gap,
-            self._lead_speed,
-        )
+        kernels.leaders(self._vehicles, self._occupancy(ego), self._gap, self._lead_speed)
 
     def _leader_gaps(self, ego: EgoOccupancy | None) -> tuple[np.ndarray, np.ndarray]:
         """Bumper-to-bumper gap [m] and speed [m/s] of each vehicle's leader (inf gap if none).
@@ -184,46 +195,20 @@ class Traffic:
         self._leaders(ego)
         return self._gap.copy(), self._lead_speed.copy()
 
-    def _idm(self, acceleration: np.ndarray, apply: bool, dt: float) -> None:
-        """IDM accelerations of the IDM vehicles behind the leaders of :meth:`_leaders` into
-        ``acceleration``; with ``apply``, also their Euler step of ``dt`` [s] (crashed ones stop)."""
-        kernels.free_ratio(self._idm_index, self.speed, self._idm_targets(), self._free)
-        np.power(self._free, IDM_DELTA, out=self._free)  # numpy's power, as idm_acceleration's
-        key = (dt, apply)
-        if self._idm_params[0] != key:
-            values = [IDM_DISTANCE_WANTED, IDM_TIME_WANTED, IDM_BRAKE_MAX, dt, float(apply), float(apply)]
-            self._idm_params = (key, np.array(values))
-        params = self._idm_params[1]
-        kernels.idm_step(
-            self._idm_index,
-            self._free,
-            self._idm_acc_max,
-            self._idm_denominator,
-            self._gap,
-            self._lead_speed,
-            self.crashed,
-            params,
-            self.x,
-            self.speed,
-            acceleration,
-        )
-
     def step(self, dt: float, ego: EgoOccupancy | None = None) -> None:
         """Advance all vehicles by ``dt`` [s]; ``ego`` as in :meth:`_leader_gaps`."""
-        self._previous_speed[:] = self.speed
         replay = self.replay
         if replay:
             replay.react(self.x.tolist(), self.lane.tolist(), self.present.tolist(), ego)
-        if len(self._idm_index) or replay.switched:
-            self._leaders(ego)
-        if len(self._idm_index):
-            self._idm(self.acceleration, apply=True, dt=dt)
+        self._free_terms()
+        t1 = self.time + dt
+        idm = self._idm_arguments(self.acceleration, dt, apply=True)
+        leader = (self._gap, self._lead_speed)
+        kernels.advance(
+            self._vehicles, self._occupancy(ego), *leader, idm, self._constant, t1, self._previous_speed
+        )
         if replay.switched:
             self._switched_step(dt)
-        t1 = self.time + dt
-        kernels.constant_profiles(
-            self._profile_constant, self._constant_x0, self._constant_enter, self._constant_speed, t1, self.x
-        )
         for i in self._profile_dynamic:
             self.x[i] = self._x0[i] + self.profiles[i].distance(self.enter[i], t1)
             self.speed[i] = self.profiles[i].speed(t1)
@@ -260,4 +245,4 @@ class Traffic:
 
     def mark_same_lane_collisions(self) -> None:
         """Vehicles whose bodies overlap in a lane are crashed (they stop)."""
-        kernels.mark_collisions(self._order, self.lane, self.present, self.x, self.half, self.crashed)
+        kernels.mark_collisions(self._vehicles, self.crashed)

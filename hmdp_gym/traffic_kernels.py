@@ -59,12 +59,15 @@ def sort_order(order, lane, x) -> None:
 
 
 @njit(cache=True)
-def leaders(order, lane, present, x, speed, half, ego, gap, lead_speed) -> None:
+def leaders(vehicles, ego, gap, lead_speed) -> None:
     """Bumper gap to each vehicle's leader in its lane [m] and the leader's speed [m/s] (inf, 0 if none).
 
-    The ego, ``ego = [x, speed, half length, in lane 0, in lane 1]`` [m, m/s, m, -, -], is a leader
-    in the lanes it overlaps; it goes after every vehicle at its x. Absent vehicles are skipped.
+    :param vehicles: ``(order, lane, present, x, speed, half length)`` of every vehicle [-, -, -,
+        m, m/s, m]; ``order`` is re-sorted
+    :param ego: ``[x, speed, half length, in lane 0, in lane 1]`` [m, m/s, m, -, -]: a leader in
+        the lanes it overlaps, after every vehicle at its x. Absent vehicles are skipped.
     """
+    order, lane, present, x, speed, half = vehicles
     sort_order(order, lane, x)
     gap[:] = math.inf
     lead_speed[:] = 0.0
@@ -99,15 +102,18 @@ def free_ratio(index, speed, target, out) -> None:
 
 
 @njit(cache=True)
-def idm_step(index, free, acc_max, denominator, gap, lead_speed, crashed, params, x, speed, acceleration):
-    """One IDM step of the vehicles ``index``, or (``params[5] == 0``) only their accelerations.
+def idm_step(idm, gap, lead_speed, x, speed) -> None:
+    """One IDM step of the IDM vehicles, or (``params[5] == 0``) only their accelerations.
 
-    :param free: the free-road term ``(max(v, 0) / v0)**4`` of each, computed by numpy
-    :param params: ``[s0, T, braking limit, dt, crash stop, apply]`` [m, s, m/s², s, -, -]:
-        with ``crash stop`` a crashed vehicle stops within the step; with ``apply`` the Euler
-        step (position first, then speed) is applied to ``x`` and ``speed``
-    :param acceleration: out, the accelerations [m/s²]
+    :param idm: ``(index, free, acc_max, denominator, crashed, params, acceleration)``: the
+        vehicles, their free-road terms ``(max(v, 0) / v0)**4`` (computed by numpy), a_max
+        [m/s²] and 2·sqrt(a_max·b) [m/s²] of each; every vehicle's crash flag; ``[s0, T,
+        braking limit, dt, crash stop, apply]`` [m, s, m/s², s, -, -] (with ``crash stop`` a
+        crashed vehicle stops within the step; with ``apply`` the Euler step, position first,
+        then speed, is applied to ``x`` and ``speed``); out, every vehicle's acceleration [m/s²]
+    :param gap, lead_speed: every vehicle's leader (:func:`leaders`)
     """
+    index, free, acc_max, denominator, crashed, params, acceleration = idm
     s0, headway, brake_max, dt = params[0], params[1], params[2], params[3]
     crash_stop, apply = params[4] != 0.0, params[5] != 0.0
     for k in range(index.shape[0]):
@@ -134,6 +140,23 @@ def constant_profiles(index, x0, enter, constant_speed, t1, x) -> None:
 
 
 @njit(cache=True)
+def advance(vehicles, ego, gap, lead_speed, idm, constant, t1, previous_speed):
+    """The step of :class:`~hmdp_gym.traffic.Traffic` that needs no Python: keep the speeds now,
+    find the leaders (:func:`leaders`), step the IDM vehicles (:func:`idm_step`) and place the
+    constant-speed ones at t1 (:func:`constant_profiles`).
+
+    :param idm: :func:`idm_step`'s first argument; ``constant``: :func:`constant_profiles`'s
+        arguments before ``t1``; the others as :func:`leaders`'
+    """
+    x, speed = vehicles[3], vehicles[4]
+    previous_speed[:] = speed
+    leaders(vehicles, ego, gap, lead_speed)
+    idm_step(idm, gap, lead_speed, x, speed)
+    constant_index, x0, enter, constant_speed = constant
+    constant_profiles(constant_index, x0, enter, constant_speed, t1, x)
+
+
+@njit(cache=True)
 def sensed_acceleration(speed, previous_speed, dt, out) -> None:
     """The accelerations sensed looking back over the step, ``(v - v_previous) / dt`` [m/s²]."""
     for i in range(speed.shape[0]):
@@ -141,8 +164,12 @@ def sensed_acceleration(speed, previous_speed, dt, out) -> None:
 
 
 @njit(cache=True)
-def mark_collisions(order, lane, present, x, half, crashed) -> None:
-    """Every present vehicle whose body overlaps the next one's in its lane is crashed (both)."""
+def mark_collisions(vehicles, crashed) -> None:
+    """Every present vehicle whose body overlaps the next one's in its lane is crashed (both).
+
+    :param vehicles: as :func:`leaders`'
+    """
+    order, lane, present, x, _, half = vehicles
     sort_order(order, lane, x)
     behind = -1
     for k in range(order.shape[0]):

@@ -54,7 +54,8 @@ class Runner:
 
     def _action(self) -> int:
         if self.masked:
-            return int(self.rng.choice(np.flatnonzero(self.env.unwrapped.action_masks())))
+            valid = np.flatnonzero(self.env.unwrapped.action_masks())
+            return int(valid[self.rng.integers(len(valid))])
         return int(self.env.action_space.sample())
 
     def run(self, seconds: float) -> None:

@@ -60,6 +60,8 @@ class SpeedProfile:
 
     def speed(self, t: float) -> float:
         """v(t) [m/s]; held at the first value before the first breakpoint."""
+        if len(self.times) == 1:  # np.interp's answer for one breakpoint, without its cost
+            return float(self.speeds[0])
         return float(np.interp(t, self.times, self.speeds))
 
     def distance(self, t0: float, t1: float) -> float:
