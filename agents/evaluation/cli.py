@@ -33,13 +33,14 @@ from agents.evaluation.plots import episode_id, make_plots
 from agents.evaluation.report import write_csv, write_markdown
 from agents.evaluation.report_html import write_report
 from agents.evaluation.run_record import check_resume, finish_run, read_run, start_run, write_run
-from agents.evaluation.runner import EpisodeError, run_process, run_ray
+from agents.evaluation.runner import EpisodeError, run_ray
 from agents.evaluation.statistics import summarise
 from agents.evaluation.store import EPISODES_FILE, EpisodesFileError, EpisodeWriter, read_episodes
 from agents.evaluation.tasks import AFTER_GOAL_DEFAULT, SUITES, plan_tasks, task_of_record
 from agents.evaluation.terminal import print_summary
-from agents.evaluation.validation import Setup, check_timeline_episode, validate
+from agents.evaluation.validation import Setup, check_arguments, check_timeline_episode, probe_agents
 from agents.evaluation.videos import write_videos
+from agents.evaluation.workers import Workers
 from hmdp_gym.config import AFTER_GOAL
 from hmdp_gym.scenarios import adversarial_kinds
 
@@ -197,7 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 # --------------------------------------------------------------------------- the run
-def _execute(args, tasks, remaining, done, episodes_file: Path, workers: int) -> int:
+def _execute(args, tasks, remaining, done, episodes_file: Path, workers: int, pool: Workers | None) -> int:
     """Run the remaining tasks, each record appended as it finishes; 0, or the exit status."""
     from tqdm import tqdm
 
@@ -221,7 +222,7 @@ def _execute(args, tasks, remaining, done, episodes_file: Path, workers: int) ->
             if args.backend == "ray":
                 run_ray(remaining, workers, args.address, on_result)
             else:
-                run_process(remaining, workers, on_result)
+                pool.run(remaining, on_result)
         except KeyboardInterrupt:
             progress.close()
             print(
@@ -242,8 +243,9 @@ def _execute(args, tasks, remaining, done, episodes_file: Path, workers: int) ->
     return 0
 
 
-def _report(args, setup: Setup, run: dict) -> tuple[list[dict], list[Path], list]:
-    """Tables, plots, videos and report.html over every episode in ``episodes.jsonl``.
+def _report(args, setup: Setup, run: dict, pool: Workers | None) -> tuple[list[dict], list[Path], list]:
+    """Tables, plots, videos and report.html over every episode in ``episodes.jsonl`` (plots and
+    videos shared out over the benchmark's processes).
 
     Returns the per agent x suite rows, the plots and the videos written.
     """
@@ -254,11 +256,11 @@ def _report(args, setup: Setup, run: dict) -> tuple[list[dict], list[Path], list
     write_csv(out / "summary.csv", rows)
     write_csv(out / "summary_by_setting.csv", setting_rows)
     write_markdown(out / "summary.md", rows, setting_rows, run, records)
-    plots = [] if args.no_plots else make_plots(out, records, rows, setting_rows, args.timeline_episode)
+    plots = [] if args.no_plots else make_plots(out, records, rows, setting_rows, args.timeline_episode, pool)
     task_of = partial(
         task_of_record, files=run["scenario_files"], after_goal=args.after_goal, models=setup.models
     )
-    videos = write_videos(out, records, args.video, task_of) if args.video else []
+    videos = write_videos(out, records, args.video, task_of, pool) if args.video else []
     write_report(out, rows, setting_rows, records, run, plots, videos, provenance.versions())
     return rows, plots, videos
 
@@ -298,7 +300,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.list:
         print(benchmark_catalogue())
         return 0
-    setup = validate(parser, args)
+    setup = check_arguments(parser, args)
+    # The worker processes start now and boot while the agents are probed.
+    pool = Workers(setup.workers) if args.backend == "process" else None
+    try:
+        status = _run(parser, args, argv, setup, pool)
+    except BaseException:
+        if pool is not None:
+            pool.stop()
+        raise
+    if pool is not None:
+        pool.close()
+    return status
+
+
+def _run(parser, args, argv, setup: Setup, pool: Workers | None) -> int:
+    """The run after the quick argument checks: probe, plan, episodes, report."""
+    probe_agents(parser, args, setup)
     for name, reason in setup.skipped:
         print(f"note: skipping agent {name}: {reason}", file=sys.stderr)
     tasks, existing, previous = _plan(parser, args, setup)
@@ -314,7 +332,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         file=sys.stderr,
     )
     start = time.perf_counter()
-    status = _execute(args, tasks, remaining, done, setup.out / EPISODES_FILE, workers)
+    status = _execute(args, tasks, remaining, done, setup.out / EPISODES_FILE, workers, pool)
     wall = time.perf_counter() - start
     ran = len(done & {task.key for task in remaining})
     facts = {"episodes_run": ran, "wall_time_s": round(wall, 3), "workers": workers, "backend": args.backend}
@@ -322,7 +340,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     write_run(setup.out, run)
     if status:
         return status
-    rows, plots, videos = _report(args, setup, run)
+    rows, plots, videos = _report(args, setup, run, pool)
     print(
         f"\n{ran} episodes run in {wall:.1f} s wall time ({workers} {'workers' if workers > 1 else 'worker'}, "
         f"backend {args.backend}); the summary covers all {sum(r['episodes'] for r in rows)} episodes in {setup.out}/",

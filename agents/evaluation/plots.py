@@ -42,38 +42,52 @@ def make_plots(
     rows: Sequence[dict],
     setting_rows: Sequence[dict],
     timeline: str | None,
+    pool=None,
 ) -> list[Path]:
     """Write ``plots/*.png`` from the episode records and summary rows; returns the files written.
 
     :param timeline: the episode (``suite/setting/index``) of ``timeline.png``; None: the most critical
+    :param pool: an :class:`~agents.evaluation.workers.Workers` to draw the plots side by side
     """
+    plots = out / "plots"
+    plots.mkdir(exist_ok=True)
+    jobs = [("rates", plot_rates, (rows,))]
+    for metric, title in (("collision_rate", "Collision rate"), ("success_rate", "Success rate")):
+        jobs.append((metric, plot_rate_table, (setting_rows, metric, title)))
+    for metric, label, clip in (
+        ("min_ttc", "minimum time to collision [s] (clipped at 10 s)", 10.0),
+        ("time_to_goal", "time to goal [s] (successful episodes)", None),
+    ):
+        jobs.append((metric, plot_distribution, (_with(records, metric), metric, label, clip)))
+    episode = timeline or critical_episode(records)
+    if episode is not None:
+        jobs.append(("timeline", plot_timeline, ([r for r in records if episode_id(r) == episode], episode)))
+    jobs = [(plots / f"{name}.png", draw, arguments) for name, draw, arguments in jobs]
+    written = pool.map(draw_plot, jobs) if pool is not None else [draw_plot(job) for job in jobs]
+    return [path for path in written if path is not None]
+
+
+def draw_plot(job: tuple) -> Path | None:
+    """Draw one plot, ``(path, function, arguments)``, and save it at ``path``; None if it has no data."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    plots = out / "plots"
-    plots.mkdir(exist_ok=True)
-    figures = {"rates": plot_rates(plt, rows)}
-    for metric, title in (("collision_rate", "Collision rate"), ("success_rate", "Success rate")):
-        figures[metric] = plot_rate_table(plt, setting_rows, metric, title)
-    for metric, label, clip in (
-        ("min_ttc", "minimum time to collision [s] (clipped at 10 s)", 10.0),
-        ("time_to_goal", "time to goal [s] (successful episodes)", None),
-    ):
-        figures[metric] = plot_distribution(plt, records, metric, label, clip)
-    episode = timeline or critical_episode(records)
-    if episode is not None:
-        figures["timeline"] = plot_timeline(plt, [r for r in records if episode_id(r) == episode], episode)
-    written = []
-    for name, fig in figures.items():
-        if fig is None:
-            continue
-        path = plots / f"{name}.png"
-        fig.savefig(path, dpi=DPI, bbox_inches="tight")
-        plt.close(fig)
-        written.append(path)
-    return written
+    path, draw, arguments = job
+    fig = draw(plt, *arguments)
+    if fig is None:
+        return None
+    fig.savefig(path, dpi=DPI, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def _with(records: Sequence[dict], metric: str) -> list[dict]:
+    """What a distribution plot reads of the records: agent, suite and the metric (less to send)."""
+    return [
+        {"agent": r["agent"], "suite": r["suite"], "metrics": {metric: r["metrics"][metric]}} for r in records
+    ]
 
 
 def _agents(rows: Sequence[dict]) -> list[str]:

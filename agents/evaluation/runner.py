@@ -1,4 +1,5 @@
-"""Running benchmark tasks: one episode's record, in this process, in worker processes or on Ray.
+"""Running benchmark tasks: one episode's record, here or on Ray (local processes:
+:mod:`agents.evaluation.workers`).
 
 Workers run one BLAS/torch thread each, so N workers use N cores; results do not depend on the
 number of workers, since every episode's seed comes from its task.
@@ -7,9 +8,7 @@ number of workers, since every episode's seed comes from its task.
 from __future__ import annotations
 
 import itertools
-import os
 import sys
-import threading
 import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -100,81 +99,6 @@ def run_task(task: EpisodeTask) -> dict:
 
 THREAD_VARIABLES = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 """Worker environment: one BLAS thread each (set before numpy loads), so N workers use N cores."""
-
-
-def _worker_init() -> None:
-    """Set up a worker process: quiet warnings, and exit once the benchmark process is gone.
-
-    The benchmark process is ``multiprocessing.parent_process()`` (also under forkserver, where
-    the OS parent is the fork server, which lives on while its children do).
-    """
-    import multiprocessing.connection
-
-    warnings.filterwarnings("ignore")
-    parent = multiprocessing.parent_process()
-    if parent is None:  # pragma: no cover - not started by multiprocessing
-        return
-
-    def watch() -> None:  # a killed benchmark would otherwise leave its workers blocked for ever
-        multiprocessing.connection.wait([parent.sentinel])
-        os._exit(1)
-
-    threading.Thread(target=watch, name="parent-watchdog", daemon=True).start()
-
-
-PRELOAD = (
-    "agents.evaluation.runner",
-    "hmdp_gym.lane_change_env",
-    "agents.planning.hmdp_mpc",
-    "agents.planning.rule_based",
-)
-"""Modules a forkserver imports once for all workers (numpy, gymnasium, highway-env, OSQP, ...)."""
-
-
-def _context(multiprocessing):
-    """A fresh-interpreter start method: forkserver with the heavy imports preloaded (Linux), else spawn.
-
-    Never plain fork: the benchmark process may hold threads (tqdm, torch) that fork would copy.
-    """
-    if "forkserver" in multiprocessing.get_all_start_methods():
-        context = multiprocessing.get_context("forkserver")
-        context.set_forkserver_preload(list(PRELOAD))
-        return context
-    return multiprocessing.get_context("spawn")  # pragma: no cover - not Linux
-
-
-def run_process(tasks: Sequence[EpisodeTask], workers: int, on_result: Callable[[dict], None]) -> None:
-    """Run the tasks in this process (1 worker) or in ``workers`` worker processes."""
-    if workers <= 1:
-        for task in tasks:
-            on_result(run_task(task))
-        return
-    import multiprocessing
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-
-    context = _context(multiprocessing)
-    saved = {name: os.environ.get(name) for name in THREAD_VARIABLES}
-    os.environ.update(THREAD_VARIABLES)  # inherited by the workers before they import numpy
-    executor = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_worker_init)
-    queue = iter(tasks)
-    try:
-        # A bounded number in flight: little is lost or left running when the run is stopped.
-        pending = {executor.submit(run_task, task) for task in itertools.islice(queue, 2 * workers)}
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for future in done:
-                on_result(future.result())
-                pending |= {executor.submit(run_task, task) for task in itertools.islice(queue, 1)}
-    except BaseException:
-        executor.shutdown(wait=False, cancel_futures=True)
-        raise
-    finally:
-        for name, value in saved.items():
-            if value is None:
-                os.environ.pop(name, None)
-            else:
-                os.environ[name] = value
-    executor.shutdown(wait=True)
 
 
 def run_ray(

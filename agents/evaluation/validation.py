@@ -1,5 +1,7 @@
 """The benchmark's argument checks: every argument is checked before any episode runs, and a bad
-one fails with ``parser.error`` (exit 2) naming it."""
+one fails with ``parser.error`` (exit 2) naming it: first the quick checks
+(:func:`check_arguments`), then whether every agent can be built (:func:`probe_agents`, while the
+worker processes start)."""
 
 from __future__ import annotations
 
@@ -154,18 +156,24 @@ def _probe_agents(parser, args, agents: list[str], models: dict) -> list[tuple[s
     return skipped
 
 
-def validate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Setup:
-    """Check every argument before any episode runs; ``parser.error`` (exit 2) names the bad one."""
+def check_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Setup:
+    """Check every argument but whether the agents can be built (:func:`probe_agents`), quickly;
+    ``parser.error`` (exit 2) names the bad one."""
     agents = _check_agents(parser, args)
     suites, files = _check_suites(parser, args)
     _check_execution(parser, args)
     out = _check_out(parser, args)
     models = _check_models(parser, args, agents)
-    skipped = _probe_agents(parser, args, agents, models)
     workers = args.workers if args.workers is not None else arguments.default_workers()
     return Setup(
-        agents=agents, suites=suites, files=files, out=out, workers=workers, skipped=skipped, models=models
+        agents=agents, suites=suites, files=files, out=out, workers=workers, skipped=[], models=models
     )
+
+
+def probe_agents(parser: argparse.ArgumentParser, args: argparse.Namespace, setup: Setup) -> None:
+    """Build every agent of ``setup`` once (the seconds of the env's imports); one that cannot be
+    built fails the run if asked for by name, and is dropped into ``setup.skipped`` otherwise."""
+    setup.skipped = _probe_agents(parser, args, setup.agents, setup.models)
 
 
 def check_timeline_episode(parser: argparse.ArgumentParser, episode: str | None, known: set[str]) -> None:

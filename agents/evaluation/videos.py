@@ -74,25 +74,31 @@ class Video:
 
 
 def write_videos(
-    out: Path, records: Sequence[dict], k: int, task_of: Callable[[dict], EpisodeTask]
+    out: Path, records: Sequence[dict], k: int, task_of: Callable[[dict], EpisodeTask], pool=None
 ) -> list[Video]:
     """MP4s of each agent's ``k`` worst episodes in ``out/videos``; returns them.
 
     :param task_of: the task that ran a record (:func:`agents.evaluation.tasks.task_of_record`)
+    :param pool: an :class:`~agents.evaluation.workers.Workers` to render the videos side by side
     """
     videos = out / "videos"
     videos.mkdir(exist_ok=True)
     agents = sorted({r["agent"] for r in records}, key=lambda a: group_order((a,), ("agent",)))
-    written = []
-    for agent in agents:
-        for record in worst_episodes(records, agent, k):
-            task = task_of(record)
-            path = videos / f"{agent}_{task.suite}_{task.setting}_{task.index}.mp4".replace("/", "-")
-            replay = record_video(task, path)
-            written.append(Video(path, record))
-            if replay["metrics"] != record["metrics"]:
-                print(
-                    f"warning: the re-run of {record['key']} for {path.name} differs from the recorded episode",
-                    file=sys.stderr,
-                )
-    return written
+    chosen = [record for agent in agents for record in worst_episodes(records, agent, k)]
+    jobs = []
+    for record in chosen:
+        task = task_of(record)
+        path = videos / f"{record['agent']}_{task.suite}_{task.setting}_{task.index}.mp4".replace("/", "-")
+        jobs.append((task, path))
+    replays = pool.map(_record_video, jobs) if pool is not None else [_record_video(job) for job in jobs]
+    for record, (_, path), replay in zip(chosen, jobs, replays, strict=True):
+        if replay["metrics"] != record["metrics"]:
+            print(
+                f"warning: the re-run of {record['key']} for {path.name} differs from the recorded episode",
+                file=sys.stderr,
+            )
+    return [Video(path, record) for record, (_, path) in zip(chosen, jobs, strict=True)]
+
+
+def _record_video(job: tuple[EpisodeTask, Path]) -> dict:
+    return record_video(*job)
