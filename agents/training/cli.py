@@ -20,7 +20,7 @@ from agents.evaluation.arguments import check_names
 from agents.evaluation.catalogue import training_catalogue
 from agents.rl.loading import ALGOS
 from agents.training.files import list_checkpoints
-from agents.training.hyperparams import RUN_DEFAULTS, hyperparams
+from agents.training.hyperparams import RUN_DEFAULTS, VEC_ENVS, hyperparams
 
 RESUMABLE = (
     "algo",
@@ -63,6 +63,13 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
         help="override a hyperparameter (VALUE is JSON); repeatable; net_arch=[64,64] sets the policy network",
     )
     group.add_argument("--threads", type=int, default=1, help="torch threads")
+    group.add_argument(
+        "--vec-env",
+        choices=VEC_ENVS,
+        default="auto",
+        help="envs in a process each (subproc) or in the learner's process (dummy); auto: a process each "
+        "when there is a core for each and one for the learner (default: auto; the weights are the same)",
+    )
 
 
 def _env_arguments(parser: argparse.ArgumentParser) -> None:
@@ -298,7 +305,14 @@ def main(argv: list[str] | None = None) -> int:
     from agents.training.trainer import export_run, train
 
     warnings.filterwarnings("ignore", message="rich is experimental")  # tqdm's note on SB3's progress bar
-    train(run, args.out, resume=args.resume, progress_bar=not args.no_progress, threads=args.threads)
+    train(
+        run,
+        args.out,
+        resume=args.resume,
+        progress_bar=not args.no_progress,
+        threads=args.threads,
+        vec_env=args.vec_env,
+    )
     if args.export is not None:
         export_run(args.out, args.export, run["algo"])
     return 0

@@ -37,6 +37,12 @@ DEFAULT_HYPERPARAMS: dict[str, dict[str, Any]] = {
 }
 DEFAULT_HYPERPARAMS["maskable-ppo"] = copy.deepcopy(DEFAULT_HYPERPARAMS["ppo"])
 
+VEC_ENVS = ("auto", "subproc", "dummy")
+"""How the training envs run (``--vec-env``): ``subproc`` a process each (SubprocVecEnv), ``dummy``
+in the learner's process one after the other (DummyVecEnv), ``auto`` a process each only when
+there is a core for each and one for the learner. Throughput only: the envs' outputs, and so the
+weights, are the same either way."""
+
 RUN_DEFAULTS = {
     "timesteps": 100_000,
     "seed": 0,

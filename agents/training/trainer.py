@@ -15,6 +15,7 @@ training envs are seeded from a hash of the run seed, so neither overlaps the be
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import functools
 import json
@@ -60,12 +61,25 @@ def make_env(env_config: dict) -> gym.Env:
     return Monitor(ScaledObservation(env), info_keywords=("success", "crashed"))
 
 
-def make_vec_env(env_config: dict, n_envs: int):
-    """``n_envs`` training envs: a ``DummyVecEnv`` for one, a ``SubprocVecEnv`` for more."""
+def vec_env_kind(kind: str, n_envs: int) -> str:
+    """``"subproc"`` or ``"dummy"`` for ``n_envs`` envs (one env: dummy, a process would only add IPC)."""
+    if n_envs == 1:
+        return "dummy"
+    if kind != "auto":
+        return kind
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        cores = os.cpu_count() or 1
+    return "subproc" if n_envs + 1 <= cores else "dummy"
+
+
+def make_vec_env(env_config: dict, n_envs: int, kind: str = "auto"):
+    """``n_envs`` training envs in a ``SubprocVecEnv`` or a ``DummyVecEnv`` (:func:`vec_env_kind`)."""
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     fns = [functools.partial(make_env, env_config) for _ in range(n_envs)]
-    return SubprocVecEnv(fns) if n_envs > 1 else DummyVecEnv(fns)
+    return SubprocVecEnv(fns) if vec_env_kind(kind, n_envs) == "subproc" else DummyVecEnv(fns)
 
 
 def training_seed(seed: int, num_timesteps: int) -> int:
@@ -158,14 +172,34 @@ def _segment_timing(
     }
 
 
-def train(run: dict, out: Path, resume: bool, progress_bar: bool = True, threads: int = 1) -> dict:
-    """Train (or resume) the run described by ``run`` in ``out``; returns the final config dict."""
+@contextlib.contextmanager
+def _unchecked_distributions():
+    """torch's argument checks of its distributions off: they only check (no value changes), and
+    cost about 5% of a PPO step, a Categorical built and checked at every decision."""
+    from torch.distributions import Distribution
+
+    checked = Distribution._validate_args  # the default, set_default_validate_args' own variable
+    Distribution.set_default_validate_args(False)
+    try:
+        yield
+    finally:
+        Distribution.set_default_validate_args(checked)
+
+
+def train(
+    run: dict, out: Path, resume: bool, progress_bar: bool = True, threads: int = 1, vec_env: str = "auto"
+) -> dict:
+    """Train (or resume) the run described by ``run`` in ``out``; returns the final config dict.
+
+    :param threads: torch threads; ``vec_env``: one of :data:`~agents.training.hyperparams.VEC_ENVS`
+    """
     import torch
 
     torch.set_num_threads(max(1, threads))
     algo, prefix = run["algo"], run["algo"].replace("-", "_")
     out.mkdir(parents=True, exist_ok=True)
-    vec_env = make_vec_env(run["env_overrides"], run["n_envs"])
+    kind = vec_env_kind(vec_env, run["n_envs"])
+    vec_env = make_vec_env(run["env_overrides"], run["n_envs"], kind)
     model, config, history, start_steps = (_resume if resume else _fresh)(run, out, vec_env)
     seed = training_seed(run["seed"], start_steps)
     model.set_random_seed(seed)
@@ -173,6 +207,7 @@ def train(run: dict, out: Path, resume: bool, progress_bar: bool = True, threads
     segment = {
         "start_timestep": start_steps,
         "n_envs": run["n_envs"],
+        "vec_env": kind,
         "started": time.strftime("%Y-%m-%dT%H:%M:%S"),
         "train_seed": seed,
         "cpus": os.cpu_count(),
@@ -192,19 +227,20 @@ def train(run: dict, out: Path, resume: bool, progress_bar: bool = True, threads
         replay_buffer=algo == "dqn",
     )
     wall_start = time.perf_counter()
-    if run["timesteps"] > start_steps:
-        model.learn(
-            total_timesteps=run["timesteps"] - start_steps,
-            callback=[checkpoints, validation, EpisodeStatsCallback()],
-            reset_num_timesteps=not resume,
-            tb_log_name=prefix,
-            progress_bar=progress_bar,
-        )
-    else:
-        print(f"Nothing to train: the checkpoint is at {start_steps} >= --timesteps {run['timesteps']}")
-    learn_s = time.perf_counter() - wall_start
-    in_learn_s = validation.eval_time_s
-    _finish(run, out, model, validation, history)
+    with _unchecked_distributions():
+        if run["timesteps"] > start_steps:
+            model.learn(
+                total_timesteps=run["timesteps"] - start_steps,
+                callback=[checkpoints, validation, EpisodeStatsCallback()],
+                reset_num_timesteps=not resume,
+                tb_log_name=prefix,
+                progress_bar=progress_bar,
+            )
+        else:
+            print(f"Nothing to train: the checkpoint is at {start_steps} >= --timesteps {run['timesteps']}")
+        learn_s = time.perf_counter() - wall_start
+        in_learn_s = validation.eval_time_s
+        _finish(run, out, model, validation, history)
     vec_env.close()
     wall_s = time.perf_counter() - wall_start
     segment.update(_segment_timing(model, start_steps, learn_s, wall_s, validation.eval_time_s, in_learn_s))

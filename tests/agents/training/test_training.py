@@ -89,6 +89,28 @@ def test_short_training_writes_model_config_curve_and_the_model_acts(algo, tmp_p
 
 
 @pytest.mark.slow
+def test_the_envs_in_processes_or_in_the_learner_give_the_same_weights(tmp_path):
+    """--vec-env is throughput only: SubprocVecEnv and DummyVecEnv feed the learner the same data."""
+    import io
+    import zipfile
+
+    import torch
+
+    weights = {}
+    for kind in ("subproc", "dummy"):
+        out = tmp_path / kind
+        argv = ["--algo", "maskable-ppo", "--out", str(out), "--timesteps", "256", "--n-envs", "2",
+                "--vec-env", kind, "--eval-freq", "128", "--eval-episodes", "1", "--hp", "n_steps=64",
+                "--hp", "batch_size=32", "--no-progress"]  # fmt: skip
+        assert main(argv) == 0
+        assert json.loads((out / "config.json").read_text())["segments"][0]["vec_env"] == kind
+        with zipfile.ZipFile(out / "model.zip") as model:
+            weights[kind] = torch.load(io.BytesIO(model.read("policy.pth")), weights_only=True)
+    assert weights["subproc"].keys() == weights["dummy"].keys()
+    assert all(torch.equal(weights["subproc"][k], weights["dummy"][k]) for k in weights["subproc"])
+
+
+@pytest.mark.slow
 def test_resume_after_kill_continues_from_the_checkpoint(tmp_path):
     out = tmp_path / "run"
     target = 1600
