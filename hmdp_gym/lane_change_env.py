@@ -236,7 +236,7 @@ class LaneChangeEnv(AbstractEnv):
         )
         overlapped = _lanes_overlapped(ego_lat, self.config["lane_width"], self.config["vehicle_width"])
         if self.follower is not None:
-            self._follower_step()
+            self._follower_step(t1)
         elif self.controller is None:
             self._ideal_step(t1)
         else:
@@ -281,7 +281,9 @@ class LaneChangeEnv(AbstractEnv):
             if self.crashed:
                 break
 
-    def _follower_step(self) -> None:
+    def _follower_step(self, t1: float) -> None:
+        """A step of the post-goal window: the IDM's acceleration; the MPC low level goes on keeping
+        the lane centre (a lane change that lags its reference still completes)."""
         view = self._view()
         acc = self.follower.acceleration(
             float(self.ego_state[0]),
@@ -291,7 +293,10 @@ class LaneChangeEnv(AbstractEnv):
             view.lane.tolist(),
             view.length.tolist(),
         )
-        self.ego_state, self.ego_acceleration = self.follower.step(self.ego_state, acc, self.dt)
+        if self.controller is None:
+            self.ego_state, self.ego_acceleration = self.follower.step(self.ego_state, acc, self.dt)
+        else:
+            self._mpc_step(t1, acc)
 
     def _phase(self) -> str:
         """The ego's phase now, as :func:`hmdp_gym.metrics.collision_phase` defines it."""
@@ -341,11 +346,12 @@ class LaneChangeEnv(AbstractEnv):
         heading = math.atan2(float(self.reference.lat_rate(t1)), max(float(v1), 1e-6))
         self.ego_state = np.array([float(x1), lat, heading, float(v1)])
 
-    def _mpc_step(self, t1: float) -> None:
+    def _mpc_step(self, t1: float, acc: float | None = None) -> None:
+        """A step of the MPC low level tracking the reference at ``acc`` [m/s²] (default: the mode's)."""
         horizon = self.controller.horizon
         steps = np.arange(horizon + 1)
         times = t1 + self.dt * steps[:-1]
-        acc = self._commanded_acceleration()
+        acc = self._commanded_acceleration() if acc is None else acc
         ref_speed = np.minimum(np.maximum(self.ref_speed + acc * self.dt * steps[1:], 0.0), MAX_SPEED)
         steering, acceleration = self.controller.control(
             self.ego_state,
