@@ -282,8 +282,9 @@ class LaneChangeEnv(AbstractEnv):
                 break
 
     def _follower_step(self, t1: float) -> None:
-        """A step of the post-goal window: the IDM's acceleration; the MPC low level goes on keeping
-        the lane centre (a lane change that lags its reference still completes)."""
+        """A step of the post-goal window: the IDM's acceleration (with the low level's emergency
+        brake); the MPC low level goes on keeping the lane centre (a lane change that lags its
+        reference still completes)."""
         view = self._view()
         acc = self.follower.acceleration(
             float(self.ego_state[0]),
@@ -293,6 +294,7 @@ class LaneChangeEnv(AbstractEnv):
             view.lane.tolist(),
             view.length.tolist(),
         )
+        acc = self._commanded_acceleration(acc)
         if self.controller is None:
             self.ego_state, self.ego_acceleration = self.follower.step(self.ego_state, acc, self.dt)
         else:
@@ -316,21 +318,23 @@ class LaneChangeEnv(AbstractEnv):
             raise ValueError(f"callback: expected a callable or None, got {callback!r}")
         self._low_level_callback = callback
 
-    def _commanded_acceleration(self) -> float:
+    def _commanded_acceleration(self, acceleration: float | None = None) -> float:
         """The longitudinal acceleration the low level applies this step [m/s²] (:mod:`hmdp_gym.braking`).
 
-        With ``emergency_braking`` (default), Braking's is de or harder when the vehicle ahead in
-        its lane needs it, and any mode brakes at the limit when the vehicle ahead in a lane the
-        ego's body overlaps leaves no later chance; without it, the mode's acceleration exactly
-        (the paper's model: de, 0 or ac).
+        ``acceleration`` is what the ego's driver asks for (default: the mode's; in the post-goal
+        window, the IDM's). With ``emergency_braking`` (default), Braking's is de or harder when the
+        vehicle ahead in its lane needs it, and whatever is asked, the low level brakes at the limit
+        when the vehicle ahead in a lane the ego's body overlaps leaves no later chance; without
+        it, what is asked exactly (the paper's model: de, 0 or ac).
         """
         cfg = self.config
-        acceleration = self.reference.acceleration
+        if acceleration is None:
+            acceleration = self.reference.acceleration
         if not cfg["emergency_braking"]:
             return acceleration
         ego_x, ego_lat, speed = float(self.ego_state[0]), float(self.ego_state[1]), float(self.ego_state[3])
         near, limit = self._view(), cfg["emergency_deceleration"]
-        if self.mode == Mode.BRAKING:
+        if self.mode == Mode.BRAKING and self.follower is None:
             gap, leader_speed = _leader(near, near.lane == self.reference.lane, ego_x)
             acceleration = braking_acceleration(speed, gap, leader_speed, cfg["de"], limit)
         right, left = _lanes_overlapped(ego_lat, cfg["lane_width"], cfg["vehicle_width"])

@@ -111,13 +111,11 @@ class WorstCaseDriver:
                 -e.emergency,
             )
             acc = np.where(window, follow, acc)
-        if e.emergency_braking:  # the env's post-goal IDM driver has no emergency brake but its bound
+        if e.emergency_braking:
             lat = batch.lat()
             half, line = 0.5 * self.p.vehicle_width, 0.5 * self.p.lane_width
             gap, speed = worst.leader(k, batch.x, lat - half < line, lat + half > line)
-            acc = np.where(
-                window, acc, emergency_acceleration(acc, batch.v, gap, speed, self.p.dt, e.emergency)
-            )
+            acc = emergency_acceleration(acc, batch.v, gap, speed, self.p.dt, e.emergency)
         return acc
 
     def step(

@@ -109,9 +109,9 @@ class GapAcceptance:
         if not left.m:
             return blocked[0], blocked[1]
         for side, ahead in enumerate((True, False)):
-            j, dist = _nearest(left, k, x, ahead=ahead)
-            present = np.isfinite(dist)
-            gap = np.where(present, dist - left.reach[j], 0.0)
+            j, gap = _nearest(left, k, x, ahead=ahead)
+            present = np.isfinite(gap)
+            gap = np.where(present, gap, 0.0)  # bumper to bumper
             v_j, a_j = left.v_low[j, k], _pick(left.acceleration_at(k), j)
             worst = self.front_clear if ahead else self.rear_clear
             ok = worst(gap, v, v_j, a_j) & self.nominal_clear(gap, v, v_j, a_j, ahead)
@@ -135,9 +135,9 @@ class GapAcceptance:
         right = others.lane_view(0)
         if not right.m:
             return np.zeros(len(x), dtype=bool)
-        j, dist = _nearest(right, k, x, ahead=True)
-        present = np.isfinite(dist)
-        gap = np.where(present, dist - right.reach[j], np.inf)
+        j, gap = _nearest(right, k, x, ahead=True)
+        present = np.isfinite(gap)
+        gap = np.where(present, gap, np.inf)  # bumper to bumper
         v_j = right.v_low[j, k]
         a_low = np.clip(
             _pick(right.acceleration_at(k), j) - self.s.surprise,
@@ -156,9 +156,9 @@ def comfortable(ego: EgoBatch, k, others: OthersPrediction, p: ModelParameters) 
     right = others.lane_view(0)
     if not right.m:
         return np.ones(len(ego), dtype=bool)
-    j, dist = _nearest(right, k, ego.x, ahead=True)
-    present = np.isfinite(dist) & (ego.lat() < 0.5 * p.lane_width)
-    gap = np.where(present, dist - right.reach[j], np.inf)
+    j, gap = _nearest(right, k, ego.x, ahead=True)
+    present = np.isfinite(gap) & (ego.lat() < 0.5 * p.lane_width)
+    gap = np.where(present, gap, np.inf)  # bumper to bumper
     v_j = right.v_low[j, k]
     room = gap - STOP_MARGIN + v_j * v_j / (2.0 * abs(p.de))
     return ~present | (ego.v * ego.v / (2.0 * abs(p.de)) <= room)
