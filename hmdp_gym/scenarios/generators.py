@@ -81,9 +81,10 @@ def validate_settings(value: object, path: str = "traffic_settings") -> list[str
 def paper_scenario() -> dict:
     """The case study of paper section 5.2 (numbers the paper's missing figures left open).
 
-    Or stands 150 m ahead; Og drives 30 m/s, 25 m ahead in the target lane; Ob drives 22 m/s,
-    26 m behind, surges at +10 m/s² from 0.4 s to 1.2 s and eases back to 22 m/s by 2.0 s.
-    Positions are vehicle centres; the gaps to Og and Ob are 20 m and 21 m bumper to bumper.
+    Or stands 150 m ahead; Og drives 30 m/s, 25 m ahead in the target lane; Ob drives 23 m/s,
+    22 m behind, surges at +7 m/s² from 0.4 s to 1.4 s (to 30 m/s) and eases back at −10 m/s²
+    to 22 m/s by 2.2 s. Positions are vehicle centres; the gaps to Og and Ob are 20 m and 17 m
+    bumper to bumper.
     """
     return {
         "name": "paper",
@@ -94,8 +95,8 @@ def paper_scenario() -> dict:
             {
                 "name": "Ob",
                 "lane": "left",
-                "x": -26.0,
-                "speed": [[0.0, 22.0], [0.4, 22.0], [1.2, 30.0], [2.0, 22.0]],
+                "x": -22.0,
+                "speed": [[0.0, 23.0], [0.4, 23.0], [1.4, 30.0], [2.2, 22.0]],
                 "behavior": "profile",
             },
         ],

@@ -63,7 +63,8 @@ def test_rule_based_never_returns_and_comes_closer_to_ob(paper_runs):
     assert rule_infos[1]["hmdp_action"] == "Initiate"
     rule_gap = rule_infos[-1]["metrics"]["min_gap_rear_during_change"]
     hmdp_gap = hmdp_infos[-1]["metrics"]["min_gap_rear_during_change"]
-    assert rule_gap < hmdp_gap
+    d_safe = 15.0  # the paper's safe distance [m]
+    assert rule_gap < d_safe < hmdp_gap  # the rule-based agent comes within it while over the line
 
 
 # ----------------------------------------------------------------------------- theorems (paper section 4)
