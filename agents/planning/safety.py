@@ -49,7 +49,7 @@ class SafetyAssumptions:
     :param surge_acceleration: a follower sensed accelerating harder than this is surging and is
         not trusted to react [m/s²] (highway-env's IDM drivers accelerate at up to 3 m/s²)
     :param margin: bumper gap kept to every vehicle in the worst case [m]
-    :param lateral_margin: added to the ego's half width when deciding which lanes it overlaps
+    :param lateral_margin: added to the ego's half width when deciding which vehicles it could touch
         [m] (its heading turns its corners outwards during a lane change)
     """
 
@@ -146,10 +146,16 @@ class WorstCase:
 
     # ------------------------------------------------------------------ lanes
     def overlapped(self, lats: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Whether the ego's body (with the lateral margin) overlaps the right / left lane, per entry."""
-        half = 0.5 * self.p.vehicle_width + self.assumptions.lateral_margin
-        line = 0.5 * self.p.lane_width
+        """Whether the ego's body overlaps the right / left lane, per entry (a follower there sees
+        it from then on: the traffic's rule, no margin)."""
+        half, line = 0.5 * self.p.vehicle_width, 0.5 * self.p.lane_width
         return lats - half < line, lats + half > line
+
+    def beside(self, lats: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Whether the ego's body, widened by the lateral margin, overlaps the body of a vehicle
+        centred in the right / left lane (of the ego's width), per entry."""
+        reach = self.p.vehicle_width + self.assumptions.lateral_margin
+        return np.abs(lats) < reach, np.abs(lats - self.p.lane_width) < reach
 
     def entries(self, lats: np.ndarray) -> np.ndarray:
         """First grid index at which each trajectory's body overlaps each lane, ``(B, 2)``.
@@ -167,7 +173,8 @@ class WorstCase:
     def collisions(
         self, xs: np.ndarray, lats: np.ndarray, entry: np.ndarray, start: int, margin
     ) -> np.ndarray:
-        """Grid steps at which some vehicle could come within ``margin`` of the ego, ``(K, B)`` bool.
+        """Grid steps at which some vehicle could come within ``margin`` of the ego's body (its
+        width widened by the lateral margin), ``(K, B)`` bool.
 
         :param xs: ego positions on the grid from index ``start`` on, ``(K, B)``
         :param lats: its lateral positions, ``(K, B)``
@@ -175,7 +182,7 @@ class WorstCase:
         :param margin: bumper gap to keep [m], a number or per trajectory ``(B,)``
         """
         k = slice(start, start + xs.shape[0])
-        right, left = self.overlapped(lats)
+        right, left = self.beside(lats)
         bad = np.zeros(xs.shape, dtype=bool)
         rank = np.full(self.n, -1)
         rank[self.followers] = np.arange(len(self.followers))

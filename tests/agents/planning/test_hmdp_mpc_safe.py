@@ -1,0 +1,123 @@
+"""hmdp-mpc-safe: collision-free within its stated assumptions; a verified fallback at every step."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import hmdp_gym
+from agents import make_agent
+from agents.evaluation.rollout import run_episode
+from agents.planning.fail_safe import FailSafeCheck
+from agents.planning.safety import SafetyAssumptions
+from hmdp_gym.scenarios import adversarial_kinds, adversarial_scenario
+
+ASSUMED = SafetyAssumptions()
+SEGMENT = 1.5  # [s] each leg of a drawn speed profile
+
+
+def _profile(v0: float, accelerations: list[float]) -> list[list[float]]:
+    """Breakpoints of a speed profile with these accelerations, one per SEGMENT, speeds kept in [4, 40]."""
+    points, v = [[0.0, v0]], v0
+    for i, a in enumerate(accelerations):
+        v = float(np.clip(v + a * SEGMENT, 4.0, 40.0))
+        points.append([round((i + 1) * SEGMENT, 6), round(v, 6)])
+    return points
+
+
+def _inside(accelerations: list[float]) -> bool:
+    """All accelerations of a scripted vehicle lie in a band no wider than the surprise bound, so
+    whatever was sensed, the acceleration that follows stays within it."""
+    return max(accelerations) - min(accelerations) <= ASSUMED.surprise
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    ego_speed=st.floats(18.0, 28.0),
+    lead_gap=st.floats(8.0, 60.0),
+    lead_dv=st.floats(-4.0, 4.0),
+    lead_accelerations=st.lists(st.floats(-3.0, 2.0), min_size=6, max_size=6),
+    rear_gap=st.floats(8.0, 60.0),
+    rear_dv=st.floats(-4.0, 4.0),
+    obstacle=st.floats(30.0, 80.0),
+)
+def test_no_collision_while_the_others_stay_within_the_assumptions(
+    ego_speed, lead_gap, lead_dv, lead_accelerations, rear_gap, rear_dv, obstacle
+):
+    """Scripted leaders whose accelerations stay within the surprise bound, IDM followers (they
+    react within a simulation step and brake up to 9 m/s²), a stopped obstacle the ego can stop
+    behind at de: hmdp-mpc-safe never collides, before, during or after its lane change."""
+    assert _inside(lead_accelerations)
+    stop = ego_speed**2 / (2.0 * 4.0)  # Braking at de from the start [m]
+    scenario = {
+        "ego": {"lane": "right", "x": 0.0, "speed": ego_speed},
+        "vehicles": [
+            {"name": "Or", "lane": "right", "x": 5.0 + stop + obstacle, "speed": 0.0, "behavior": "profile"},
+            {"name": "Og", "lane": "left", "x": 5.0 + lead_gap, "speed": _profile(ego_speed + lead_dv, lead_accelerations), "behavior": "profile"},
+            {"name": "Ob", "lane": "left", "x": -(5.0 + rear_gap), "speed": ego_speed + rear_dv, "max_acceleration": 3.0},
+            {"name": "F0", "lane": "right", "x": -40.0, "speed": ego_speed, "max_acceleration": 3.0},
+        ],
+        "duration": 10.0,
+    }  # fmt: skip
+    env = gym.make(hmdp_gym.ENV_ID, config={"scenario": scenario})
+    episode = run_episode(env, make_agent("hmdp-mpc-safe", env), seed=0)
+    env.close()
+    assert not episode.metrics["collision"], episode.metrics
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", adversarial_kinds())
+def test_every_accepted_step_keeps_a_verified_fallback_on_the_adversarial_families(kind):
+    """Each decision either takes a plan whose fallback was verified, or follows the fallback
+    verified at the decision before: never the last resort; and nothing collides."""
+    for seed in range(3):
+        env = gym.make(hmdp_gym.ENV_ID, config={"scenario": adversarial_scenario(kind, seed)})
+        episode = run_episode(env, make_agent("hmdp-mpc-safe", env), seed)
+        env.close()
+        sources = [step.diagnostics["fallback_source"] for step in episode.steps]
+        verified = [step.diagnostics["fail_safe"] for step in episode.steps]
+        assert all(ok or source == "stored" for ok, source in zip(verified, sources, strict=True)), (
+            kind,
+            seed,
+        )
+        assert "last-resort" not in sources and not episode.metrics["collision"], (kind, seed)
+
+
+def test_the_safety_check_rejects_going_on_into_a_car_alongside():
+    """Half a second into a lane change beside a car in the target lane: going on is rejected,
+    abandoning it is not, and the fallback of abandoning is returned."""
+    scenario = {
+        "ego": {"lane": "right", "x": 0.0, "speed": 25.0},
+        "vehicles": [{"name": "Side", "lane": "left", "x": 3.0, "speed": 25.0, "behavior": "profile"}],
+        "duration": 5.0,
+    }
+    env = gym.make(hmdp_gym.ENV_ID, config={"scenario": scenario, "low_level": "ideal"})
+    env.reset(seed=0)
+    for _ in range(2):
+        obs, _, _, _, info = env.step(2)  # QLC
+    assert info["mode"] == "QLC" and not info["crashed"]
+    mask, fallbacks = FailSafeCheck.from_config(env.unwrapped.config).safe_modes(obs)
+    assert not mask[2] and mask[4]  # QLC (Maintain) rejected, Return (Abandon) kept
+    assert fallbacks[4] and not fallbacks[2]
+
+
+def test_surprise_bounds_of_the_worst_case():
+    """The worst case widens around the sensed acceleration by the surprise bound, never past the
+    physical limits (a vehicle braking at 9 m/s² may brake at 10, not at 14)."""
+    from agents.planning.abstract_model import parameters_from_config
+    from agents.planning.safety import WorstCase
+    from hmdp_gym.observation import Scene
+
+    p = parameters_from_config(gym.make(hmdp_gym.ENV_ID).unwrapped.config)
+    scene = Scene(
+        lat=0.0, speed=25.0, acceleration=0.0, mode=0, lc_elapsed=0.0, lc_duration=0.0, lc_start_lat=0.0,
+        ref_lane=0, dx=np.array([30.0]), dy=np.array([3.8]), dv=np.array([0.0]),
+        others_acceleration=np.array([-9.0]), others_length=np.array([5.0]),
+    )  # fmt: skip
+    worst = WorstCase(scene, p, 20, ASSUMED)
+    t = 1.0
+    assert worst.low[0, 10] == pytest.approx(30.0 + 25.0 * t - 0.5 * ASSUMED.max_deceleration * t * t)
+    assert worst.high[0, 10] == pytest.approx(30.0 + 25.0 * t - 0.5 * (9.0 - ASSUMED.surprise) * t * t)
