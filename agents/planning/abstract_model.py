@@ -4,10 +4,10 @@ exasurroundingmodel), batched in numpy over many hypotheses at once.
 * :class:`EgoBatch`: B copies of the ego, each with its own mode history: longitudinal double
   integrator with the mode's acceleration (the same step as the env's ideal low level) and the
   quintic lateral reference, stepped at the low-level period T_l.
-* :class:`OthersPrediction`: the surrounding vehicles as double integrators with their sensed
-  acceleration (``"constant-acceleration"``, the paper's) or with any acceleration in a stated
-  range for a stated time (``"interval"``: lower and upper position bounds).
-* :class:`Constraints`: the safety constraints of paper 5.1.3 plus a collision check.
+* :class:`~agents.planning.prediction.OthersPrediction` (``prediction.py``): the surrounding
+  vehicles.
+* :class:`~agents.planning.constraints.Constraints` (``constraints.py``): the safety
+  constraints of paper 5.1.3 plus a collision check.
 
 Positions are relative to the ego's position at the decision instant (x = 0).
 
@@ -26,12 +26,11 @@ from functools import cached_property
 
 import numpy as np
 
-from hmdp_gym.constants import COMPLETE_TOLERANCE, ELAPSED_DECIMALS, MAX_SPEED, VEHICLE_LENGTH
+from hmdp_gym.constants import COMPLETE_TOLERANCE, ELAPSED_DECIMALS, MAX_SPEED
 from hmdp_gym.ego import longitudinal_step
 from hmdp_gym.hmdp import GUARDED_RECOVER, TRANSITIONS, Action, Mode, mode_acceleration
 from hmdp_gym.observation import Scene
 
-PREDICTIONS = ("constant-acceleration", "interval")
 # Mode ids as plain ints: an IntEnum member lookup costs a microsecond in the hot loops.
 CRUISE, BRAKING, QLC, ACCELERATION, RETURN = (int(m) for m in Mode)
 
@@ -282,212 +281,6 @@ def constant_acceleration(x, v, acc, n: int, dt: float, every_speed: bool = Fals
                 xi, vi, _ = longitudinal_step(xi, vi, ai, dt)
                 xs[k, capped], vs[k, capped] = xi, vi
     return (xs, vs) if every_speed else (xs, vs[-1].copy())
-
-
-class OthersPrediction:
-    """Predicted longitudinal positions of the surrounding vehicles on the T_l grid.
-
-    ``low[k, j]`` and ``high[k, j]`` bound vehicle j's centre at time k·T_l [m]; they coincide for
-    the constant-acceleration model. ``lane`` (n,) and ``ahead`` (n,) (ahead of the ego now) are
-    fixed: vehicles keep their lanes. Bumpers touch at the centre distance ``reach`` (n,), (ego
-    length + vehicle j's length) / 2 [m]. ``low_t`` / ``high_t`` are the same bounds vehicle-major,
-    ``(n, steps + 1)``.
-    """
-
-    def __init__(
-        self,
-        scene: Scene,
-        p: ModelParameters,
-        steps: int,
-        prediction: str = "constant-acceleration",
-        acceleration_range: tuple[float, float] = (-6.0, 6.0),
-        interval_duration: float = 1.6,
-        hold: float = np.inf,
-    ) -> None:
-        """:param hold: constant-acceleration: how long the sensed acceleration is held, then the
-        speed [s] (the paper's model: for ever)"""
-        self.hold = hold if prediction == "constant-acceleration" else interval_duration
-        self.dt = p.dt
-        self.lane = scene.lanes(p.lane_width)
-        self.ahead = scene.dx >= 0.0
-        self.n = len(scene.dx)
-        self.reach = 0.5 * (VEHICLE_LENGTH + scene.others_length)
-        times = p.dt * np.arange(steps + 1)[:, None]
-        x0, v0, a = scene.dx[None, :], scene.others_speed[None, :], scene.others_acceleration[None, :]
-        if prediction == "constant-acceleration":
-            self.a_low = self.a_high = a[0]
-            self.low, self.v_low = _double_integrator(x0, v0, a, times, hold)
-            self.high, self.v_high = self.low, self.v_low
-        else:
-            a_low = np.minimum(a, acceleration_range[0])
-            a_high = np.maximum(a, acceleration_range[1])
-            self.a_low, self.a_high = a_low[0], a_high[0]
-            self.low, self.v_low = _double_integrator(x0, v0, a_low, times, interval_duration)
-            self.high, self.v_high = _double_integrator(x0, v0, a_high, times, interval_duration)
-        self.low_t = np.ascontiguousarray(self.low.T)
-        self.high_t = self.low_t if self.high is self.low else np.ascontiguousarray(self.high.T)
-
-    def lane_view(self, lane: int) -> LaneView:
-        """The vehicles of one lane, vehicle-major (cached)."""
-        views = self.__dict__.setdefault("_views", {})
-        if lane not in views:
-            views[lane] = LaneView(self, np.flatnonzero(self.lane == lane))
-        return views[lane]
-
-
-class LaneView:
-    """The predictions of the vehicles of one lane, vehicle-major: ``low[j, k]``, ``(m, steps + 1)``."""
-
-    def __init__(self, others: OthersPrediction, index: np.ndarray) -> None:
-        self.index = index
-        self.m = len(index)
-        self.low = others.low_t[index]
-        self.high = self.low if others.high_t is others.low_t else others.high_t[index]
-        self.v_low = np.ascontiguousarray(others.v_low.T[index])
-        self.v_high = (
-            self.v_low if others.v_high is others.v_low else np.ascontiguousarray(others.v_high.T[index])
-        )
-        self.a_low = others.a_low[index]
-        self.a_high = others.a_high[index]
-        self.ahead = others.ahead[index]
-        self.reach = others.reach[index]
-        self.hold, self.dt = others.hold, others.dt
-
-    def acceleration_at(self, k) -> np.ndarray:
-        """The predicted (lower) acceleration at grid index k [m/s²]: 0 once it is no longer held,
-        ``(m,)``, or ``(m, B)`` for k ``(B,)``."""
-        held = np.asarray(k) * self.dt < self.hold - 1e-9
-        a = self.a_low if np.ndim(k) == 0 else self.a_low[:, None]
-        return np.where(held, a, 0.0)
-
-    def distance(self, k: int | np.ndarray, ego_x: np.ndarray) -> np.ndarray:
-        """Smallest possible |x_j - x_ego| at grid index k (an int, or one per hypothesis ``(B,)``),
-        ``(m, B)`` from ego_x ``(B,)``."""
-        ego = ego_x[None, :]
-        return np.maximum(np.maximum(at_step(self.low, k) - ego, ego - at_step(self.high, k)), 0.0)
-
-
-def at_step(table: np.ndarray, k: int | np.ndarray) -> np.ndarray:
-    """Column k of a vehicle-major table ``(m, steps + 1)``: ``(m, 1)``, or ``(m, B)`` for k ``(B,)``."""
-    return table[:, k, None] if np.ndim(k) == 0 else table[:, k]
-
-
-def _double_integrator(x0, v0, a, times, accelerate_for: float) -> tuple[np.ndarray, np.ndarray]:
-    """(x(t), v(t)) for acceleration ``a`` held ``accelerate_for`` seconds, then constant speed;
-    speed stays in [0, MAX_SPEED] (a vehicle that stops stays stopped)."""
-    t1 = np.minimum(times, accelerate_for)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t_limit = np.where(a < 0.0, v0 / -a, np.where(a > 0.0, (MAX_SPEED - v0) / a, np.inf))
-    t_limit = np.maximum(t_limit, 0.0)
-    t_move = np.minimum(t1, t_limit)
-    x = x0 + v0 * t_move + 0.5 * a * t_move**2
-    v_end = v0 + a * t_move
-    return x + v_end * (times - t_move), np.broadcast_to(v_end, x.shape).copy()
-
-
-class Constraints:
-    """Safety constraints evaluated on predicted states (paper 5.1.3; README, HMDP-MPC).
-
-    * C1: while the ego's centre is in the original lane, the gap to every vehicle ahead in that
-      lane is at least d_safe (bumper to bumper);
-    * C2: if a target-lane vehicle is within d_safe (|gap| <= d_safe) at step i, s(i+1) != QLC;
-    * C3: in every lane the ego's body overlaps, no vehicle comes closer than the collision margin
-      (checked at every low-level sub-step, so vehicles cannot pass through each other unseen).
-    """
-
-    def __init__(self, others: OthersPrediction, p: ModelParameters) -> None:
-        self.others = others
-        self.p = p
-        self.right = others.lane == 0
-        self.left = others.lane == 1
-        self.right_ahead = self.right & others.ahead
-        self.left_view = others.lane_view(1)
-        # Vehicle-major helpers for C1 and C3.
-        self._right_column = self.right[:, None, None]  # (n, 1, 1)
-        self._behind = ~others.ahead[:, None]  # (n, 1)
-        self._lane_column = others.lane[:, None]
-        self._lead = np.flatnonzero(self.right_ahead)
-        self._reach = others.reach[:, None, None]  # (n, 1, 1)
-
-    def qlc_blocked(self, k: int, ego_x: np.ndarray) -> np.ndarray:
-        """C2 at grid index k: (B,) True where a target-lane vehicle is within d_safe."""
-        view = self.left_view
-        if view.m == 0:
-            return np.zeros(len(ego_x), dtype=bool)
-        gap = view.distance(k, ego_x) - view.reach[:, None]
-        return np.logical_or.reduce(gap <= self.p.d_safe, axis=0)
-
-    def followers(self, settled_lane: np.ndarray) -> np.ndarray:
-        """Vehicles behind the ego in the lane it holds without moving laterally, ``(B, n)``.
-
-        They are left out of C3: being rear-ended while wholly in one's lane is the follower's
-        fault (the env's ``collision_at_fault`` uses the same rule), and no action of the ego
-        could prevent it under a worst-case prediction of the follower.
-        """
-        return ~self.others.ahead & (self.others.lane[None, :] == settled_lane[:, None])
-
-    def _gaps(self, k0: int, xs: np.ndarray) -> np.ndarray:
-        """Bumper gap lower bound to every vehicle at sub-steps k0+1 .. k0+K, ``(n, K, B)``."""
-        steps = slice(k0 + 1, k0 + 1 + len(xs))
-        low, high = self.others.low_t[:, steps, None], self.others.high_t[:, steps, None]
-        return np.maximum(np.maximum(low - xs, xs - high), 0.0) - self._reach
-
-    def _watched(self, lats: np.ndarray, settled_lane: np.ndarray) -> np.ndarray:
-        """The vehicles C3 watches at each sub-step, ``(n, K, B)``: lane overlapped, not a follower.
-
-        :param settled_lane: ``(B,)``, or ``(K, B)`` when it changes between sub-steps
-        """
-        p = self.p
-        half = 0.5 * p.vehicle_width
-        in_right = lats - half < 0.5 * p.lane_width  # (K, B)
-        in_left = lats + half > 0.5 * p.lane_width
-        overlapped = np.where(self._right_column, in_right, in_left)
-        settled = settled_lane if settled_lane.ndim == 2 else settled_lane[None, :]
-        follower = self._behind[:, :, None] & (self._lane_column[:, :, None] == settled)  # (n, 1|K, B)
-        return overlapped & ~follower
-
-    def violations(self, k0: int, xs: np.ndarray, lats: np.ndarray, settled_lane: np.ndarray) -> np.ndarray:
-        """C1 or C3 violated at each sub-step k0+1 .. k0+K: ``(K, B)`` bool; xs, lats ``(K, B)``.
-
-        :param settled_lane: per hypothesis, the lane held without lateral motion over the
-            period, or -1 while changing lanes, ``(B,)`` (or ``(K, B)``, per sub-step)
-        """
-        p = self.p
-        if self.others.n == 0:
-            return np.zeros(xs.shape, dtype=bool)
-        close = self._watched(lats, settled_lane) & (self._gaps(k0, xs) < p.collision_margin)
-        bad = np.logical_or.reduce(close, axis=0)
-        if len(self._lead):
-            steps = slice(k0 + 1, k0 + 1 + len(xs))
-            low = self.others.low_t[self._lead, steps, None]
-            high = self.others.high_t[self._lead, steps, None]
-            lead_gap = low - xs - self._reach[self._lead]
-            near = (lats < 0.5 * p.lane_width) & (high >= xs) & (lead_gap < p.d_safe)
-            bad |= np.logical_or.reduce(near, axis=0)
-        return bad
-
-    def violated(self, k0: int, xs: np.ndarray, lats: np.ndarray, settled_lane: np.ndarray) -> np.ndarray:
-        """C1 or C3 violated over sub-steps k0+1 .. k0+K: (B,) bool; xs, lats ``(K, B)``.
-
-        :param settled_lane: per hypothesis, the lane held without lateral motion over the
-            period, or -1 while changing lanes, ``(B,)``
-        """
-        return np.logical_or.reduce(self.violations(k0, xs, lats, settled_lane), axis=0)
-
-    def clearance(self, k0: int, xs: np.ndarray, lats: np.ndarray, settled_lane: np.ndarray) -> np.ndarray:
-        """Smallest signed bumper gap [m] to a vehicle that C3 watches over the period, ``(B,)``.
-
-        Signed by the side the vehicle was on at the decision: driving into (or through) a
-        vehicle ahead makes the gap ever more negative, so deeper collisions rank worse.
-        """
-        b = xs.shape[1]
-        if self.others.n == 0:
-            return np.full(b, np.inf)
-        steps = slice(k0 + 1, k0 + 1 + len(xs))
-        low, high = self.others.low_t[:, steps, None], self.others.high_t[:, steps, None]
-        signed = np.where(self._behind[:, :, None], xs - high, low - xs) - self._reach
-        gap = np.where(self._watched(lats, settled_lane), signed, np.inf)
-        return np.minimum.reduce(gap.reshape(-1, b), axis=0)
 
 
 def action_labels(modes: list[int], start: int) -> list[str]:

@@ -23,9 +23,9 @@ from agents.planning.abstract_model import (
     RETURN,
     EgoBatch,
     ModelParameters,
-    OthersPrediction,
 )
 from agents.planning.fallback import Ending
+from agents.planning.prediction import OthersPrediction
 from agents.planning.rule_based import _Q, _S, _nearest
 from agents.planning.safety import SafetyAssumptions
 from hmdp_gym.braking import STOP_MARGIN

@@ -35,18 +35,17 @@ from agents.planning.abstract_model import (
     ACCELERATION,
     BRAKING,
     CRUISE,
-    PREDICTIONS,
     QLC,
-    Constraints,
     EgoBatch,
     ModelParameters,
-    OthersPrediction,
     action_labels,
     constant_acceleration,
     indices,
     parameters_from_config,
 )
+from agents.planning.constraints import Constraints
 from agents.planning.fallback import stop_modes
+from agents.planning.prediction import PREDICTIONS, OthersPrediction
 from agents.planning.rule_based import baseline_modes
 from hmdp_gym import hmdp
 from hmdp_gym.constants import COMPLETE_TOLERANCE

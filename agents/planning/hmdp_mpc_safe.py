@@ -34,13 +34,13 @@ import numpy as np
 from agents.planning.abstract_model import (
     CRUISE,
     QLC,
-    Constraints,
     EgoBatch,
-    OthersPrediction,
 )
+from agents.planning.constraints import Constraints
 from agents.planning.fail_safe import FailSafeCheck, ending_from_config
 from agents.planning.gap_acceptance import GapAcceptance, comfortable, safe_baseline_modes
 from agents.planning.hmdp_mpc import HMDPMPCAgent, Plan, _advance, _fallback_plan
+from agents.planning.prediction import OthersPrediction
 from agents.planning.safety import SafetyAssumptions
 from hmdp_gym.braking import STOP_MARGIN
 from hmdp_gym.observation import Scene

@@ -24,11 +24,10 @@ from agents.planning.abstract_model import (
     RETURN,
     EgoBatch,
     ModelParameters,
-    OthersPrediction,
-    at_step,
     indices,
     parameters_from_config,
 )
+from agents.planning.prediction import OthersPrediction, at_step
 from hmdp_gym.ego import quintic
 from hmdp_gym.hmdp import Mode
 from hmdp_gym.observation import decode

@@ -82,7 +82,8 @@ def test_the_legend_names_every_colour_and_the_header_the_speed_and_gaps():
         assert (legend == colour).all(axis=-1).sum() > 100, text  # its swatch
     first, second = panels.header_lines(info["time"], info["mode"], info["ego"]["speed"], info["gaps"])
     assert first == "t =  0.0 s   mode: Cruise   speed 25.0 m/s"
-    assert second == "gaps (bumper to bumper):   Or 145.0 m   Og 20.0 m   Ob 21.0 m"
+    # the paper scenario's centres (Or +150 m, Og +25 m, Ob -22 m) less one 5 m vehicle length
+    assert second == "gaps (bumper to bumper):   Or 145.0 m   Og 20.0 m   Ob 17.0 m"
     header = frame[: panels.HEADER_HEIGHT]
     assert ((header < 60).all(axis=-1).sum(axis=1) > 0).sum() > 20  # both lines of dark text are drawn
 

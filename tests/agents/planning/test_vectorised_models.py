@@ -19,12 +19,12 @@ import hmdp_gym  # noqa: F401  (registers the env)
 from agents import make_agent
 from agents.planning.abstract_model import (
     ALLOWED,
-    Constraints,
     EgoBatch,
-    OthersPrediction,
     parameters_from_config,
 )
+from agents.planning.constraints import Constraints
 from agents.planning.hmdp_mpc import _advance
+from agents.planning.prediction import OthersPrediction
 from agents.planning.rule_based import baseline_modes, crossing_time, mss
 from hmdp_gym.constants import MAX_SPEED, VEHICLE_LENGTH
 from hmdp_gym.ego import ModeReference, longitudinal_step, quintic
