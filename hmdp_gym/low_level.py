@@ -42,7 +42,7 @@ class LowLevel:
         ego_x, ego_lat, _, ego_speed = self.ego_state.tolist()
         overlapped = lanes_overlapped(ego_lat, cfg["lane_width"], cfg["vehicle_width"])
         if self.follower is not None:
-            self._follower_step()
+            self._follower_step(t1)
         elif self.controller is None:
             self._ideal_step(t1)
         else:
@@ -87,7 +87,10 @@ class LowLevel:
             if self.crashed:
                 break
 
-    def _follower_step(self) -> None:
+    def _follower_step(self, t1: float) -> None:
+        """A step of the post-goal window: the IDM's acceleration (with the low level's emergency
+        brake); the MPC low level goes on keeping the lane centre (a lane change that lags its
+        reference still completes)."""
         view = self._view()
         acc = self.follower.acceleration(
             float(self.ego_state[0]),
@@ -97,7 +100,11 @@ class LowLevel:
             view.lane.tolist(),
             view.length.tolist(),
         )
-        self.ego_state, self.ego_acceleration = self.follower.step(self.ego_state, acc, self.dt)
+        acc = self._commanded_acceleration(acc)
+        if self.controller is None:
+            self.ego_state, self.ego_acceleration = self.follower.step(self.ego_state, acc, self.dt)
+        else:
+            self._mpc_step(t1, acc)
 
     def _phase(self) -> str:
         """The ego's phase now, as :func:`hmdp_gym.metrics.collision_phase` defines it."""
@@ -107,21 +114,23 @@ class LowLevel:
             self.goal_reached, changing, float(self.ego_state[1]), cfg["lane_width"], cfg["vehicle_width"]
         )
 
-    def _commanded_acceleration(self) -> float:
+    def _commanded_acceleration(self, acceleration: float | None = None) -> float:
         """The longitudinal acceleration the low level applies this step [m/s²] (:mod:`hmdp_gym.braking`).
 
-        With ``emergency_braking`` (default), Braking's is de or harder when the vehicle ahead in
-        its lane needs it, and any mode brakes at the limit when the vehicle ahead in a lane the
-        ego's body overlaps leaves no later chance; without it, the mode's acceleration exactly
-        (the paper's model: de, 0 or ac).
+        ``acceleration`` is what the ego's driver asks for (default: the mode's; in the post-goal
+        window, the IDM's). With ``emergency_braking`` (default), Braking's is de or harder when the
+        vehicle ahead in its lane needs it, and whatever is asked, the low level brakes at the limit
+        when the vehicle ahead in a lane the ego's body overlaps leaves no later chance; without
+        it, what is asked exactly (the paper's model: de, 0 or ac).
         """
         cfg = self.config
-        acceleration = self.reference.acceleration
+        if acceleration is None:
+            acceleration = self.reference.acceleration
         if not cfg["emergency_braking"]:
             return acceleration
         ego_x, ego_lat, _, speed = self.ego_state.tolist()
         near, limit = self._view(), cfg["emergency_deceleration"]
-        if self.mode == Mode.BRAKING:
+        if self.mode == Mode.BRAKING and self.follower is None:
             lane = self.reference.lane
             gap, leader_speed = near.leader(ego_x, lane == 0, lane == 1)
             acceleration = braking_acceleration_scalar(speed, gap, leader_speed, cfg["de"], limit)
@@ -137,9 +146,10 @@ class LowLevel:
         heading = math.atan2(self.reference.lat_rate(t1), max(v1, 1e-6))
         self.ego_state = np.array([x1, lat, heading, v1])
 
-    def _mpc_step(self, t1: float) -> None:
+    def _mpc_step(self, t1: float, acc: float | None = None) -> None:
+        """A step of the MPC low level tracking the reference at ``acc`` [m/s²] (default: the mode's)."""
         horizon, dt = self.controller.horizon, self.dt
-        acc = self._commanded_acceleration()
+        acc = self._commanded_acceleration() if acc is None else acc
         step = acc * dt
         ref_speed = np.array(
             [minimum(maximum(self.ref_speed + step * k, 0.0), MAX_SPEED) for k in range(1, horizon + 1)]
