@@ -28,8 +28,9 @@ PRELOAD = (
     "agents.planning.rule_based",
 )
 """Modules the fork server imports once for all helpers (numpy, gymnasium, highway-env, OSQP, ...)."""
-IN_FLIGHT = 2
-"""Tasks queued per helper, so that it never waits for the next one."""
+IN_FLIGHT = 1
+"""Items queued per helper: the next is submitted the moment it finishes one, and at the end of a
+phase this process waits for at most one item per helper."""
 
 
 def _context(multiprocessing):
@@ -87,7 +88,9 @@ def warm_up() -> None:
 
 
 class Workers:
-    """N processes: this one and N - 1 helpers (a ProcessPoolExecutor), started on construction.
+    """N processes: this one and N - 1 helpers (a ProcessPoolExecutor), started on construction
+    in a thread (the fork server imports :data:`PRELOAD` before it forks the first helper:
+    seconds this process spends probing the agents instead).
 
     :param processes: N; with 1 everything runs in this process
     """
@@ -96,24 +99,27 @@ class Workers:
         self.processes = max(processes, 1)
         self.executor = None
         self._lock = threading.Lock()
+        self._warm: list = []  # the helpers' warm-up futures: a helper gets work once its is done
+        self._stopped = False
+        self._saved = {name: os.environ.get(name) for name in THREAD_VARIABLES}
+        self._starter = None
         if self.processes > 1:
-            import multiprocessing
-            from concurrent.futures import ProcessPoolExecutor
+            os.environ.update(THREAD_VARIABLES)  # for the fork server and its helpers; stop() restores
+            self._starter = threading.Thread(target=self._start, name="helpers-start", daemon=True)
+            self._starter.start()
 
-            saved = {name: os.environ.get(name) for name in THREAD_VARIABLES}
-            os.environ.update(THREAD_VARIABLES)  # the fork server starts now, with these
-            try:
-                self.executor = ProcessPoolExecutor(
-                    self.processes - 1, mp_context=_context(multiprocessing), initializer=_helper_init
-                )
-                for _ in range(self.processes - 1):
-                    self.executor.submit(warm_up)
-            finally:
-                for name, value in saved.items():
-                    if value is None:
-                        os.environ.pop(name, None)
-                    else:
-                        os.environ[name] = value
+    def _start(self) -> None:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        context = _context(multiprocessing)
+        executor = ProcessPoolExecutor(self.processes - 1, mp_context=context, initializer=_helper_init)
+        warm = [executor.submit(warm_up) for _ in range(self.processes - 1)]
+        with self._lock:
+            if not self._stopped:
+                self.executor, self._warm = executor, warm
+                return
+        executor.shutdown(wait=False, cancel_futures=True)
 
     def run(self, tasks: Sequence[EpisodeTask], on_result: Callable[[dict], None]) -> None:
         """Play every task's episode; each record to ``on_result`` (in this thread) as it comes."""
@@ -129,30 +135,39 @@ class Workers:
         return [results[k] for k in range(len(items))]
 
     def _share(self, function: Callable[[Any], Any], items: Sequence[Any]) -> Iterator[Any]:
-        """``function`` of every item, in the order they finish: the helpers take items as they
-        finish one (a callback submits the next), this process takes the others in turn."""
+        """``function`` of every item, in the order they finish: each helper, once warmed up, gets
+        the next item as it finishes one (a callback submits it); this process takes the others."""
         queue = iter(items)
-        if self.executor is None:
+        if self.processes == 1:
             yield from map(function, queue)
             return
         done: SimpleQueue = SimpleQueue()
-        submitted = [0]
+        counts = {"submitted": 0, "finished": 0}
 
         def finished(future) -> None:  # in the executor's thread
             done.put(future)
-            submit_next()
+            with self._lock:
+                counts["finished"] += 1
+            top_up()
 
-        def submit_next() -> None:
-            with self._lock:  # counted as it is taken: this thread waits for every one submitted
-                item = None if self.executor is None else next(queue, None)
-                submitted[0] += item is not None
-                if item is not None:
-                    self.executor.submit(function, item).add_done_callback(finished)
+        def top_up() -> None:
+            """Keep IN_FLIGHT items queued per helper that is ready (a helper still warming up
+            would hold them while this process waits at the end)."""
+            ready = sum(future.done() for future in self._warm)
+            while True:
+                with self._lock:  # counted as it is taken: this thread waits for every one submitted
+                    if self.executor is None or counts["submitted"] - counts["finished"] >= IN_FLIGHT * ready:
+                        return
+                    item = next(queue, None)
+                    if item is None:
+                        return
+                    counts["submitted"] += 1
+                    future = self.executor.submit(function, item)
+                future.add_done_callback(finished)
 
-        for _ in range(IN_FLIGHT * (self.processes - 1)):
-            submit_next()
         received = 0
         while True:
+            top_up()
             with self._lock:
                 item = next(queue, None)
             if item is None:
@@ -161,19 +176,28 @@ class Workers:
                 received += 1
                 yield done.get().result()
             yield function(item)
-        while received < submitted[0]:
+        while received < counts["submitted"]:
             received += 1
             yield done.get().result()
 
     def stop(self) -> None:
         """Stop at once (an error or an interrupt): queued work is dropped, helpers are ended."""
         with self._lock:
+            self._stopped = True
             executor, self.executor = self.executor, None
+        if self._starter is not None:
+            self._starter.join()  # still starting: it ends what it started itself
+            self._starter = None
         if executor is not None:
             processes = list((getattr(executor, "_processes", None) or {}).values())  # no public handle
             executor.shutdown(wait=False, cancel_futures=True)
             for process in processes:
                 process.terminate()
+        for name, value in self._saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
 
     def close(self) -> None:
         """End the helpers once every result is in (one still warming up is not waited for)."""
