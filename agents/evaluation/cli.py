@@ -302,7 +302,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     setup = check_arguments(parser, args)
     # The worker processes start now and boot while the agents are probed.
-    pool = Workers(setup.workers) if args.backend == "process" else None
+    pool = Workers(setup.workers, setup.agents, not args.no_plots) if args.backend == "process" else None
     try:
         status = _run(parser, args, argv, setup, pool)
     except BaseException:

@@ -11,6 +11,7 @@ each; results do not depend on N, since every episode's seed comes from its task
 
 from __future__ import annotations
 
+import functools
 import os
 import threading
 import warnings
@@ -65,26 +66,29 @@ def _helper_init() -> None:
     threading.Thread(target=watch, name="parent-watchdog", daemon=True).start()
 
 
-def warm_up() -> None:
-    """What a helper's first episode and first plot would load: the env's and the MPC's compiled
-    kernels, the planners, matplotlib (a short episode that is thrown away)."""
+def warm_up(agents: Sequence[str] = (), plots: bool = False) -> None:
+    """What a helper's first episodes and plots would load: the env's and the MPC's compiled
+    kernels, the planners among ``agents`` (their kernels), matplotlib if it is to draw ``plots``;
+    a short episode that is thrown away."""
     import gymnasium as gym
-    import matplotlib
 
     import hmdp_gym
     from agents import REGISTRY, make_agent
 
     env = gym.make(hmdp_gym.ENV_ID)
     obs, info = env.reset(seed=0)
-    for name, spec in REGISTRY.items():
-        if not spec.needs_model:
+    for name in agents:
+        if not REGISTRY[name].needs_model:
             agent = make_agent(name, env)
             agent.reset(seed=0)
             agent.act(obs, info)
     env.step(0)
     env.close()
-    matplotlib.use("Agg")
-    import matplotlib.pyplot  # noqa: F401
+    if plots:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot  # noqa: F401
 
 
 class Workers:
@@ -93,10 +97,12 @@ class Workers:
     seconds this process spends probing the agents instead).
 
     :param processes: N; with 1 everything runs in this process
+    :param agents, plots: what the helpers will run, for their warm-up (:func:`warm_up`)
     """
 
-    def __init__(self, processes: int) -> None:
+    def __init__(self, processes: int, agents: Sequence[str] = (), plots: bool = False) -> None:
         self.processes = max(processes, 1)
+        self._warm_up = functools.partial(warm_up, tuple(agents), plots)
         self.executor = None
         self._lock = threading.Lock()
         self._warm: list = []  # the helpers' warm-up futures: a helper gets work once its is done
@@ -114,7 +120,7 @@ class Workers:
 
         context = _context(multiprocessing)
         executor = ProcessPoolExecutor(self.processes - 1, mp_context=context, initializer=_helper_init)
-        warm = [executor.submit(warm_up) for _ in range(self.processes - 1)]
+        warm = [executor.submit(self._warm_up) for _ in range(self.processes - 1)]
         with self._lock:
             if not self._stopped:
                 self.executor, self._warm = executor, warm

@@ -14,8 +14,9 @@ Return, QLC again, Recover) and one that holds random valid modes. For every epi
   JSON, whose floats are written with ``repr`` and so keep every bit).
 
 ``test_episodes_reproduce_the_record`` replays the recorded actions and compares all of it bit
-for bit. A deliberate change of behaviour means re-recording, at a commit whose env is trusted:
-``python tests/hmdp_gym/test_env_golden.py``.
+for bit. The record was made by the numpy formulation of the env, before its speed-up (issue 11),
+at main f64ed0a. A deliberate change of behaviour means re-recording, at a commit whose env is
+trusted: ``python tests/hmdp_gym/test_env_golden.py``.
 """
 
 from __future__ import annotations
