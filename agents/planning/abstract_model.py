@@ -70,6 +70,13 @@ class ModelParameters:
         values.flags.writeable = False
         return values
 
+    def scalars(self, goal_cost: float) -> np.ndarray:
+        """The scalars the compiled kernels take (layout in :mod:`agents.planning.ego_kernels`)."""
+        return np.array(
+            [self.lane_width, self.vehicle_width, self.t_qlc, self.de, self.d_safe, self.dt,
+             self.collision_margin, MAX_SPEED, self.period, float(self.substeps), float(goal_cost)]
+        )  # fmt: skip
+
 
 def parameters_from_config(config: dict, **overrides) -> ModelParameters:
     """Model parameters from an env config; ``overrides`` replace d_safe, t_qlc, de, ac, ..."""

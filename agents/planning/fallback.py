@@ -22,6 +22,7 @@ import numpy as np
 
 from agents.planning import fallback_kernels as kernels
 from agents.planning.abstract_model import BRAKING, CRUISE, QLC, RETURN, EgoBatch, ModelParameters
+from agents.planning.ego_kernels import pack, unpack
 from agents.planning.safety import WorstCase
 from hmdp_gym.braking import LEADER_MAX_DECELERATION, STOP_MARGIN
 from hmdp_gym.constants import IDM_MAX_ACCELERATION, MAX_SPEED
@@ -83,7 +84,7 @@ class WorstCaseDriver:
 
     def __init__(self, worst: WorstCase, p: ModelParameters, ending: Ending) -> None:
         self.worst, self.p, self.ending = worst, p, ending
-        self._constants = np.array(
+        self._constants = np.array(  # the layout of fallback_kernels' c
             [
                 p.lane_width,
                 p.vehicle_width,
@@ -104,22 +105,16 @@ class WorstCaseDriver:
             ]
         )
 
-    def _state(self, batch: EgoBatch) -> tuple:
-        """The batch's arrays as the kernels take them (changed in place)."""
-        for name in ("x", "v", "m_start", "m_target", "m_elapsed", "m_duration"):
-            setattr(batch, name, np.ascontiguousarray(getattr(batch, name), dtype=np.float64))
-        for name in ("mode", "lane"):
-            setattr(batch, name, np.ascontiguousarray(getattr(batch, name), dtype=np.int64))
-        batch.m_active = np.ascontiguousarray(batch.m_active, dtype=np.bool_)
-        return tuple(getattr(batch, name) for name in EgoBatch.FIELDS)
-
     def _vehicles(self) -> tuple:
         worst = self.worst
         return worst.low, worst.low_speed, worst.lane, worst.half_length, self._constants
 
     def period(self, batch: EgoBatch, k0: int) -> tuple[np.ndarray, np.ndarray]:
         """One decision period of the current modes from grid index k0: x and lat per step, ``(n, B)``."""
-        return kernels.drive_period(k0, self.p.substeps, *self._state(batch), *self._vehicles())
+        rows = pack(batch)
+        xs, lats = kernels.drive_period(k0, self.p.substeps, rows, *self._vehicles())
+        _store(rows, batch)
+        return xs, lats
 
     def fallback(self, batch: EgoBatch, k0: int, policy: str) -> Run:
         """Run ``policy`` from a decision instant (grid index ``k0``) to its end; consumes the batch.
@@ -127,6 +122,7 @@ class WorstCaseDriver:
         It ends at rest (stopped in a lane after Braking), at the end of the post-goal window, at
         the goal under ``"terminate"``, or at the end of the grid.
         """
+        rows = pack(batch)
         xs, lats, active, rest, modes = kernels.drive_fallback(
             k0,
             self.worst.steps - k0,
@@ -134,7 +130,14 @@ class WorstCaseDriver:
             AFTER_GOAL.index(self.ending.after_goal),
             int(round(self.ending.window / self.p.dt)),
             self.p.substeps,
-            *self._state(batch),
+            rows,
             *self._vehicles(),
         )
+        _store(rows, batch)
         return Run(xs, lats, active, rest, batch.x.copy(), batch.lane.copy(), modes)
+
+
+def _store(rows: np.ndarray, batch: EgoBatch) -> None:
+    """Write kernel rows back into the batch they were packed from."""
+    for name, value in vars(unpack(rows, batch.lane_width)).items():
+        setattr(batch, name, value)

@@ -31,14 +31,16 @@ from dataclasses import replace
 import gymnasium as gym
 import numpy as np
 
+from agents.planning import search_kernels
 from agents.planning.abstract_model import (
     CRUISE,
     QLC,
     EgoBatch,
 )
 from agents.planning.constraints import Constraints
+from agents.planning.ego_kernels import pack
 from agents.planning.fail_safe import FailSafeCheck, ending_from_config
-from agents.planning.gap_acceptance import GapAcceptance, comfortable, safe_baseline_modes
+from agents.planning.gap_acceptance import GapAcceptance, comfortable
 from agents.planning.hmdp_mpc import HMDPMPCAgent, Plan, _advance, _fallback_plan
 from agents.planning.prediction import OthersPrediction
 from agents.planning.safety import SafetyAssumptions
@@ -77,6 +79,10 @@ class HMDPMPCSafeAgent(HMDPMPCAgent):
         self.check = FailSafeCheck(self.params, self.ending, self.assumptions, horizon)
         self._verified, self._source = False, None
         self._gaps = GapAcceptance(self.params, self.assumptions, self.ending)
+        self._baseline = (
+            search_kernels.GAP_ACCEPTANCE
+        )  # π̄: begin a lane change into a gap that survives the worst case
+        self._policy = self._gaps.kernel_policy(hold=self.horizon * self.params.period)
         self._stored: list[int] = []  # the verified fallback's modes for the coming periods
 
     def reset(self, seed: int | None = None) -> None:
@@ -101,7 +107,7 @@ class HMDPMPCSafeAgent(HMDPMPCAgent):
         leaves, sequences, running, goal_step, fallbacks, viable, easy = found
         plan = None
         if len(leaves):
-            plan = self._choose(leaves, sequences, running, goal_step, viable, easy, others, constraints)
+            plan = self._choose(pack(leaves), sequences, running, goal_step, viable, easy, others.tables())
         if plan is not None:
             first = next(i for i, s in enumerate(sequences.tolist()) if s == plan.modes)
             self._stored = fallbacks[first]
@@ -114,25 +120,19 @@ class HMDPMPCSafeAgent(HMDPMPCAgent):
                 self._source = "stored"
                 return _fallback_plan(np.array([mode]), leaves=0)
         self._stored, self._source = [], "last-resort"
-        return self._fallback(root, others, constraints)
+        return self._fallback(pack(root)[0], others.tables())
 
-    def _choose(self, leaves, sequences, running, goal_step, viable, easy, others, constraints) -> Plan:
+    def _choose(self, leaves, sequences, running, goal_step, viable, easy, vehicles) -> Plan:
         """The best safe plan: the least J + J̄ among those that need no emergency braking nominally,
         else among all that may reach the goal; if none may, the cheapest safe plan (preferring
         those that need no emergency braking)."""
         for rows in (np.flatnonzero(viable & easy), np.flatnonzero(viable)):
             if len(rows):
-                plan = self._best(
-                    leaves.take(rows), sequences[rows], running[rows], goal_step[rows], others, constraints
-                )
+                plan = self._best(leaves[rows], sequences[rows], running[rows], goal_step[rows], vehicles)
                 if plan is not None:
                     return plan
         order = np.lexsort((np.arange(len(running)), running, ~easy))
         return replace(_fallback_plan(sequences[order[0]], leaves=len(leaves)), fallback=False)
-
-    def _baseline(self, batch: EgoBatch, k, others: OthersPrediction) -> np.ndarray:
-        """π̄: begin a lane change into a gap that survives the worst case (:mod:`gap_acceptance`)."""
-        return safe_baseline_modes(batch, k, others, self.params, self._gaps)
 
     # ------------------------------------------------------------------ search
     def _expand_safe(self, root: EgoBatch, constraints: Constraints):
@@ -170,7 +170,10 @@ class HMDPMPCSafeAgent(HMDPMPCAgent):
             xs_w, lats_w = self.check.driver.period(executed, k)
             sequences = np.column_stack([sequences[parent], child_mode])
             running, goal_step = running[parent], goal_step[parent]
-            easy = easy[parent] & comfortable(children, (i + 1) * n, self._others, p)
+            rows, tables = pack(children), self._others.tables()
+            easy = easy[parent] & np.array(
+                [comfortable(h, (i + 1) * n, tables, self._scalars) for h in rows], dtype=bool
+            )
             history = (np.vstack([history[0][:, parent], xs_w]), np.vstack([history[1][:, parent], lats_w]))
             keep = ~constraints.violated(k, xs, lats, settled)
             safe, finishable, found = self.check.nodes(executed, (i + 1) * n, history, lat0, starting)

@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numba import njit
 
 from hmdp_gym.constants import MAX_SPEED, VEHICLE_LENGTH
 from hmdp_gym.observation import Scene
@@ -61,6 +62,26 @@ class OthersPrediction:
             self.high, self.v_high = _double_integrator(x0, v0, a_high, times, interval_duration)
         self.low_t = np.ascontiguousarray(self.low.T)
         self.high_t = self.low_t if self.high is self.low else np.ascontiguousarray(self.high.T)
+
+    def tables(self) -> tuple:
+        """The prediction as the compiled kernels take it (:mod:`agents.planning.search_kernels`):
+        (low, high, v_low, v_high) vehicle-major ``(n, steps + 1)``, (a_low, a_high) ``(n,)``,
+        lane, ahead, reach ``(n,)``."""
+        tables = self.__dict__.get("_tables")
+        if tables is None:
+            f8 = np.float64
+            tables = self._tables = (
+                np.ascontiguousarray(self.low_t, dtype=f8),
+                np.ascontiguousarray(self.high_t, dtype=f8),
+                np.ascontiguousarray(self.v_low.T, dtype=f8),
+                np.ascontiguousarray(self.v_high.T, dtype=f8),
+                np.ascontiguousarray(self.a_low, dtype=f8),
+                np.ascontiguousarray(self.a_high, dtype=f8),
+                np.ascontiguousarray(self.lane, dtype=np.int64),
+                np.ascontiguousarray(self.ahead, dtype=np.bool_),
+                np.ascontiguousarray(self.reach, dtype=f8),
+            )
+        return tables
 
     def lane_view(self, lane: int) -> LaneView:
         """The vehicles of one lane, vehicle-major (cached)."""
@@ -118,3 +139,36 @@ def _double_integrator(x0, v0, a, times, accelerate_for: float) -> tuple[np.ndar
     x = x0 + v0 * t_move + 0.5 * a * t_move**2
     v_end = v0 + a * t_move
     return x + v_end * (times - t_move), np.broadcast_to(v_end, x.shape).copy()
+
+
+# ---------------------------------------------------------------------------- compiled queries
+# ``vehicles``: the tuple of :meth:`OthersPrediction.tables`.
+@njit(cache=True)
+def nearest(k, x, lane, ahead, vehicles):
+    """The nearest vehicle of ``lane`` ahead of x (low bound >= x) or behind it (high bound < x):
+    its index (the lane's first where there is none) and the bumper gap [m] (inf if none);
+    -1 when the lane is empty (rule_based._nearest)."""
+    low, high, _, _, _, _, lanes, _, reach = vehicles
+    first, index, key = -1, -1, np.inf
+    for j in range(len(lanes)):
+        if lanes[j] != lane:
+            continue
+        if first < 0:
+            first = j
+        dx = low[j, k] - x if ahead else high[j, k] - x
+        d = (dx if dx >= 0.0 else np.inf) if ahead else (-dx if dx < 0.0 else np.inf)
+        if d < key:
+            index, key = j, d
+    if index < 0:
+        return first, np.inf
+    return index, key - reach[index]
+
+
+@njit(cache=True)
+def within(k, x, lane, distance, vehicles):
+    """Some vehicle of ``lane`` is within ``distance`` [m] of x, bumper to bumper (LaneView.distance)."""
+    low, high, _, _, _, _, lanes, _, reach = vehicles
+    for j in range(len(lanes)):
+        if lanes[j] == lane and max(max(low[j, k] - x, x - high[j, k]), 0.0) - reach[j] <= distance:
+            return True
+    return False

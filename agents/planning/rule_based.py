@@ -3,177 +3,123 @@ safety spacing (MSS) of Jula, Kosmatopoulos & Ioannou (IEEE TVT 2000).
 
 If the MSS to Og, Ob and Or hold for a lane change of duration t_qlc, Initiate and never reverse;
 else Wait (brake) if the ego can stop d_safe behind Or; else Speed up. The same function,
-:func:`baseline_modes`, is the HMDP-MPC planner's baseline policy π̄ (batched over hypotheses).
+:func:`rule_mode` (compiled, on one hypothesis row of :mod:`agents.planning.ego_kernels`), is the
+HMDP-MPC planner's baseline policy π̄ in its rollouts.
 """
 
 from __future__ import annotations
 
-import functools
 import time
 
 import gymnasium as gym
 import numpy as np
+from numba import njit
 
 from agents.base import Agent
-from agents.planning.abstract_model import (
+from agents.planning.abstract_model import ALLOWED, EgoBatch, parameters_from_config
+from agents.planning.ego_kernels import (
     ACCELERATION,
-    ALLOWED,
     BRAKING,
     CRUISE,
+    D_SAFE,
+    DE,
+    LANE_WIDTH,
+    MODE,
     QLC,
     RETURN,
-    EgoBatch,
-    ModelParameters,
-    indices,
-    parameters_from_config,
+    T_QLC,
+    VEHICLE_WIDTH,
+    V,
+    X,
+    at_target,
+    complete,
+    lat,
+    pack,
+    settle,
 )
-from agents.planning.prediction import OthersPrediction, at_step
+from agents.planning.prediction import OthersPrediction, nearest, within
 from hmdp_gym.ego import quintic
 from hmdp_gym.hmdp import Mode
 from hmdp_gym.observation import decode
 
 _S = np.linspace(0.0, 1.0, 2001)
-_Q = quintic(_S)
+_Q = quintic(_S)  # the quintic sampled, for its inverse by interpolation (crossing_time)
 
 
-def crossing_time(start_lat: np.ndarray, p: ModelParameters) -> np.ndarray:
+@njit(cache=True)
+def mss(dv, da, t0, t1):
+    """Minimum safety spacing: max over t in [t0, t1] of dv·t + da·t²/2, at least 0 [m]."""
+    best = max(dv * t0 + 0.5 * da * (t0 * t0), dv * t1 + 0.5 * da * (t1 * t1))
+    vertex = -dv / da if da < 0.0 else t0
+    if vertex > t0 and vertex < t1:
+        best = max(best, dv * vertex + 0.5 * da * (vertex * vertex))
+    return max(best, 0.0)
+
+
+@njit(cache=True)
+def crossing_time(start_lat, c, q, s):
     """t_c: time into a QLC from ``start_lat`` when the ego's corner crosses the lane line [s]."""
-    line = 0.5 * (p.lane_width - p.vehicle_width)  # centre offset at which the corner touches it
-    span = np.maximum(p.lane_width - start_lat, 1e-9)
-    fraction = np.minimum(np.maximum((line - start_lat) / span, 0.0), 1.0)
-    duration = p.t_qlc * span / p.lane_width
-    return np.interp(fraction, _Q, _S) * duration
+    line = 0.5 * (c[LANE_WIDTH] - c[VEHICLE_WIDTH])
+    span = max(c[LANE_WIDTH] - start_lat, 1e-9)
+    fraction = min(max((line - start_lat) / span, 0.0), 1.0)
+    duration = c[T_QLC] * span / c[LANE_WIDTH]
+    return np.interp(fraction, q, s) * duration
 
 
-@functools.lru_cache(maxsize=8)
-def _centre_windows(p: ModelParameters) -> tuple[float, float]:
-    """(t_c, max(duration, t_c)) of a QLC from the right lane's centre [s]."""
-    lat = np.zeros(1)
-    duration = p.t_qlc * np.maximum(p.lane_width - lat, 0.0) / p.lane_width
-    t_c = crossing_time(lat, p)
-    return float(t_c[0]), float(np.maximum(duration, t_c)[0])
-
-
-def mss(dv: np.ndarray, da: np.ndarray, t0: np.ndarray, t1: np.ndarray) -> np.ndarray:
-    """Minimum safety spacing: max over t in [t0, t1] of dv·t + da·t²/2, at least 0 [m].
-
-    :param dv: follower speed minus leader speed [m/s]
-    :param da: follower acceleration minus leader acceleration [m/s²]
-    """
-
-    def displacement(t):
-        return dv * t + 0.5 * da * t**2
-
-    best = np.maximum(displacement(t0), displacement(t1))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        vertex = np.where(da < 0.0, -dv / da, t0)
-    inside = (vertex > t0) & (vertex < t1)
-    best = np.where(inside, np.maximum(best, displacement(np.where(inside, vertex, t0))), best)
-    return np.maximum(best, 0.0)
-
-
-def baseline_modes(
-    ego: EgoBatch, k: int, others: OthersPrediction, p: ModelParameters, respect_d_safe: bool
-) -> np.ndarray:
-    """π̄: the rule-based mode for each hypothesis at grid index k, shape ``(B,)``.
-
-    ``k`` is an int, or one grid index per hypothesis ``(B,)``.
+@njit(cache=True)
+def rule_mode(h, k, vehicles, c, transitions, respect_d_safe, policy):
+    """The rule's mode for hypothesis row h at grid index k (settles h).
 
     ``respect_d_safe`` also waits while a target-lane vehicle is within d_safe (the HMDP's own
-    QLC constraint), which the planner's baseline needs so that its rollouts stay feasible.
+    QLC constraint), which the planner's baseline needs so that its rollouts stay feasible;
+    ``policy``: :func:`rule_policy`.
     """
-    mode = ego.mode
-    lat = ego.lat()
-    ego.settle(p)
-    at_target = ego.at_target(p)
-    # Lane change done: cruise (the goal); QLC is never reversed and a Return is carried through,
-    # both recovering once complete.
-    result = np.where(ego.lateral_complete(), CRUISE, mode)
-    need = ~at_target & (mode != QLC)  # may initiate: Return, or a longitudinal mode
-    if np.count_nonzero(need):
-        if np.count_nonzero(need) == len(need):
-            rows, x, v, m, lat_rows = slice(None), ego.x, ego.v, mode, lat
-        else:
-            rows = indices(need)
-            x, v, m, lat_rows = ego.x.take(rows), ego.v.take(rows), mode.take(rows), lat.take(rows)
-            k = k if np.ndim(k) == 0 else k.take(rows)
-        initiate, lead = _initiate(x, v, lat_rows, k, others, p, respect_d_safe)
-        initiate &= ALLOWED[m, QLC]
-        longitudinal = ~initiate & (m != RETURN)
-        choice = np.where(initiate, QLC, result[rows])
-        if np.count_nonzero(longitudinal):
-            # Wait if the ego can stop d_safe behind Or, else speed up.
-            stop = _can_stop(v, lead, p)
-            choice = np.where(longitudinal, np.where(stop, BRAKING, ACCELERATION), choice)
-        result[rows] = choice
-    return np.where(at_target, CRUISE, result).astype(np.int64)
+    _, _, v_low, v_high, a_low, a_high, lanes, _, _ = vehicles
+    q, s = policy[0], policy[1]
+    mode = int(h[MODE])
+    y = lat(h, c[LANE_WIDTH])
+    settle(h, c[LANE_WIDTH])
+    target = at_target(h)
+    result = CRUISE if complete(h) else mode
+    if target or mode == QLC:
+        return CRUISE if target else result
+    x, v = h[X], h[V]
+    duration = c[T_QLC] * max(c[LANE_WIDTH] - y, 0.0) / c[LANE_WIDTH]
+    t_c = crossing_time(y, c, q, s)
+    t_end = max(duration, t_c)
+    ok = True
+    j, gap = nearest(k, x, 1, True, vehicles)  # Og: the ego follows it over the change window
+    if j >= 0:
+        ok &= not np.isfinite(gap) or gap >= mss(v - v_low[j, k], -a_low[j], t_c, t_end)
+        j, gap = nearest(k, x, 1, False, vehicles)  # Ob: follows the ego
+        ok &= not np.isfinite(gap) or gap >= mss(v_high[j, k] - v, a_high[j], t_c, t_end)
+    lead, gap_or, v_or, a_or = False, 0.0, 0.0, 0.0
+    j, gap = nearest(k, x, 0, True, vehicles)  # Or: the ego follows it until its corner crosses
+    if j >= 0:
+        lead, gap_or, v_or, a_or = True, gap, v_low[j, k], a_low[j]
+        ok &= not np.isfinite(gap) or gap >= mss(v - v_or, -a_or, 0.0, t_c)
+    if respect_d_safe and within(k, x, 1, c[D_SAFE], vehicles):
+        ok = False
+    if ok and transitions[mode, QLC]:
+        return QLC
+    if mode == RETURN:
+        return result
+    return BRAKING if can_stop(v, lead, gap_or, v_or, a_or, c) else ACCELERATION
 
 
-def _nearest(view, k, x: np.ndarray, ahead: bool):
-    """The nearest vehicle of a lane ahead of (low bound >= x) or behind (high bound < x) each
-    ego position x ``(B,)``: (index into the lane (B,), bumper-to-bumper gap [m] (B,), inf where
-    there is none)."""
-    if ahead:
-        dx = at_step(view.low, k) - x[None, :]
-        key = np.where(dx >= 0.0, dx, np.inf)
+@njit(cache=True)
+def can_stop(v, lead, gap_or, v_or, a_j, c):
+    """The ego can brake to a stop d_safe behind Or (True if there is none)."""
+    if not lead:
+        return True
+    de = c[DE]
+    a_or = min(a_j, 0.0)
+    t_stop = v / -de
+    if a_or < 0.0:
+        travel = min(v_or * t_stop + 0.5 * a_or * (t_stop * t_stop), (v_or * v_or) / max(-2.0 * a_or, 1e-9))
     else:
-        dx = at_step(view.high, k) - x[None, :]
-        key = np.where(dx < 0.0, -dx, np.inf)
-    j = np.argmin(key, axis=0)
-    return j, np.minimum.reduce(key, axis=0) - view.reach[j]
-
-
-def _initiate(x, v, lat, k, others: OthersPrediction, p: ModelParameters, respect_d_safe: bool):
-    """Whether the MSS to Og, Ob and Or (and with ``respect_d_safe`` the QLC constraint) allow a
-    lane change now, ``(B,)``; also (bumper gap, speed, acceleration) of Or for the Wait rule."""
-    if np.count_nonzero(lat):
-        duration = p.t_qlc * np.maximum(p.lane_width - lat, 0.0) / p.lane_width
-        t_c = crossing_time(lat, p)
-        t_end = np.maximum(duration, t_c)
-    else:  # all in the right lane's centre, the common case: the windows are constants
-        t_c0, t_end0 = _centre_windows(p)
-        t_c, t_end = np.full(len(x), t_c0), np.full(len(x), t_end0)
-    left, right = others.lane_view(1), others.lane_view(0)
-    dv, da, t0, t1, gaps = [], [], [], [], []
-    if left.m:  # Og: the ego follows it over the change window
-        j, gap_j = _nearest(left, k, x, ahead=True)
-        a_j = left.a_low[j]
-        dv.append(v - left.v_low[j, k]), da.append(-a_j), t0.append(t_c), t1.append(t_end), gaps.append(gap_j)
-        j, gap_j = _nearest(left, k, x, ahead=False)  # Ob: follows the ego
-        a_j = left.a_high[j]
-        dv.append(left.v_high[j, k] - v), da.append(a_j), t0.append(t_c), t1.append(t_end), gaps.append(gap_j)
-    lead = None
-    if right.m:  # Or: the ego follows it until its corner crosses the line
-        j, gap_j = _nearest(right, k, x, ahead=True)
-        a_j = right.a_low[j]
-        v_j = right.v_low[j, k]
-        dv.append(v - v_j), da.append(-a_j), t0.append(np.zeros_like(t_c)), t1.append(t_c), gaps.append(gap_j)
-        lead = (gap_j, v_j, a_j)
-    ok = np.ones(len(x), dtype=bool)
-    if gaps:
-        with np.errstate(invalid="ignore"):
-            gap = np.array(gaps)  # inf where there is no such vehicle
-            spacing = mss(np.array(dv), np.array(da), np.array(t0), np.array(t1))
-            ok = np.logical_and.reduce(~np.isfinite(gap) | (gap >= spacing), axis=0)
-    if respect_d_safe and left.m:
-        ok &= ~np.logical_or.reduce(left.distance(k, x) - left.reach[:, None] <= p.d_safe, axis=0)
-    return ok, lead
-
-
-def _can_stop(v: np.ndarray, lead, p: ModelParameters) -> np.ndarray:
-    """Whether the ego can brake to a stop d_safe behind Or (True if there is no Or), ``(B,)``."""
-    if lead is None:
-        return np.ones(len(v), dtype=bool)
-    gap_or, v_or, a_j = lead
-    a_or = np.minimum(a_j, 0.0)
-    t_stop = v / -p.de
-    with np.errstate(divide="ignore", invalid="ignore"):
-        or_travel = np.where(
-            a_or < 0.0,
-            np.minimum(v_or * t_stop + 0.5 * a_or * t_stop**2, v_or**2 / np.maximum(-2 * a_or, 1e-9)),
-            v_or * t_stop,
-        )
-    return gap_or + np.maximum(or_travel, 0.0) - v**2 / (-2.0 * p.de) >= p.d_safe
+        travel = v_or * t_stop
+    return gap_or + max(travel, 0.0) - (v * v) / (-2.0 * de) >= c[D_SAFE]
 
 
 class RuleBasedAgent(Agent):
@@ -190,12 +136,20 @@ class RuleBasedAgent(Agent):
         super().__init__(env)
         overrides = {key: value for key, value in (("t_qlc", t_qlc), ("d_safe", d_safe)) if value is not None}
         self.params = parameters_from_config(self.config, **overrides)
+        self._scalars = self.params.scalars(goal_cost=0.0)
+        self._policy = rule_policy()
 
     def act(self, obs: np.ndarray, info: dict | None = None) -> int:
         start = time.perf_counter()
         scene = decode(obs)
-        ego = EgoBatch.from_scene(scene, self.params)
-        others = OthersPrediction(scene, self.params, steps=0)
-        mode = int(baseline_modes(ego, 0, others, self.params, respect_d_safe=False)[0])
+        ego = pack(EgoBatch.from_scene(scene, self.params))[0]
+        others = OthersPrediction(scene, self.params, steps=0).tables()
+        mode = rule_mode(ego, 0, others, self._scalars, ALLOWED, False, self._policy)
         self.diagnostics = {"decision_time_s": time.perf_counter() - start, "mode": Mode(mode).label}
         return mode
+
+
+def rule_policy() -> tuple:
+    """What :func:`rule_mode` takes as ``policy``: (Q, S) and the three slots the gap acceptance
+    fills (:meth:`agents.planning.gap_acceptance.GapAcceptance.kernel_policy`), unused here."""
+    return _Q, _S, np.zeros(1), np.zeros(1), np.zeros(1, dtype=np.bool_)

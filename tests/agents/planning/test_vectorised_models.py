@@ -1,10 +1,11 @@
-"""The planner's vectorised models against straightforward scalar references.
+"""The planner's fast models against straightforward scalar references.
 
-The batched code in :mod:`agents.planning.abstract_model`, :mod:`agents.planning.rule_based` and
-:mod:`agents.planning.hmdp_mpc` is written for speed (whole-array running sums, vehicle-major layouts,
-branch and bound with early exits). Each test here recomputes the same quantity one hypothesis,
-one vehicle and one T_l step at a time, the obvious way, and demands agreement: bit for bit
-where the fast code claims it, to 1e-9 elsewhere.
+The batched numpy code of :mod:`agents.planning.abstract_model` and the compiled kernels of
+:mod:`agents.planning.ego_kernels`, :mod:`agents.planning.rule_based` and
+:mod:`agents.planning.search_kernels` are written for speed (whole-array running sums,
+vehicle-major layouts, branch and bound with early exits). Each test here recomputes the same
+quantity one hypothesis, one vehicle and one T_l step at a time, the obvious way, and demands
+agreement: bit for bit where the fast code claims it, to 1e-9 elsewhere.
 """
 
 from __future__ import annotations
@@ -17,15 +18,17 @@ import pytest
 
 import hmdp_gym  # noqa: F401  (registers the env)
 from agents import make_agent
+from agents.planning import ego_kernels as ego
+from agents.planning import search_kernels as kernels
 from agents.planning.abstract_model import (
     ALLOWED,
+    RECOVER_GUARDED,
     EgoBatch,
     parameters_from_config,
 )
 from agents.planning.constraints import Constraints
-from agents.planning.hmdp_mpc import _advance
 from agents.planning.prediction import OthersPrediction
-from agents.planning.rule_based import baseline_modes, crossing_time, mss
+from agents.planning.rule_based import crossing_time, mss, rule_mode, rule_policy
 from hmdp_gym.constants import MAX_SPEED, VEHICLE_LENGTH
 from hmdp_gym.ego import ModeReference, longitudinal_step, quintic
 from hmdp_gym.hmdp import Mode, allowed_modes
@@ -34,6 +37,8 @@ from hmdp_gym.observation import Scene
 CONFIG = gym.make("hmdp-lane-change-v0").unwrapped.config
 P = parameters_from_config(CONFIG)
 W = P.lane_width
+C = P.scalars(goal_cost=0.0)  # the kernels' scalars
+ACC = np.array(P.acceleration)
 
 
 def random_scene(rng: np.random.Generator, n: int | None = None, manoeuvre: bool = True) -> Scene:
@@ -116,6 +121,37 @@ def test_ego_batch_steps_as_the_envs_ideal_low_level():
     assert (batch.v == 0.0).any() and np.isclose(batch.v, MAX_SPEED).any(), "stops and the cap were exercised"
 
 
+def test_ego_kernels_step_as_the_ego_batch():
+    """One row of ego_kernels == one hypothesis of EgoBatch: allowed modes, switch, advance, the
+    lane held, from random mid-manoeuvre states: x, v, modes, lanes and clocks bit for bit; the
+    lateral reference to 1e-12 (numpy's array power may round the quintic's s³ differently from
+    libm's, which the kernels and the env's scalar reference use)."""
+    rng = np.random.default_rng(10)
+    mask, xs, lats = np.zeros(5, dtype=bool), np.empty(P.substeps), np.empty(P.substeps)
+    for _ in range(40):
+        batch = EgoBatch.from_scene(random_scene(rng, n=0), P)
+        batch.v = np.array([rng.choice([rng.uniform(0.0, 2.0), rng.uniform(0.0, MAX_SPEED)])])
+        row = ego.pack(batch)[0]
+        for _ in range(10):
+            allowed = batch.allowed(P)[0]
+            ego.allowed(row, ALLOWED, RECOVER_GUARDED, W, mask)
+            assert mask.tolist() == allowed.tolist()
+            mode = int(rng.choice(np.flatnonzero(allowed)))
+            batch.switch(np.array([mode]), P)
+            ego.switch(row, mode, W, P.t_qlc)
+            before = batch.settled_lane()
+            expected_xs, expected_lats = batch.advance(P)
+            after = batch.settled_lane()
+            settled = ego.advance(row, P.substeps, P.dt, ACC, MAX_SPEED, W, xs, lats)
+            assert settled == (before[0] if before[0] == after[0] else -1)
+            assert xs.tolist() == expected_xs[:, 0].tolist()
+            np.testing.assert_allclose(lats, expected_lats[:, 0], rtol=0.0, atol=1e-12)
+            expected = ego.pack(batch)[0]
+            exact = [ego.X, ego.V, ego.MODE, ego.LANE, ego.ACTIVE, ego.TARGET, ego.ELAPSED]
+            assert row[exact].tolist() == expected[exact].tolist()
+            np.testing.assert_allclose(row, expected, rtol=0.0, atol=1e-12)
+
+
 # ----------------------------------------------------------------------------- others
 @pytest.mark.parametrize("prediction", ["constant-acceleration", "interval"])
 def test_others_prediction_is_a_stepped_double_integrator(prediction):
@@ -144,7 +180,7 @@ def test_mss_is_the_maximum_over_the_window():
     dv, da = rng.uniform(-15.0, 15.0, 400), rng.uniform(-8.0, 8.0, 400)
     t0 = rng.uniform(0.0, 1.5, 400)
     t1 = t0 + rng.uniform(0.0, 2.5, 400)
-    fast = mss(dv, da, t0, t1)
+    fast = [mss(*args) for args in zip(dv, da, t0, t1, strict=True)]
     for i in range(len(dv)):
         t = np.linspace(t0[i], t1[i], 20001)
         brute = max(float(np.max(dv[i] * t + 0.5 * da[i] * t**2)), 0.0)
@@ -172,7 +208,7 @@ def ref_baseline(e: dict, k: int, others: OthersPrediction, lengths: np.ndarray,
         return Mode.CRUISE if complete else Mode.QLC
     x, v = e["x"], e["v"]
     duration = P.t_qlc * max(W - lat, 0.0) / W
-    t_c = float(crossing_time(np.array([lat]), P)[0])
+    t_c = crossing_time(lat, C, *rule_policy()[:2])
     ok, lead = True, None
     for lane, ahead in ((1, True), (1, False), (0, True)):
         best = None
@@ -193,7 +229,7 @@ def ref_baseline(e: dict, k: int, others: OthersPrediction, lengths: np.ndarray,
             v_j, a_j = others.v_high[k, j], others.a_high[j]
             dv, da = v_j - v, a_j
         t0, t1 = (t_c, max(duration, t_c)) if lane == 1 else (0.0, t_c)
-        ok &= bool(gap >= mss(np.array([dv]), np.array([da]), np.array([t0]), np.array([t1]))[0])
+        ok &= bool(gap >= mss(dv, da, t0, t1))
         if lane == 0:
             lead = (gap, v_j, min(a_j, 0.0))
     if respect_d_safe:
@@ -220,7 +256,7 @@ def ref_baseline(e: dict, k: int, others: OthersPrediction, lengths: np.ndarray,
 
 
 @pytest.mark.parametrize("prediction", ["constant-acceleration", "interval"])
-def test_baseline_modes_match_the_scalar_rule(prediction):
+def test_the_compiled_rule_matches_the_scalar_rule(prediction):
     rng = np.random.default_rng(3)
     checked = set()
     for _ in range(25):
@@ -236,9 +272,10 @@ def test_baseline_modes_match_the_scalar_rule(prediction):
         k = int(rng.integers(0, 40))
         for respect in (True, False):
             states = [{f: getattr(batch, f)[i].item() for f in EgoBatch.FIELDS} for i in range(b)]
-            fast = baseline_modes(batch.take(np.arange(b)), k, others, P, respect_d_safe=respect)
+            rows, tables = ego.pack(batch), others.tables()
+            fast = [rule_mode(row, k, tables, C, ALLOWED, respect, rule_policy()) for row in rows]
             slow = [ref_baseline(s, k, others, scene.others_length, respect) for s in states]
-            assert fast.tolist() == [int(m) for m in slow]
+            assert fast == [int(m) for m in slow]
             checked.update(slow)
     assert checked == set(Mode), "every branch of the rule was exercised"
 
@@ -257,6 +294,12 @@ def test_constraints_match_a_vehicle_by_vehicle_check():
         settled = rng.integers(-1, 2, b)
         fast, blocked = cons.violated(k0, xs, lats, settled), cons.qlc_blocked(k0, xs[0])
         clear = cons.clearance(k0, xs, lats, settled)
+        tables = others.tables()
+        for i in range(b):  # the compiled checks, one hypothesis at a time, give the same
+            column = np.ascontiguousarray(xs[:, i]), np.ascontiguousarray(lats[:, i]), int(settled[i])
+            assert kernels.violated(k0, *column, tables, C) == fast[i]
+            assert kernels.clearance(k0, *column, tables, C) == clear[i]
+            assert kernels.qlc_blocked(k0, xs[0, i], tables, P.d_safe) == blocked[i]
         for i in range(b):
             bad, gaps = False, [math.inf]
             for kk in range(P.substeps):
@@ -294,30 +337,32 @@ def exhaustive_plan(agent, scene: Scene):
         scene, p, (agent.horizon + agent.rollout_steps) * p.substeps, agent.prediction,
         agent.acceleration_range, agent.interval_duration,
     )  # fmt: skip
-    cons = Constraints(others, p)
-    leaves, sequences, running, goal_step = agent._expand(
-        EgoBatch.from_scene(scene, p), others, cons, prune=True
+    tables, c = others.tables(), p.scalars(agent._goal_cost)
+    root = ego.pack(EgoBatch.from_scene(scene, p))[0]
+    leaves, sequences, running, goal_step, _, _ = kernels.expand(
+        root, agent.horizon, True, tables, c, ACC, agent._cost, ALLOWED, RECOVER_GUARDED
     )
+    xs, lats = np.empty(p.substeps), np.empty(p.substeps)
     values, goals = [], []
     for i in range(len(leaves)):
-        e = leaves.take(np.array([i]))
+        e = leaves[i].copy()
         total, goal, k = 0.0, math.inf, agent.horizon * p.substeps
         bounds = []  # (cost so far, lower bound on the rest) at each step
-        if agent._is_goal(e)[0]:
+        if ego.at_goal(e):
             goal = agent.horizon
         for step in range(agent.rollout_steps):
             if goal < math.inf:
                 break
-            bounds.append((total, agent._cost_to_go_bound(e)[0]))
-            total += agent._cost[e.mode[0]]
-            mode = baseline_modes(e, k, others, p, respect_d_safe=True)
-            unsafe = mode[0] == Mode.QLC and cons.qlc_blocked(k, e.x)[0]
-            e.switch(mode, p)
-            xs, lats, settled = _advance(e, p)
-            if unsafe or cons.violated(k, xs, lats, settled)[0]:
+            bounds.append((total, kernels.cost_to_go_bound(e, agent._cost, c)))
+            total += agent._cost[int(e[ego.MODE])]
+            mode = rule_mode(e, k, tables, c, ALLOWED, True, rule_policy())
+            unsafe = mode == Mode.QLC and kernels.qlc_blocked(k, e[ego.X], tables, p.d_safe)
+            ego.switch(e, mode, p.lane_width, p.t_qlc)
+            settled = ego.advance(e, p.substeps, p.dt, ACC, MAX_SPEED, p.lane_width, xs, lats)
+            if unsafe or kernels.violated(k, xs, lats, settled, tables, c):
                 total = math.inf
                 break
-            if agent._is_goal(e)[0]:
+            if ego.at_goal(e):
                 goal = agent.horizon + step + 1
             k += p.substeps
         if goal < math.inf and np.isfinite(total):

@@ -1,0 +1,192 @@
+"""Compiled (numba) primitives of one ego hypothesis, shared by the planners' kernels.
+
+A hypothesis is a row of 9 float64 (``STATE`` fields, in this order): x [m] (relative to the ego
+at the decision), v [m/s], mode (0..4), lane (0 right, 1 left: the lane centre the reference
+holds), active (1.0 while a lateral manoeuvre is in progress), start and target of the
+manoeuvre's lateral reference [m], its elapsed time and its duration [s]. The functions change a
+row in place exactly as :class:`agents.planning.abstract_model.EgoBatch` changes one hypothesis:
+the same float64 operations in the same order (numpy's ``x**2`` is ``x*x``; ``np.round(x, 9)``
+is ``rint(x * 1e9) / 1e9``), so compiled and numpy planners decide alike
+(``tests/agents/planning/test_planner_golden.py``). One operation may round differently: the
+quintic's ``s**3`` is libm's ``pow``, as in the env's scalar reference, while numpy's array power
+is a SIMD routine on some CPUs that can differ in the last bit; lateral positions then agree to
+1e-15 m.
+
+numba caches each compiled function by its own file only; importing this module drops every
+cached kernel of the package older than its sources or the env's
+(:func:`hmdp_gym.kernel_cache.drop_stale`), so a kernel never keeps another module's old code.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+from agents.planning.abstract_model import EgoBatch
+from hmdp_gym.kernel_cache import drop_stale
+
+_PLANNING = Path(__file__).resolve().parent
+drop_stale(_PLANNING / "__pycache__", _PLANNING, _PLANNING.parents[1] / "hmdp_gym")
+
+STATE = ("x", "v", "mode", "lane", "m_active", "m_start", "m_target", "m_elapsed", "m_duration")
+X, V, MODE, LANE, ACTIVE, START, TARGET, ELAPSED, DURATION = range(len(STATE))
+CRUISE, BRAKING, QLC, ACCELERATION, RETURN = 0, 1, 2, 3, 4
+COMPLETE_TOLERANCE = 1e-9  # as hmdp_gym.constants [s]
+# Layout of the model's scalars ``c`` the kernels take: lane width, vehicle width [m], t_qlc [s],
+# de [m/s²], d_safe [m], T_l [s], collision margin [m], MAX_SPEED [m/s], T_h [s], T_h / T_l, c1
+# (the goal's cost).
+LANE_WIDTH, VEHICLE_WIDTH, T_QLC, DE, D_SAFE, DT, MARGIN, MAX_SPEED, PERIOD, SUBSTEPS, GOAL_COST = range(11)
+
+
+def pack(batch: EgoBatch) -> np.ndarray:
+    """The hypotheses of a batch as rows, ``(B, 9)``."""
+    return np.column_stack([getattr(batch, name).astype(np.float64) for name in STATE])
+
+
+def unpack(rows: np.ndarray, lane_width: float) -> EgoBatch:
+    """Rows ``(B, 9)`` as an :class:`EgoBatch`."""
+    fields = {name: np.ascontiguousarray(rows[:, i]) for i, name in enumerate(STATE)}
+    for name in ("mode", "lane"):
+        fields[name] = fields[name].astype(np.int64)
+    fields["m_active"] = fields["m_active"] > 0.5
+    return EgoBatch(lane_width, **fields)
+
+
+@njit(cache=True)
+def round9(x):
+    """``np.round(x, 9)``."""
+    return np.rint(x * 1e9) / 1e9
+
+
+@njit(cache=True)
+def quintic(s):
+    """:func:`hmdp_gym.ego.quintic` on one value."""
+    s = min(max(s, 0.0), 1.0)
+    return s**3.0 * (10.0 - 15.0 * s + 6.0 * (s * s))
+
+
+@njit(cache=True)
+def lat_at(h, elapsed, lane_width):
+    """Reference lateral position [m] of row h at manoeuvre time ``elapsed`` (EgoBatch._lat_at)."""
+    if h[ACTIVE] < 0.5:
+        return h[LANE] * lane_width * 1.0
+    duration = h[DURATION] if h[DURATION] > 0.0 else 1.0
+    s = round9(elapsed) / duration if h[DURATION] > 0.0 else 1.0
+    return h[START] + (h[TARGET] - h[START]) * quintic(s)
+
+
+@njit(cache=True)
+def lat(h, lane_width):
+    """Reference lateral position [m] now (EgoBatch.lat)."""
+    return lat_at(h, h[ELAPSED], lane_width)
+
+
+@njit(cache=True)
+def complete(h):
+    """The lateral manoeuvre in progress is complete (EgoBatch.lateral_complete)."""
+    return h[ACTIVE] > 0.5 and h[ELAPSED] >= h[DURATION] - COMPLETE_TOLERANCE
+
+
+@njit(cache=True)
+def lateral(mode):
+    return mode == QLC or mode == RETURN
+
+
+@njit(cache=True)
+def settle(h, lane_width):
+    """A completed manoeuvre sets the held lane; it is dropped once the mode leaves it."""
+    if complete(h):
+        h[LANE] = 1.0 if h[TARGET] > 0.5 * lane_width else 0.0
+        h[ACTIVE] = 1.0 if lateral(int(h[MODE])) else 0.0
+
+
+@njit(cache=True)
+def settled_lane(h):
+    """The lane held with no lateral motion pending, or -1 during a lane change."""
+    return int(h[LANE]) if h[ACTIVE] < 0.5 or complete(h) else -1
+
+
+@njit(cache=True)
+def at_target(h):
+    return h[LANE] == 1.0 and (h[ACTIVE] < 0.5 or h[TARGET] > 0.0)
+
+
+@njit(cache=True)
+def at_goal(h):
+    """Cruise in the left lane: the goal."""
+    return int(h[MODE]) == CRUISE and at_target(h)
+
+
+@njit(cache=True)
+def switch(h, new, lane_width, t_qlc):
+    """Enter mode ``new`` now: a QLC or Return starts a quintic from the reference (EgoBatch.switch)."""
+    settle(h, lane_width)
+    if lateral(new) and new != int(h[MODE]):
+        now = lat(h, lane_width)
+        target = lane_width if new == QLC else 0.0
+        h[START], h[TARGET], h[ELAPSED] = now, target, 0.0
+        h[DURATION] = t_qlc * abs(target - now) / lane_width
+        h[ACTIVE] = 1.0
+    h[MODE] = new
+
+
+@njit(cache=True)
+def allowed(h, transitions, recover_guarded, lane_width, out):
+    """The modes f allows next into ``out`` (5,) bool (EgoBatch.allowed; settles h)."""
+    settle(h, lane_width)
+    mode = int(h[MODE])
+    for m in range(5):
+        out[m] = transitions[mode, m]
+    if recover_guarded[mode] and not complete(h):
+        out[CRUISE] = False
+    if at_target(h) and mode != QLC:
+        out[QLC] = False
+
+
+@njit(cache=True)
+def longitudinal(x, v, acc, dt, max_speed):
+    """:func:`hmdp_gym.ego.longitudinal_step` on one hypothesis: (x, v)."""
+    if acc > 0.0:
+        acc = min(acc, (max_speed - v) / dt)
+    if acc < 0.0 and v + acc * dt < 0.0:
+        t_move = v / -acc
+        return x + v * t_move + 0.5 * acc * (t_move * t_move), 0.0
+    return x + v * dt + 0.5 * acc * (dt * dt), v + acc * dt
+
+
+@njit(cache=True)
+def advance(h, substeps, dt, acceleration, max_speed, lane_width, xs, lats):
+    """One decision period of the current mode (EgoBatch.advance): the x and lat of each sub-step
+    into ``xs``, ``lats`` (substeps,); returns the lane held without lateral motion throughout
+    (-1 if none)."""
+    before = settled_lane(h)
+    active = h[ACTIVE] > 0.5
+    acc = acceleration[int(h[MODE])]
+    clock = h[ELAPSED]
+    elapsed = clock
+    for j in range(substeps):
+        h[X], h[V] = longitudinal(h[X], h[V], acc, dt, max_speed)
+        xs[j] = h[X]
+        if active:
+            clock = clock + dt  # summed unrounded within the period, as np.cumsum
+            elapsed = round9(clock)
+            lats[j] = lat_at(h, elapsed, lane_width)
+        else:
+            lats[j] = h[LANE] * lane_width * 1.0
+    if active:
+        h[ELAPSED] = elapsed
+    settle(h, lane_width)
+    after = settled_lane(h)
+    return before if before == after else -1
+
+
+@njit(cache=True)
+def stop_mode(h):
+    """The ``"stop"`` fallback policy (fallback.stop_modes): abandon or finish the lateral motion,
+    then brake to a standstill."""
+    mode = int(h[MODE])
+    if lateral(mode):
+        return CRUISE if complete(h) else RETURN
+    return BRAKING
