@@ -17,8 +17,16 @@ import math
 
 import numpy as np
 
-from agents.planning.abstract_model import QLC, EgoBatch, ModelParameters, parameters_from_config
-from agents.planning.fallback import AFTER_GOAL, Ending, Run, WorstCaseDriver
+from agents.planning import fail_safe_kernels as kernels
+from agents.planning.abstract_model import (
+    ALLOWED,
+    RECOVER_GUARDED,
+    EgoBatch,
+    ModelParameters,
+    parameters_from_config,
+)
+from agents.planning.ego_kernels import pack
+from agents.planning.fallback import AFTER_GOAL, Ending, driver_constants
 from agents.planning.safety import SafetyAssumptions, WorstCase
 from hmdp_gym.constants import MAX_SPEED
 from hmdp_gym.hmdp import N_MODES
@@ -53,8 +61,9 @@ class FailSafeCheck:
     ) -> None:
         self.p, self.ending, self.assumptions, self.periods = p, ending, assumptions, periods
         self.strict_margin = 2.0 * assumptions.margin  # to begin a lane change (hysteresis)
+        self.driver = driver_constants(p, ending)
         self.worst: WorstCase | None = None
-        self.driver: WorstCaseDriver | None = None
+        self.inputs: tuple = ()  # (worst-case tables, the check's scalars, the driver's constants)
 
     @classmethod
     def from_config(cls, config: dict, assumptions: dict | None = None, periods: int = 1) -> FailSafeCheck:
@@ -77,56 +86,16 @@ class FailSafeCheck:
 
     def prepare(self, scene: Scene) -> None:
         """Bound the vehicles of this decision's observation."""
-        self.worst = WorstCase(scene, self.p, self.grid_steps(scene), self.assumptions)
-        self.driver = WorstCaseDriver(self.worst, self.p, self.ending)
-
-    def nodes(self, nodes: EgoBatch, k: int, history, lat0, starting: np.ndarray):
-        """Which nodes (decision instants at grid index k) have a fallback no vehicle can touch.
-
-        :param history: the ego x and lat of each node's plan on the grid k = 1.., ``(k, B)`` each
-        :param lat0: the ego's lateral position at the decision
-        :param starting: the node's last period began a lane change (it must keep the strict margin)
-        :return: ``(B,)`` bool safe (some fallback is), ``(B,)`` bool finishable (the lane change in
-            progress can be completed; True where there is none), and per node the modes of its
-            fallback (finishing preferred)
-        """
-        b = len(nodes)
-        changing = np.flatnonzero((nodes.mode == QLC) & nodes.m_active & ~nodes.lateral_complete())
-        finishable = np.ones(b, dtype=bool)
-        found: list[list[int]] = [[] for _ in range(b)]
-        margin = np.where(starting, self.strict_margin, self.assumptions.margin)
-        if len(changing):
-            ok, modes = self._try("complete", nodes, changing, k, history, lat0, margin)
-            finishable[changing] = ok
-            for j in np.flatnonzero(ok).tolist():
-                found[changing[j]] = modes[:, j].tolist()
-        rest = np.flatnonzero(~finishable | ~np.isin(np.arange(b), changing))
-        ok, modes = self._try("stop", nodes, rest, k, history, lat0, margin)
-        safe = finishable & np.isin(np.arange(b), changing)
-        safe[rest[ok]] = True
-        for j in np.flatnonzero(ok).tolist():
-            if not found[rest[j]]:
-                found[rest[j]] = modes[:, j].tolist()
-        return safe, finishable, found
-
-    def _try(self, policy: str, nodes: EgoBatch, rows: np.ndarray, k: int, history, lat0, margin):
-        """Simulate ``policy`` from the nodes ``rows`` and check their whole trajectories."""
-        if not len(rows):
-            return np.zeros(0, dtype=bool), np.zeros((0, 0), dtype=np.int64)
-        run = self.driver.fallback(nodes.take(rows), k, policy)
-        xs = np.vstack([history[0][:, rows], run.xs])
-        lats = np.vstack([history[1][:, rows], run.lats])
-        return self._clear(xs, lats, lat0, run, margin[rows]), run.modes
-
-    def _clear(self, xs, lats, lat0, run: Run, margin) -> np.ndarray:
-        """Whether plan-plus-fallback trajectories on the grid k = 1.. stay clear, ``(B,)``."""
-        worst = self.worst
-        entry = worst.entries(np.vstack([np.broadcast_to(lat0, (1, xs.shape[1])), lats]))
-        bad = worst.collisions(xs, lats, entry, start=1, margin=margin)
-        planned = np.ones((xs.shape[0] - run.active.shape[0], xs.shape[1]), dtype=bool)
-        ok = ~(bad & np.vstack([planned, run.active])).any(axis=0)
-        at_rest_clear = worst.rest_clear(run.x_rest, run.lane_rest, entry, margin)
-        return ok & (~run.at_rest | at_rest_clear)
+        p, s, ending = self.p, self.assumptions, self.ending
+        self.worst = WorstCase(scene, p, self.grid_steps(scene), s)
+        w = np.zeros(10)
+        w[kernels.MARGIN], w[kernels.STRICT_MARGIN] = s.margin, self.strict_margin
+        w[kernels.BESIDE] = p.vehicle_width + s.lateral_margin
+        w[kernels.LANE_WIDTH], w[kernels.VEHICLE_WIDTH] = p.lane_width, p.vehicle_width
+        w[kernels.AFTER_GOAL] = AFTER_GOAL.index(ending.after_goal)
+        w[kernels.WINDOW_STEPS] = int(round(ending.window / p.dt))
+        w[kernels.SUBSTEPS], w[kernels.GRID], w[kernels.T_QLC] = p.substeps, self.worst.steps, p.t_qlc
+        self.inputs = (self.worst.tables(), w, self.driver)
 
     # ------------------------------------------------------------------ the shield's question
     def safe_modes(self, obs: np.ndarray) -> tuple[np.ndarray, list[list[int]]]:
@@ -134,16 +103,6 @@ class FailSafeCheck:
         and per mode that fallback's modes (empty where there is none)."""
         scene = decode(obs)
         self.prepare(scene)
-        root = EgoBatch.from_scene(scene, self.p)
-        modes = np.flatnonzero(root.allowed(self.p)[0])
-        executed = root.take(np.zeros(len(modes), dtype=np.int64))
-        starting = (modes == QLC) & (executed.mode != QLC)
-        executed.switch(modes, self.p)
-        xs, lats = self.driver.period(executed, 0)
-        safe, _, found = self.nodes(executed, self.p.substeps, (xs, lats), root.lat(), starting)
-        mask = np.zeros(N_MODES, dtype=bool)
-        mask[modes[safe]] = True
-        fallbacks: list[list[int]] = [[] for _ in range(N_MODES)]
-        for i, mode in enumerate(modes.tolist()):
-            fallbacks[mode] = found[i]
-        return mask, fallbacks
+        root = pack(EgoBatch.from_scene(scene, self.p))[0]
+        safe, found, counts = kernels.safe_modes(root, *self.inputs, ALLOWED, RECOVER_GUARDED)
+        return safe, [found[m, : counts[m]].tolist() for m in range(N_MODES)]

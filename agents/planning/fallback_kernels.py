@@ -1,4 +1,4 @@
-"""Compiled kernels of :class:`agents.planning.fallback.WorstCaseDriver` (numba).
+"""Compiled (numba) worst-case driver of the fallbacks (:mod:`agents.planning.fallback`).
 
 They step ego hypotheses (rows of :mod:`agents.planning.ego_kernels`) on the T_l grid as the env's
 low level would, the vehicles ahead at their worst — the same operations in the same order on
@@ -6,7 +6,7 @@ float64 as the numpy code they replaced, so decisions are reproduced bit for bit
 decisions checks it, ``tests/agents/planning/test_planner_golden.py``). Vehicles: ``low`` and
 ``low_speed`` ``(n, steps + 1)`` (their lowest path), ``lanes`` ``(n,)``, ``reach`` ``(n,)``
 (centre distance at which bumpers touch [m]). ``c``: the driver's constants, laid out as
-:attr:`WorstCaseDriver.constants <agents.planning.fallback.WorstCaseDriver>` builds them.
+:func:`agents.planning.fallback.driver_constants` builds them.
 """
 
 from __future__ import annotations
@@ -114,19 +114,14 @@ def _step(h, k, in_window, v_goal, low, low_speed, lanes, reach, c):
 
 
 @njit(cache=True)
-def drive_period(k0, substeps, states, low, low_speed, lanes, reach, c):
-    """WorstCaseDriver.period: one decision period of the current modes from grid index k0; the x
-    and lat of each step, ``(substeps, B)``; the rows are advanced (and settled) in place."""
-    b = len(states)
-    xs, lats = np.empty((substeps, b)), np.empty((substeps, b))
-    for i in range(b):
-        h = states[i]
-        for step in range(substeps):
-            _step(h, k0 + step, False, h[V], low, low_speed, lanes, reach, c)
-            xs[step, i] = h[X]
-            lats[step, i] = lat(h, c[LANE_WIDTH])
-        settle(h, c[LANE_WIDTH])
-    return xs, lats
+def drive_period(h, k0, substeps, low, low_speed, lanes, reach, c, xs, lats):
+    """One decision period of h's mode from grid index k0 as the low level runs it at worst; the x
+    and lat of each step into ``xs``, ``lats`` (substeps,); h is advanced (and settled) in place."""
+    for step in range(substeps):
+        _step(h, k0 + step, False, h[V], low, low_speed, lanes, reach, c)
+        xs[step] = h[X]
+        lats[step] = lat(h, c[LANE_WIDTH])
+    settle(h, c[LANE_WIDTH])
 
 
 @njit(cache=True)
@@ -141,57 +136,45 @@ def _policy(h, complete_first):
 
 
 @njit(cache=True)
-def drive_fallback(k0, horizon, complete_first, after_goal, window_steps, substeps, states,
-                   low, low_speed, lanes, reach, c):  # fmt: skip
-    """WorstCaseDriver.fallback: run a fallback from a decision instant (grid index k0).
+def run_fallback(h, k0, horizon, complete_first, after_goal, window_steps, substeps,
+                 low, low_speed, lanes, reach, c, xs, lats, active, modes):  # fmt: skip
+    """Run a fallback from h at a decision instant (grid index k0), at most ``horizon`` steps:
+    ``"stop"`` (abandon the lateral motion, then brake to rest in a lane) or with
+    ``complete_first`` ``"complete"`` (finish a lane change in progress, then the goal's ending).
 
-    ``after_goal``: 0 idm (the post-goal window of ``window_steps``), 1 terminate, 2 agent.
-    Returns xs, lats, active ``(H, B)``, at rest ``(B,)`` and the mode of each decision period
-    ``(P, B)``; the rows are advanced in place (x and lane at the end are where it rests).
+    ``after_goal``: 0 idm (the post-goal window of ``window_steps``), 1 terminate, 2 agent. The
+    x, lat and whether each step still matters go into ``xs``, ``lats``, ``active``
+    ``(horizon,)``, the mode of each decision period into ``modes``; h is advanced in place (its x
+    and lane at the end are where it rests). At rest, h stays there, active, to the end of the
+    grid; the run ends early only when done (the window over, or the goal under terminate).
+    Returns the steps run, the periods begun and whether it ends at rest.
     """
-    b = len(states)
-    xs, lats = np.empty((horizon, b)), np.empty((horizon, b))
-    active = np.zeros((horizon, b), dtype=np.bool_)
-    done, rest = np.zeros(b, dtype=np.bool_), np.zeros(b, dtype=np.bool_)
-    window_left = np.full(b, -1, dtype=np.int64)
-    v_goal = np.zeros(b)
-    modes = np.zeros(((horizon + substeps - 1) // substeps, b), dtype=np.int64)
-    used, periods = horizon, 0
-    lw = c[LANE_WIDTH]
+    done, rest, window_left, v_goal = False, False, -1, 0.0
+    used, periods, lw = horizon, 0, c[LANE_WIDTH]
     for step in range(horizon):
         if step % substeps == 0:
-            for i in range(b):
-                h = states[i]
-                settle(h, lw)
-                if int(h[MODE]) == CRUISE and at_target(h) and window_left[i] < 0 and not done[i]:
-                    if after_goal == 0:
-                        window_left[i] = window_steps
-                        v_goal[i] = h[V]
-                    elif after_goal == 1:
-                        done[i] = True
-                choice = int(h[MODE]) if (window_left[i] >= 0 or done[i]) else _policy(h, complete_first)
-                switch(h, choice, lw, c[T_QLC])
-                modes[periods, i] = choice
+            settle(h, lw)
+            if int(h[MODE]) == CRUISE and at_target(h) and window_left < 0 and not done:
+                if after_goal == 0:
+                    window_left, v_goal = window_steps, h[V]
+                elif after_goal == 1:
+                    done = True
+            choice = int(h[MODE]) if (window_left >= 0 or done) else _policy(h, complete_first)
+            switch(h, choice, lw, c[T_QLC])
+            modes[periods] = choice
             periods += 1
-        finished = True
-        for i in range(b):
-            h = states[i]
-            in_window = window_left[i] > 0
-            if not done[i] and not rest[i]:
-                _step(h, k0 + step, in_window, v_goal[i], low, low_speed, lanes, reach, c)
-            xs[step, i] = h[X]
-            lats[step, i] = lat(h, lw)
-            active[step, i] = not done[i]
-            if in_window:
-                window_left[i] -= 1
-            if window_left[i] == 0:
-                done[i] = True
-            if int(h[MODE]) == BRAKING and h[V] <= 0.0 and h[ACTIVE] < 0.5 and not done[i]:
-                rest[i] = True
-            finished = finished and (done[i] or rest[i])
-        if finished:
+        in_window = window_left > 0
+        if not done and not rest:
+            _step(h, k0 + step, in_window, v_goal, low, low_speed, lanes, reach, c)
+        xs[step], lats[step], active[step] = h[X], lat(h, lw), not done
+        if in_window:
+            window_left -= 1
+        if window_left == 0:
+            done = True
+        if int(h[MODE]) == BRAKING and h[V] <= 0.0 and h[ACTIVE] < 0.5 and not done:
+            rest = True
+        if done:
             used = step + 1
             break
-    for i in range(b):
-        settle(states[i], lw)
-    return xs[:used], lats[:used], active[:used], rest, modes[:periods]
+    settle(h, lw)
+    return used, periods, rest

@@ -32,7 +32,6 @@ from agents.base import Agent
 from agents.planning import search_kernels as kernels
 from agents.planning.abstract_model import (
     ALLOWED,
-    CRUISE,
     RECOVER_GUARDED,
     EgoBatch,
     ModelParameters,
@@ -162,13 +161,6 @@ class HMDPMPCAgent(Agent):
         return self._fallback(root, vehicles)
 
     # ------------------------------------------------------------------ search
-    def _stage_cost(self, batch: EgoBatch) -> np.ndarray:
-        goal = (batch.mode == CRUISE) & batch.at_target(self.params)
-        return np.where(goal, self._goal_cost, self._cost[batch.mode])
-
-    def _is_goal(self, batch: EgoBatch) -> np.ndarray:
-        return (batch.mode == CRUISE) & batch.at_target(self.params)
-
     def _best(self, leaves, sequences, running, goal_step, vehicles) -> Plan | None:
         """The leaf of least value (then the earliest goal, the least running cost, the first).
 
@@ -230,14 +222,6 @@ def _fallback_plan(modes: np.ndarray, leaves: int) -> Plan:
         fallback=True,
         leaves=leaves,
     )
-
-
-def _advance(batch: EgoBatch, p: ModelParameters) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Advance one period; also the lane held without lateral motion throughout (-1 if none)."""
-    before = batch.settled_lane()
-    xs, lats = batch.advance(p)
-    after = batch.settled_lane()
-    return xs, lats, np.where(before == after, before, -1)
 
 
 def _pair(value, name: str) -> tuple[float, float]:

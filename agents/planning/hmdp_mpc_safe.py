@@ -31,17 +31,13 @@ from dataclasses import replace
 import gymnasium as gym
 import numpy as np
 
-from agents.planning import search_kernels
-from agents.planning.abstract_model import (
-    CRUISE,
-    QLC,
-    EgoBatch,
-)
-from agents.planning.constraints import Constraints
+from agents.planning import ego_kernels, search_kernels
+from agents.planning import safe_search_kernels as safe_kernels
+from agents.planning.abstract_model import ALLOWED, RECOVER_GUARDED, EgoBatch
 from agents.planning.ego_kernels import pack
 from agents.planning.fail_safe import FailSafeCheck, ending_from_config
-from agents.planning.gap_acceptance import GapAcceptance, comfortable
-from agents.planning.hmdp_mpc import HMDPMPCAgent, Plan, _advance, _fallback_plan
+from agents.planning.gap_acceptance import GapAcceptance
+from agents.planning.hmdp_mpc import HMDPMPCAgent, Plan, _fallback_plan
 from agents.planning.prediction import OthersPrediction
 from agents.planning.safety import SafetyAssumptions
 from hmdp_gym.braking import STOP_MARGIN
@@ -79,9 +75,8 @@ class HMDPMPCSafeAgent(HMDPMPCAgent):
         self.check = FailSafeCheck(self.params, self.ending, self.assumptions, horizon)
         self._verified, self._source = False, None
         self._gaps = GapAcceptance(self.params, self.assumptions, self.ending)
-        self._baseline = (
-            search_kernels.GAP_ACCEPTANCE
-        )  # π̄: begin a lane change into a gap that survives the worst case
+        # π̄ of the rollouts: begin a lane change only into a gap that survives the worst case
+        self._baseline = search_kernels.GAP_ACCEPTANCE
         self._policy = self._gaps.kernel_policy(hold=self.horizon * self.params.period)
         self._stored: list[int] = []  # the verified fallback's modes for the coming periods
 
@@ -100,27 +95,30 @@ class HMDPMPCSafeAgent(HMDPMPCAgent):
         p = self.params
         self.check.prepare(scene)
         steps = (self.horizon + self.rollout_steps) * p.substeps
-        others = self._others = OthersPrediction(scene, p, steps, hold=self.horizon * p.period)
-        constraints = Constraints(others, p)
-        root = EgoBatch.from_scene(scene, p)
-        found = self._expand_safe(root, constraints)
-        leaves, sequences, running, goal_step, fallbacks, viable, easy = found
+        vehicles = OthersPrediction(scene, p, steps, hold=self.horizon * p.period).tables()
+        root = pack(EgoBatch.from_scene(scene, p))[0]
+        leaves, sequences, running, goal_step, fallbacks, counts, viable, easy = safe_kernels.expand_safe(
+            root, self.horizon, self.ending.after_goal != "agent", vehicles, self._scalars,
+            self._acceleration, self._cost, ALLOWED, RECOVER_GUARDED, *self.check.inputs,
+        )  # fmt: skip
         plan = None
         if len(leaves):
-            plan = self._choose(pack(leaves), sequences, running, goal_step, viable, easy, others.tables())
+            plan = self._choose(leaves, sequences, running, goal_step, viable, easy, vehicles)
         if plan is not None:
             first = next(i for i, s in enumerate(sequences.tolist()) if s == plan.modes)
-            self._stored = fallbacks[first]
+            self._stored = fallbacks[first, : counts[first]].tolist()
             self._verified, self._source = True, None
             return plan
         self._verified = False
         if self._stored:
             mode = self._stored.pop(0)
-            if root.allowed(p)[0, mode]:
+            mask = np.zeros(5, dtype=bool)
+            ego_kernels.allowed(root.copy(), ALLOWED, RECOVER_GUARDED, p.lane_width, mask)
+            if mask[mode]:
                 self._source = "stored"
                 return _fallback_plan(np.array([mode]), leaves=0)
         self._stored, self._source = [], "last-resort"
-        return self._fallback(pack(root)[0], others.tables())
+        return self._fallback(root, vehicles)
 
     def _choose(self, leaves, sequences, running, goal_step, viable, easy, vehicles) -> Plan:
         """The best safe plan: the least J + J̄ among those that need no emergency braking nominally,
@@ -133,65 +131,3 @@ class HMDPMPCSafeAgent(HMDPMPCAgent):
                     return plan
         order = np.lexsort((np.arange(len(running)), running, ~easy))
         return replace(_fallback_plan(sequences[order[0]], leaves=len(leaves)), fallback=False)
-
-    # ------------------------------------------------------------------ search
-    def _expand_safe(self, root: EgoBatch, constraints: Constraints):
-        """The mode sequences f allows whose every period leaves a verified fallback.
-
-        Returns the leaves, their sequences ``(L, N)``, running costs, goal steps (as the paper
-        planner's ``_expand``), per leaf the verified fallback after its first period (a list of
-        modes), which leaves may go on to the goal (a lane change in progress that cannot be
-        finished safely must be abandoned: its J̄ is not the baseline's), and which plans never
-        need emergency braking nominally (:func:`comfortable`, preferred).
-        """
-        p, n = self.params, self.params.substeps
-        batch = root
-        sequences = np.zeros((1, 0), dtype=np.int64)
-        running = self._stage_cost(root)
-        goal_step = np.where(self._is_goal(root), 0.0, np.inf)
-        executed = root.take(np.zeros(1, dtype=np.int64))  # each plan as the low level runs it at worst
-        history = (np.zeros((0, 1)), np.zeros((0, 1)))  # its x, lat on the grid k = 1..
-        lat0 = root.lat()
-        fallbacks = [[]]
-        easy = np.ones(1, dtype=bool)  # no node needs emergency braking nominally
-        for i in range(self.horizon):
-            k = i * n
-            mask = batch.allowed(p)
-            handed_over = np.isfinite(goal_step) & (self.ending.after_goal != "agent")
-            mask[handed_over] = False
-            mask[handed_over, CRUISE] = True  # after the goal the env decides, not the agent
-            parent, child_mode = np.nonzero(mask)
-            children = batch.take(parent)
-            starting = (child_mode == QLC) & (children.mode != QLC)
-            children.switch(child_mode, p)
-            xs, lats, settled = _advance(children, p)
-            executed = executed.take(parent)
-            executed.switch(child_mode, p)
-            xs_w, lats_w = self.check.driver.period(executed, k)
-            sequences = np.column_stack([sequences[parent], child_mode])
-            running, goal_step = running[parent], goal_step[parent]
-            rows, tables = pack(children), self._others.tables()
-            easy = easy[parent] & np.array(
-                [comfortable(h, (i + 1) * n, tables, self._scalars) for h in rows], dtype=bool
-            )
-            history = (np.vstack([history[0][:, parent], xs_w]), np.vstack([history[1][:, parent], lats_w]))
-            keep = ~constraints.violated(k, xs, lats, settled)
-            safe, finishable, found = self.check.nodes(executed, (i + 1) * n, history, lat0, starting)
-            if i == 0:
-                fallbacks = found
-            else:
-                fallbacks = [fallbacks[j] for j in parent.tolist()]
-            keep &= safe | handed_over[parent]
-            index = np.flatnonzero(keep)
-            children, executed = children.take(index), executed.take(index)
-            sequences, running, goal_step = sequences[index], running[index], goal_step[index]
-            history, easy = (history[0][:, index], history[1][:, index]), easy[index]
-            fallbacks = [fallbacks[j] for j in index.tolist()]
-            viable = finishable[index]
-            goal_step = np.where(np.isinf(goal_step) & self._is_goal(children), i + 1.0, goal_step)
-            if i + 1 < self.horizon:
-                running = running + self._stage_cost(children)
-            batch = children
-            if len(batch) == 0:
-                break
-        return batch, sequences, running, goal_step, fallbacks, viable, easy
