@@ -13,8 +13,20 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from agents.planning.ego_kernels import ACTIVE, LANE, MODE, QLC, X, allowed, complete, lat, switch
-from agents.planning.fallback_kernels import drive_period, run_fallback
+from agents.planning.ego_kernels import (
+    ACTIVE,
+    BRAKING,
+    LANE,
+    MODE,
+    QLC,
+    X,
+    allowed,
+    complete,
+    lat,
+    settle,
+    switch,
+)
+from agents.planning.fallback_kernels import begin_period, drive_period, fallback_step
 
 # Layout of ``w``: the margin and the strict margin (to begin a lane change) [m], the ego body's
 # lateral reach (its width plus the lateral margin) [m], lane width, vehicle width [m], what
@@ -23,25 +35,6 @@ from agents.planning.fallback_kernels import drive_period, run_fallback
 MARGIN, STRICT_MARGIN, BESIDE, LANE_WIDTH, VEHICLE_WIDTH, AFTER_GOAL, WINDOW_STEPS, SUBSTEPS, GRID, T_QLC = (
     range(10)
 )
-
-
-@njit(cache=True)
-def entries(lat0, history, n_history, run, n_run, w):
-    """First grid index at which the ego's body overlaps the right / the left lane (the lane's
-    followers see it from then on; the traffic's rule, no margin), along lat0 (index 0), then
-    ``history[:n_history]``, then ``run[:n_run]``; K + 1 where never."""
-    half, line = 0.5 * w[VEHICLE_WIDTH], 0.5 * w[LANE_WIDTH]
-    never = int(w[GRID]) + 1
-    right, left = never, never
-    for i in range(1 + n_history + n_run):
-        y = lat0 if i == 0 else (history[i - 1] if i <= n_history else run[i - 1 - n_history])
-        if right == never and y - half < line:
-            right = i
-        if left == never and y + half > line:
-            left = i
-        if right < never and left < never:
-            break
-    return right, left
 
 
 @njit(cache=True)
@@ -63,6 +56,22 @@ def clear_at(k, x, y, entry_right, entry_left, margin, worst, w):
 
 
 @njit(cache=True)
+def still_clear(k0, x, y, entry_right, entry_left, margin, worst, w):
+    """:func:`clear_at` at every grid index from k0 to the grid's end for an ego standing at (x, y)."""
+    low, _, high, lanes, half_length, rank, reactive, _ = worst
+    right, left = abs(y) < w[BESIDE], abs(y - w[LANE_WIDTH]) < w[BESIDE]
+    for j in range(len(lanes)):
+        if not (left if lanes[j] == 1 else right):
+            continue
+        top = reactive[rank[j], entry_left if lanes[j] == 1 else entry_right] if rank[j] >= 0 else high[j]
+        reach = half_length[j] + margin
+        for k in range(k0, int(w[GRID]) + 1):
+            if max(low[j, k] - x, x - top[k]) < reach:
+                return False
+    return True
+
+
+@njit(cache=True)
 def rest_clear(x_rest, lane_rest, entry_right, entry_left, margin, worst, w):
     """The followers in the lane where the ego rests stop (as they react) clear of it."""
     _, _, _, lanes, half_length, rank, _, follower_rest = worst
@@ -76,25 +85,60 @@ def rest_clear(x_rest, lane_rest, entry_right, entry_left, margin, worst, w):
 
 
 @njit(cache=True)
+def _entered(y, right, left, i, w):
+    """The entry indices after grid index i at lateral position y (see :func:`entries`)."""
+    never = int(w[GRID]) + 1
+    half, line = 0.5 * w[VEHICLE_WIDTH], 0.5 * w[LANE_WIDTH]
+    if right == never and y - half < line:
+        right = i
+    if left == never and y + half > line:
+        left = i
+    return right, left
+
+
+@njit(cache=True)
 def try_fallback(h, k, complete_first, history_x, history_lat, lat0, margin, worst, w, f, modes):
     """Simulate a fallback (``"complete"`` with ``complete_first``, else ``"stop"``) from node h at
     grid index k (its history ``(k,)`` before) and check the whole trajectory; the fallback's
-    mode per decision period into ``modes``. Returns (clear, periods)."""
+    mode per decision period into ``modes``. Returns (clear, periods).
+
+    The trajectory is checked as it is driven and the run stops at the first step that is not
+    clear: at grid index i a follower's path depends on the ego's entry into its lane only if
+    that entry came before i, so the entries known so far decide it exactly.
+    """
     low, low_speed, _, lanes, half_length, _, _, _ = worst
-    horizon = int(w[GRID]) - k
-    g = h.copy()
-    xs, lats, active = np.empty(horizon), np.empty(horizon), np.empty(horizon, dtype=np.bool_)
-    used, periods, rest = run_fallback(
-        g, k, horizon, complete_first, int(w[AFTER_GOAL]), int(w[WINDOW_STEPS]), int(w[SUBSTEPS]),
-        low, low_speed, lanes, half_length, f, xs, lats, active, modes,
-    )  # fmt: skip
-    right, left = entries(lat0, history_lat, k, lats, used, w)
+    never = int(w[GRID]) + 1
+    right, left = _entered(lat0, never, never, 0, w)
     for i in range(k):
+        right, left = _entered(history_lat[i], right, left, 1 + i, w)
         if not clear_at(1 + i, history_x[i], history_lat[i], right, left, margin, worst, w):
+            return False, 0
+    g = h.copy()
+    run = np.array([0.0, -1.0, 0.0])  # done, window steps left, goal speed
+    n, after_goal, window = int(w[SUBSTEPS]), int(w[AFTER_GOAL]), int(w[WINDOW_STEPS])
+    periods, rest = 0, False
+    for step in range(int(w[GRID]) - k):
+        if step % n == 0:
+            modes[periods] = begin_period(g, complete_first, after_goal, window, run, f)
+            periods += 1
+            if run[0] > 0.5:  # the goal, and the episode ends there: nothing after it matters
+                break
+        rest = fallback_step(g, k + step, run, rest, low, low_speed, lanes, half_length, f)
+        y = lat(g, f[0])
+        right, left = _entered(y, right, left, k + 1 + step, w)
+        if not clear_at(k + 1 + step, g[X], y, right, left, margin, worst, w):
             return False, periods
-    for i in range(used):
-        if active[i] and not clear_at(k + 1 + i, xs[i], lats[i], right, left, margin, worst, w):
-            return False, periods
+        if run[0] > 0.5:
+            break
+        if rest:  # it stays, braking, to the grid's end: check that stretch vehicle by vehicle
+            for later in range(step + 1, int(w[GRID]) - k):
+                if later % n == 0:
+                    modes[periods] = BRAKING
+                    periods += 1
+            if not still_clear(k + 2 + step, g[X], y, right, left, margin, worst, w):
+                return False, periods
+            break
+    settle(g, f[0])
     if rest and not rest_clear(g[X], int(g[LANE]), right, left, margin, worst, w):
         return False, periods
     return True, periods

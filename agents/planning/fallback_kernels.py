@@ -136,45 +136,35 @@ def _policy(h, complete_first):
 
 
 @njit(cache=True)
-def run_fallback(h, k0, horizon, complete_first, after_goal, window_steps, substeps,
-                 low, low_speed, lanes, reach, c, xs, lats, active, modes):  # fmt: skip
-    """Run a fallback from h at a decision instant (grid index k0), at most ``horizon`` steps:
-    ``"stop"`` (abandon the lateral motion, then brake to rest in a lane) or with
-    ``complete_first`` ``"complete"`` (finish a lane change in progress, then the goal's ending).
+def begin_period(h, complete_first, after_goal, window_steps, run, c):
+    """At a decision instant of a running fallback: start the post-goal window (or end the run)
+    once at the goal, else apply the fallback's policy; returns the mode of the period.
 
-    ``after_goal``: 0 idm (the post-goal window of ``window_steps``), 1 terminate, 2 agent. The
-    x, lat and whether each step still matters go into ``xs``, ``lats``, ``active``
-    ``(horizon,)``, the mode of each decision period into ``modes``; h is advanced in place (its x
-    and lane at the end are where it rests). At rest, h stays there, active, to the end of the
-    grid; the run ends early only when done (the window over, or the goal under terminate).
-    Returns the steps run, the periods begun and whether it ends at rest.
+    ``run`` holds the run's state: [done (0/1), window steps left (-1 before it), goal speed [m/s]].
+    ``after_goal``: 0 idm (the post-goal window of ``window_steps``), 1 terminate, 2 agent.
     """
-    done, rest, window_left, v_goal = False, False, -1, 0.0
-    used, periods, lw = horizon, 0, c[LANE_WIDTH]
-    for step in range(horizon):
-        if step % substeps == 0:
-            settle(h, lw)
-            if int(h[MODE]) == CRUISE and at_target(h) and window_left < 0 and not done:
-                if after_goal == 0:
-                    window_left, v_goal = window_steps, h[V]
-                elif after_goal == 1:
-                    done = True
-            choice = int(h[MODE]) if (window_left >= 0 or done) else _policy(h, complete_first)
-            switch(h, choice, lw, c[T_QLC])
-            modes[periods] = choice
-            periods += 1
-        in_window = window_left > 0
-        if not done and not rest:
-            _step(h, k0 + step, in_window, v_goal, low, low_speed, lanes, reach, c)
-        xs[step], lats[step], active[step] = h[X], lat(h, lw), not done
-        if in_window:
-            window_left -= 1
-        if window_left == 0:
-            done = True
-        if int(h[MODE]) == BRAKING and h[V] <= 0.0 and h[ACTIVE] < 0.5 and not done:
-            rest = True
-        if done:
-            used = step + 1
-            break
+    lw = c[LANE_WIDTH]
     settle(h, lw)
-    return used, periods, rest
+    done, window_left = run[0] > 0.5, int(run[1])
+    if int(h[MODE]) == CRUISE and at_target(h) and window_left < 0 and not done:
+        if after_goal == 0:
+            run[1], run[2], window_left = window_steps, h[V], window_steps
+        elif after_goal == 1:
+            run[0], done = 1.0, True
+    choice = int(h[MODE]) if (window_left >= 0 or done) else _policy(h, complete_first)
+    switch(h, choice, lw, c[T_QLC])
+    return choice
+
+
+@njit(cache=True)
+def fallback_step(h, k, run, rest, low, low_speed, lanes, reach, c):
+    """One T_l step of a running fallback from grid index k (``run`` as :func:`begin_period`);
+    returns whether h is at rest (it stays there). The run is done when ``run[0]`` is set."""
+    window_left = int(run[1])
+    if run[0] < 0.5 and not rest:
+        _step(h, k, window_left > 0, run[2], low, low_speed, lanes, reach, c)
+    if window_left > 0:
+        run[1] = window_left - 1
+    if int(run[1]) == 0:
+        run[0] = 1.0
+    return rest or (int(h[MODE]) == BRAKING and h[V] <= 0.0 and h[ACTIVE] < 0.5 and run[0] < 0.5)
