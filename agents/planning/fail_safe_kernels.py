@@ -37,7 +37,7 @@ MARGIN, STRICT_MARGIN, BESIDE, LANE_WIDTH, VEHICLE_WIDTH, AFTER_GOAL, WINDOW_STE
 )
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def clear_at(k, x, y, entry_right, entry_left, margin, worst, w):
     """No vehicle beside the ego's body (widened by the lateral margin) can come within ``margin``
     of it at grid index k; a follower at its highest given when the ego entered its lane."""
@@ -55,7 +55,7 @@ def clear_at(k, x, y, entry_right, entry_left, margin, worst, w):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def still_clear(k0, x, y, entry_right, entry_left, margin, worst, w):
     """:func:`clear_at` at every grid index from k0 to the grid's end for an ego standing at (x, y)."""
     low, _, high, lanes, half_length, rank, reactive, _ = worst
@@ -71,7 +71,7 @@ def still_clear(k0, x, y, entry_right, entry_left, margin, worst, w):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def rest_clear(x_rest, lane_rest, entry_right, entry_left, margin, worst, w):
     """The followers in the lane where the ego rests stop (as they react) clear of it."""
     _, _, _, lanes, half_length, rank, _, follower_rest = worst
@@ -84,7 +84,7 @@ def rest_clear(x_rest, lane_rest, entry_right, entry_left, margin, worst, w):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _entered(y, right, left, i, w):
     """The entry indices after grid index i at lateral position y (see :func:`entries`)."""
     never = int(w[GRID]) + 1

@@ -43,7 +43,7 @@ LEADER_MAX, MAX_SPEED, ACCELERATION0 = 8, 9, 10
 IDM_A, IDM_DENOMINATOR, IDM_S0, IDM_T, IDM_DELTA = range(15, 20)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _leader(k, x, right, left, low, low_speed, lanes, reach):
     """Bumper gap [m] and speed [m/s] of the nearest vehicle ahead at its lowest, in the lanes
     marked (WorstCase.leader)."""
@@ -56,7 +56,7 @@ def _leader(k, x, right, left, low, low_speed, lanes, reach):
     return gap, speed
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _braking(speed, gap, leader_speed, de, emergency, stop_margin, leader_max):
     """hmdp_gym.braking.braking_acceleration for one hypothesis."""
     room = gap - stop_margin + (leader_speed * leader_speed) / (2.0 * leader_max)
@@ -64,7 +64,7 @@ def _braking(speed, gap, leader_speed, de, emergency, stop_margin, leader_max):
     return max(emergency, min(de, needed))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _emergency(acceleration, speed, gap, leader_speed, dt, emergency, stop_margin, leader_max):
     """hmdp_gym.braking.emergency_acceleration for one hypothesis."""
     after = max(speed + acceleration * dt, 0.0)
@@ -73,7 +73,7 @@ def _emergency(acceleration, speed, gap, leader_speed, dt, emergency, stop_margi
     return min(acceleration, emergency) if late and speed > 0.0 else acceleration
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _idm(v, v0, gap, leader_speed, a_max, denominator, brake_max, s0, headway, delta):
     """hmdp_gym.traffic.idm_acceleration for one vehicle."""
     speed, target = max(v, 0.0), max(v0, 1e-3)
@@ -84,27 +84,32 @@ def _idm(v, v0, gap, leader_speed, a_max, denominator, brake_max, s0, headway, d
     return min(max(acc, -brake_max), a_max)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _acceleration(h, k, in_window, v_goal, low, low_speed, lanes, reach, c):
     """WorstCaseDriver's acceleration of hypothesis h at grid index k [m/s²]."""
     emergency, x, v, mode = c[EMERGENCY], h[X], h[V], int(h[MODE])
     acc = c[ACCELERATION0 + mode]
+    right, left, gap, speed = False, False, np.inf, 0.0  # the last leader looked for: lanes, gap, speed
     if mode == BRAKING and not in_window:
-        gap, speed = _leader(k, x, h[LANE] == 0.0, h[LANE] == 1.0, low, low_speed, lanes, reach)
+        right, left = h[LANE] == 0.0, h[LANE] == 1.0
+        gap, speed = _leader(k, x, right, left, low, low_speed, lanes, reach)
         acc = _braking(v, gap, speed, c[DE], emergency, c[STOP_MARGIN], c[LEADER_MAX])
     if in_window:
-        gap, speed = _leader(k, x, False, True, low, low_speed, lanes, reach)
+        right, left = False, True
+        gap, speed = _leader(k, x, right, left, low, low_speed, lanes, reach)
         acc = _idm(v, v_goal, gap, speed, c[IDM_A], c[IDM_DENOMINATOR], -emergency, c[IDM_S0], c[IDM_T],
                    c[IDM_DELTA])  # fmt: skip
     if c[EMERGENCY_BRAKING] > 0.5:
         y = lat(h, c[LANE_WIDTH])
         half, line = 0.5 * c[VEHICLE_WIDTH], 0.5 * c[LANE_WIDTH]
-        gap, speed = _leader(k, x, y - half < line, y + half > line, low, low_speed, lanes, reach)
+        in_right, in_left = y - half < line, y + half > line
+        if in_right != right or in_left != left:  # else the same leader
+            gap, speed = _leader(k, x, in_right, in_left, low, low_speed, lanes, reach)
         acc = _emergency(acc, v, gap, speed, c[DT], emergency, c[STOP_MARGIN], c[LEADER_MAX])
     return acc
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _step(h, k, in_window, v_goal, low, low_speed, lanes, reach, c):
     """One T_l step of hypothesis h (moving)."""
     acc = _acceleration(h, k, in_window, v_goal, low, low_speed, lanes, reach, c)
@@ -113,7 +118,7 @@ def _step(h, k, in_window, v_goal, low, low_speed, lanes, reach, c):
         h[ELAPSED] = round9(h[ELAPSED] + c[DT])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def drive_period(h, k0, substeps, low, low_speed, lanes, reach, c, xs, lats):
     """One decision period of h's mode from grid index k0 as the low level runs it at worst; the x
     and lat of each step into ``xs``, ``lats`` (substeps,); h is advanced (and settled) in place."""
@@ -124,7 +129,7 @@ def drive_period(h, k0, substeps, low, low_speed, lanes, reach, c, xs, lats):
     settle(h, c[LANE_WIDTH])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _policy(h, complete_first):
     """The ``"stop"`` (or with ``complete_first`` the ``"complete"``) fallback's mode for h."""
     mode, done = int(h[MODE]), complete(h)
@@ -135,7 +140,7 @@ def _policy(h, complete_first):
     return CRUISE if lateral(mode) else BRAKING
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def begin_period(h, complete_first, after_goal, window_steps, run, c):
     """At a decision instant of a running fallback: start the post-goal window (or end the run)
     once at the goal, else apply the fallback's policy; returns the mode of the period.
@@ -156,7 +161,7 @@ def begin_period(h, complete_first, after_goal, window_steps, run, c):
     return choice
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def fallback_step(h, k, run, rest, low, low_speed, lanes, reach, c):
     """One T_l step of a running fallback from grid index k (``run`` as :func:`begin_period`);
     returns whether h is at rest (it stays there). The run is done when ``run[0]`` is set."""
