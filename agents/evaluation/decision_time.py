@@ -4,8 +4,9 @@ Each agent drives its own episode of ``hmdp-lane-change-v0`` with ``{"scenario":
 seeds 0..N-1 (``low_level="ideal"`` by default: the low level does not change what a decision
 costs, only how long the episodes take to simulate); every ``agent.act`` call is timed with
 ``time.perf_counter`` (wall clock) and ``time.process_time`` (this process's CPU time, which a
-busy shared machine inflates less). In the same run, the script times what a planner that searches on copies of
-the simulator (rl-agents' OPD) pays per node expansion: one ``copy.deepcopy(env.unwrapped)`` of a
+busy shared machine inflates less), after one untimed decision per agent that compiles its
+kernels (numba; cached on disk, so only a machine's first run pays it). In the same run, the
+script times what a planner that searches on copies of the simulator (rl-agents' OPD) pays per node expansion: one ``copy.deepcopy(env.unwrapped)`` of a
 reset highway-env ``highway-fast-v0`` plus one ``step`` of the copy. The table gives each agent's
 median and p99 decision time and how many times cheaper its median is than one node expansion.
 
@@ -39,6 +40,14 @@ def episode_decision_times(agent_name: str, seed: int, low_level: str) -> list[t
     episode = run_episode(env, make_agent(agent_name, env), seed)
     env.close()
     return [(step.decision_wall_s, step.decision_cpu_s) for step in episode.steps]
+
+
+def warm_up(agent_name: str) -> None:
+    """One untimed decision: compiles the agent's kernels (or loads them from numba's cache)."""
+    env = gym.make(hmdp_gym.ENV_ID, config={"scenario": "random"})
+    obs, _ = env.reset(seed=0)
+    make_agent(agent_name, env).act(obs)
+    env.close()
 
 
 def node_expansion_times(repetitions: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -78,6 +87,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     times: dict[str, list[tuple[float, float]]] = {name: [] for name in PLANNERS}
+    for name in PLANNERS:
+        warm_up(name)
     for seed in tqdm(range(args.episodes), desc="episodes", unit="ep"):
         for name in PLANNERS:  # interleaved, so load changes hit all agents alike
             times[name] += episode_decision_times(name, seed, args.low_level)

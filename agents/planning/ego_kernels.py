@@ -3,14 +3,14 @@
 A hypothesis is a row of 9 float64 (``STATE`` fields, in this order): x [m] (relative to the ego
 at the decision), v [m/s], mode (0..4), lane (0 right, 1 left: the lane centre the reference
 holds), active (1.0 while a lateral manoeuvre is in progress), start and target of the
-manoeuvre's lateral reference [m], its elapsed time and its duration [s]. The functions change a
-row in place exactly as :class:`agents.planning.abstract_model.EgoBatch` changes one hypothesis:
-the same float64 operations in the same order (numpy's ``x**2`` is ``x*x``; ``np.round(x, 9)``
-is ``rint(x * 1e9) / 1e9``), so compiled and numpy planners decide alike
-(``tests/agents/planning/test_planner_golden.py``). One operation may round differently: the
-quintic's ``s**3`` is libm's ``pow``, as in the env's scalar reference, while numpy's array power
-is a SIMD routine on some CPUs that can differ in the last bit; lateral positions then agree to
-1e-15 m.
+manoeuvre's lateral reference [m], its elapsed time and its duration [s].
+
+The abstract ego model of the paper (eqs. exaegomodel, accupdate, yupdate): a longitudinal double
+integrator with the mode's acceleration — the same step as the env's ideal low level
+(:func:`hmdp_gym.ego.longitudinal_step`), bit for bit — and the quintic lateral reference of
+:class:`hmdp_gym.ego.ModeReference`, stepped at the low-level period T_l. The planners' decisions
+are those of the numpy implementation these kernels replaced, to the last bit
+(``tests/agents/planning/test_planner_golden.py``).
 
 numba caches each compiled function by its own file only; importing this module drops every
 cached kernel of the package older than its sources or the env's
@@ -24,8 +24,9 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from agents.planning.abstract_model import EgoBatch
+from agents.planning.abstract_model import ModelParameters
 from hmdp_gym.kernel_cache import drop_stale
+from hmdp_gym.observation import Scene
 
 _PLANNING = Path(__file__).resolve().parent
 drop_stale(_PLANNING / "__pycache__", _PLANNING, _PLANNING.parents[1] / "hmdp_gym")
@@ -40,18 +41,15 @@ COMPLETE_TOLERANCE = 1e-9  # as hmdp_gym.constants [s]
 LANE_WIDTH, VEHICLE_WIDTH, T_QLC, DE, D_SAFE, DT, MARGIN, MAX_SPEED, PERIOD, SUBSTEPS, GOAL_COST = range(11)
 
 
-def pack(batch: EgoBatch) -> np.ndarray:
-    """The hypotheses of a batch as rows, ``(B, 9)``."""
-    return np.column_stack([getattr(batch, name).astype(np.float64) for name in STATE])
-
-
-def unpack(rows: np.ndarray, lane_width: float) -> EgoBatch:
-    """Rows ``(B, 9)`` as an :class:`EgoBatch`."""
-    fields = {name: np.ascontiguousarray(rows[:, i]) for i, name in enumerate(STATE)}
-    for name in ("mode", "lane"):
-        fields[name] = fields[name].astype(np.int64)
-    fields["m_active"] = fields["m_active"] > 0.5
-    return EgoBatch(lane_width, **fields)
+def from_scene(scene: Scene, p: ModelParameters) -> np.ndarray:
+    """The ego's row now, from a decoded observation, ``(9,)``."""
+    row = np.zeros(len(STATE))
+    row[V], row[MODE], row[LANE] = scene.speed, int(scene.mode), scene.ref_lane
+    if scene.mode in (QLC, RETURN) and scene.lc_duration > 0.0:  # a manoeuvre in progress
+        row[ACTIVE], row[START] = 1.0, scene.lc_start_lat
+        row[TARGET] = p.lane_width if scene.mode == QLC else 0.0
+        row[ELAPSED], row[DURATION] = scene.lc_elapsed, scene.lc_duration
+    return row
 
 
 @njit(cache=True)

@@ -21,11 +21,10 @@ from agents.planning import fail_safe_kernels as kernels
 from agents.planning.abstract_model import (
     ALLOWED,
     RECOVER_GUARDED,
-    EgoBatch,
     ModelParameters,
     parameters_from_config,
 )
-from agents.planning.ego_kernels import pack
+from agents.planning.ego_kernels import from_scene
 from agents.planning.fallback import AFTER_GOAL, Ending, driver_constants
 from agents.planning.safety import SafetyAssumptions, WorstCase
 from hmdp_gym.constants import MAX_SPEED
@@ -103,6 +102,6 @@ class FailSafeCheck:
         and per mode that fallback's modes (empty where there is none)."""
         scene = decode(obs)
         self.prepare(scene)
-        root = pack(EgoBatch.from_scene(scene, self.p))[0]
+        root = from_scene(scene, self.p)
         safe, found, counts = kernels.safe_modes(root, *self.inputs, ALLOWED, RECOVER_GUARDED)
         return safe, [found[m, : counts[m]].tolist() for m in range(N_MODES)]

@@ -172,7 +172,7 @@ def nominal_clear(gap, v, v_j, a_j, ahead, policy):
 
 @njit(cache=True)
 def held_acceleration(k, j, a_low, c, g):
-    """LaneView.acceleration_at: vehicle j's sensed acceleration while it is held, then 0 [m/s²]."""
+    """Vehicle j's sensed acceleration while the prediction holds it, then 0 [m/s²]."""
     return a_low[j] if k * c[DT] < g[HOLD] - 1e-9 else 0.0
 
 

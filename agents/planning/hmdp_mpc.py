@@ -33,12 +33,11 @@ from agents.planning import search_kernels as kernels
 from agents.planning.abstract_model import (
     ALLOWED,
     RECOVER_GUARDED,
-    EgoBatch,
     ModelParameters,
     action_labels,
     parameters_from_config,
 )
-from agents.planning.ego_kernels import pack
+from agents.planning.ego_kernels import from_scene
 from agents.planning.prediction import PREDICTIONS, OthersPrediction
 from agents.planning.rule_based import rule_policy
 from hmdp_gym import hmdp
@@ -147,7 +146,7 @@ class HMDPMPCAgent(Agent):
             scene, p, steps, self.prediction, self.acceleration_range, self.interval_duration
         )
         vehicles = others.tables()
-        root = pack(EgoBatch.from_scene(scene, p))[0]
+        root = from_scene(scene, p)
         leaves, sequences, running, goal_step, _, _ = kernels.expand(
             root, self.horizon, True, vehicles, self._scalars, self._acceleration, self._cost, ALLOWED,
             RECOVER_GUARDED,

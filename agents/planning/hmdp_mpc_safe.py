@@ -33,8 +33,8 @@ import numpy as np
 
 from agents.planning import ego_kernels, search_kernels
 from agents.planning import safe_search_kernels as safe_kernels
-from agents.planning.abstract_model import ALLOWED, RECOVER_GUARDED, EgoBatch
-from agents.planning.ego_kernels import pack
+from agents.planning.abstract_model import ALLOWED, RECOVER_GUARDED
+from agents.planning.ego_kernels import from_scene
 from agents.planning.fail_safe import FailSafeCheck, ending_from_config
 from agents.planning.gap_acceptance import GapAcceptance
 from agents.planning.hmdp_mpc import HMDPMPCAgent, Plan, _fallback_plan
@@ -96,7 +96,7 @@ class HMDPMPCSafeAgent(HMDPMPCAgent):
         self.check.prepare(scene)
         steps = (self.horizon + self.rollout_steps) * p.substeps
         vehicles = OthersPrediction(scene, p, steps, hold=self.horizon * p.period).tables()
-        root = pack(EgoBatch.from_scene(scene, p))[0]
+        root = from_scene(scene, p)
         leaves, sequences, running, goal_step, fallbacks, counts, viable, easy = safe_kernels.expand_safe(
             root, self.horizon, self.ending.after_goal != "agent", vehicles, self._scalars,
             self._acceleration, self._cost, ALLOWED, RECOVER_GUARDED, *self.check.inputs,

@@ -26,8 +26,7 @@ class OthersPrediction:
     ``low[k, j]`` and ``high[k, j]`` bound vehicle j's centre at time k·T_l [m]; they coincide for
     the constant-acceleration model. ``lane`` (n,) and ``ahead`` (n,) (ahead of the ego now) are
     fixed: vehicles keep their lanes. Bumpers touch at the centre distance ``reach`` (n,), (ego
-    length + vehicle j's length) / 2 [m]. ``low_t`` / ``high_t`` are the same bounds vehicle-major,
-    ``(n, steps + 1)``.
+    length + vehicle j's length) / 2 [m]. The compiled planners read them through :meth:`tables`.
     """
 
     def __init__(
@@ -42,8 +41,6 @@ class OthersPrediction:
     ) -> None:
         """:param hold: constant-acceleration: how long the sensed acceleration is held, then the
         speed [s] (the paper's model: for ever)"""
-        self.hold = hold if prediction == "constant-acceleration" else interval_duration
-        self.dt = p.dt
         self.lane = scene.lanes(p.lane_width)
         self.ahead = scene.dx >= 0.0
         self.n = len(scene.dx)
@@ -60,8 +57,6 @@ class OthersPrediction:
             self.a_low, self.a_high = a_low[0], a_high[0]
             self.low, self.v_low = _double_integrator(x0, v0, a_low, times, interval_duration)
             self.high, self.v_high = _double_integrator(x0, v0, a_high, times, interval_duration)
-        self.low_t = np.ascontiguousarray(self.low.T)
-        self.high_t = self.low_t if self.high is self.low else np.ascontiguousarray(self.high.T)
 
     def tables(self) -> tuple:
         """The prediction as the compiled kernels take it (:mod:`agents.planning.search_kernels`):
@@ -71,8 +66,8 @@ class OthersPrediction:
         if tables is None:
             f8 = np.float64
             tables = self._tables = (
-                np.ascontiguousarray(self.low_t, dtype=f8),
-                np.ascontiguousarray(self.high_t, dtype=f8),
+                np.ascontiguousarray(self.low.T, dtype=f8),
+                np.ascontiguousarray(self.high.T, dtype=f8),
                 np.ascontiguousarray(self.v_low.T, dtype=f8),
                 np.ascontiguousarray(self.v_high.T, dtype=f8),
                 np.ascontiguousarray(self.a_low, dtype=f8),
@@ -82,50 +77,6 @@ class OthersPrediction:
                 np.ascontiguousarray(self.reach, dtype=f8),
             )
         return tables
-
-    def lane_view(self, lane: int) -> LaneView:
-        """The vehicles of one lane, vehicle-major (cached)."""
-        views = self.__dict__.setdefault("_views", {})
-        if lane not in views:
-            views[lane] = LaneView(self, np.flatnonzero(self.lane == lane))
-        return views[lane]
-
-
-class LaneView:
-    """The predictions of the vehicles of one lane, vehicle-major: ``low[j, k]``, ``(m, steps + 1)``."""
-
-    def __init__(self, others: OthersPrediction, index: np.ndarray) -> None:
-        self.index = index
-        self.m = len(index)
-        self.low = others.low_t[index]
-        self.high = self.low if others.high_t is others.low_t else others.high_t[index]
-        self.v_low = np.ascontiguousarray(others.v_low.T[index])
-        self.v_high = (
-            self.v_low if others.v_high is others.v_low else np.ascontiguousarray(others.v_high.T[index])
-        )
-        self.a_low = others.a_low[index]
-        self.a_high = others.a_high[index]
-        self.ahead = others.ahead[index]
-        self.reach = others.reach[index]
-        self.hold, self.dt = others.hold, others.dt
-
-    def acceleration_at(self, k) -> np.ndarray:
-        """The predicted (lower) acceleration at grid index k [m/s²]: 0 once it is no longer held,
-        ``(m,)``, or ``(m, B)`` for k ``(B,)``."""
-        held = np.asarray(k) * self.dt < self.hold - 1e-9
-        a = self.a_low if np.ndim(k) == 0 else self.a_low[:, None]
-        return np.where(held, a, 0.0)
-
-    def distance(self, k: int | np.ndarray, ego_x: np.ndarray) -> np.ndarray:
-        """Smallest possible |x_j - x_ego| at grid index k (an int, or one per hypothesis ``(B,)``),
-        ``(m, B)`` from ego_x ``(B,)``."""
-        ego = ego_x[None, :]
-        return np.maximum(np.maximum(at_step(self.low, k) - ego, ego - at_step(self.high, k)), 0.0)
-
-
-def at_step(table: np.ndarray, k: int | np.ndarray) -> np.ndarray:
-    """Column k of a vehicle-major table ``(m, steps + 1)``: ``(m, 1)``, or ``(m, B)`` for k ``(B,)``."""
-    return table[:, k, None] if np.ndim(k) == 0 else table[:, k]
 
 
 def _double_integrator(x0, v0, a, times, accelerate_for: float) -> tuple[np.ndarray, np.ndarray]:
@@ -146,8 +97,8 @@ def _double_integrator(x0, v0, a, times, accelerate_for: float) -> tuple[np.ndar
 @njit(cache=True)
 def nearest(k, x, lane, ahead, vehicles):
     """The nearest vehicle of ``lane`` ahead of x (low bound >= x) or behind it (high bound < x):
-    its index (the lane's first where there is none) and the bumper gap [m] (inf if none);
-    -1 when the lane is empty (rule_based._nearest)."""
+    its index (the lane's first where there is none, -1 when the lane is empty) and the bumper gap
+    [m] (inf if none)."""
     low, high, _, _, _, _, lanes, _, reach = vehicles
     first, index, key = -1, -1, np.inf
     for j in range(len(lanes)):
@@ -166,7 +117,7 @@ def nearest(k, x, lane, ahead, vehicles):
 
 @njit(cache=True)
 def within(k, x, lane, distance, vehicles):
-    """Some vehicle of ``lane`` is within ``distance`` [m] of x, bumper to bumper (LaneView.distance)."""
+    """Some vehicle of ``lane`` is within ``distance`` [m] of x, bumper to bumper (at its bounds)."""
     low, high, _, _, _, _, lanes, _, reach = vehicles
     for j in range(len(lanes)):
         if lanes[j] == lane and max(max(low[j, k] - x, x - high[j, k]), 0.0) - reach[j] <= distance:

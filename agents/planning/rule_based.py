@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 from agents.base import Agent
-from agents.planning.abstract_model import ALLOWED, EgoBatch, parameters_from_config
+from agents.planning.abstract_model import ALLOWED, parameters_from_config
 from agents.planning.ego_kernels import (
     ACCELERATION,
     BRAKING,
@@ -33,8 +33,8 @@ from agents.planning.ego_kernels import (
     X,
     at_target,
     complete,
+    from_scene,
     lat,
-    pack,
     settle,
 )
 from agents.planning.prediction import OthersPrediction, nearest, within
@@ -142,7 +142,7 @@ class RuleBasedAgent(Agent):
     def act(self, obs: np.ndarray, info: dict | None = None) -> int:
         start = time.perf_counter()
         scene = decode(obs)
-        ego = pack(EgoBatch.from_scene(scene, self.params))[0]
+        ego = from_scene(scene, self.params)
         others = OthersPrediction(scene, self.params, steps=0).tables()
         mode = rule_mode(ego, 0, others, self._scalars, ALLOWED, False, self._policy)
         self.diagnostics = {"decision_time_s": time.perf_counter() - start, "mode": Mode(mode).label}

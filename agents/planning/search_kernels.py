@@ -52,7 +52,8 @@ RULE, GAP_ACCEPTANCE = 0, 1  # baseline policies π̄ of the rollouts
 
 @njit(cache=True)
 def qlc_blocked(k, x, vehicles, d_safe):
-    """C2 at grid index k: a target-lane vehicle within d_safe (bumper to bumper) of x."""
+    """C2 at grid index k: a target-lane vehicle within d_safe (bumper to bumper) of x forbids
+    s(i+1) = QLC."""
     low, high, _, _, _, _, lanes, _, reach = vehicles
     for j in range(len(lanes)):
         if lanes[j] == 1 and max(max(low[j, k] - x, x - high[j, k]), 0.0) - reach[j] <= d_safe:
@@ -62,7 +63,17 @@ def qlc_blocked(k, x, vehicles, d_safe):
 
 @njit(cache=True)
 def violated(k0, xs, lats, settled, vehicles, c):
-    """C1 or C3 broken at a sub-step k0+1 .. k0+len(xs) (Constraints.violated, one hypothesis)."""
+    """C1 or C3 broken at a sub-step k0+1 .. k0+len(xs) by one hypothesis (x ``xs``, lat ``lats``
+    per sub-step; ``settled``: the lane it holds without lateral motion throughout, -1 if none).
+
+    * C1: while the ego's centre is in the original lane, the gap to every vehicle ahead in that
+      lane is at least d_safe (bumper to bumper);
+    * C3: in every lane the ego's body overlaps, no vehicle comes closer than the collision margin
+      (at every low-level sub-step, so vehicles cannot pass through each other unseen). Vehicles
+      behind in the lane the ego holds are left out: being rear-ended while wholly in one's lane
+      is the follower's fault (the env's ``collision_at_fault`` uses the same rule), and no action
+      of the ego could prevent it under a worst-case prediction of the follower.
+    """
     low, high, _, _, _, _, lanes, ahead, reach = vehicles
     half, line = 0.5 * c[VEHICLE_WIDTH], 0.5 * c[LANE_WIDTH]
     for s in range(len(xs)):
@@ -81,7 +92,9 @@ def violated(k0, xs, lats, settled, vehicles, c):
 
 @njit(cache=True)
 def clearance(k0, xs, lats, settled, vehicles, c):
-    """Smallest signed bumper gap [m] to a vehicle C3 watches over sub-steps k0+1 .. (Constraints.clearance)."""
+    """Smallest signed bumper gap [m] to a vehicle C3 watches over sub-steps k0+1 .. k0+len(xs),
+    signed by the side the vehicle was on at the decision: driving into (or through) a vehicle
+    ahead makes it ever more negative, so deeper collisions rank worse."""
     low, high, _, _, _, _, lanes, ahead, reach = vehicles
     half, line = 0.5 * c[VEHICLE_WIDTH], 0.5 * c[LANE_WIDTH]
     smallest = np.inf

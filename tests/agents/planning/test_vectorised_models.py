@@ -1,9 +1,8 @@
 """The planner's fast models against straightforward scalar references.
 
-The batched numpy code of :mod:`agents.planning.abstract_model` and the compiled kernels of
-:mod:`agents.planning.ego_kernels`, :mod:`agents.planning.rule_based` and
-:mod:`agents.planning.search_kernels` are written for speed (whole-array running sums,
-vehicle-major layouts, branch and bound with early exits). Each test here recomputes the same
+The compiled kernels of :mod:`agents.planning.ego_kernels`, :mod:`agents.planning.prediction`,
+:mod:`agents.planning.rule_based` and :mod:`agents.planning.search_kernels` are written for speed
+(one hypothesis row at a time, vehicle-major tables, branch and bound with early exits). Each test here recomputes the same
 quantity one hypothesis, one vehicle and one T_l step at a time, the obvious way, and demands
 agreement: bit for bit where the fast code claims it, to 1e-9 elsewhere.
 """
@@ -23,10 +22,8 @@ from agents.planning import search_kernels as kernels
 from agents.planning.abstract_model import (
     ALLOWED,
     RECOVER_GUARDED,
-    EgoBatch,
     parameters_from_config,
 )
-from agents.planning.constraints import Constraints
 from agents.planning.prediction import OthersPrediction
 from agents.planning.rule_based import crossing_time, mss, rule_mode, rule_policy
 from hmdp_gym.constants import MAX_SPEED, VEHICLE_LENGTH
@@ -82,33 +79,31 @@ def reach(lengths: np.ndarray, j: int) -> float:
 
 
 # ----------------------------------------------------------------------------- ego dynamics
-def test_ego_batch_steps_as_the_envs_ideal_low_level():
-    """EgoBatch over random mode sequences == hmdp_gym.ego.ModeReference + longitudinal_step,
-    one hypothesis and one T_l step at a time: x and v bit for bit, the lateral reference to 1e-9.
+def test_ego_kernels_step_as_the_envs_ideal_low_level():
+    """The ego rows over random mode sequences == hmdp_gym.ego.ModeReference + longitudinal_step,
+    one T_l step at a time: the modes f allows, x and v bit for bit, the lateral reference to 1e-9.
     Speeds are drawn near 0 and near MAX_SPEED so stops and the speed cap happen mid-period."""
     rng = np.random.default_rng(0)
     b, periods = 60, 12
     v0 = np.concatenate(
         [rng.uniform(0.0, 3.0, 20), rng.uniform(38.0, MAX_SPEED, 20), rng.uniform(0.0, 45.0, 20)]
     )
-    batch = EgoBatch(
-        W, x=rng.uniform(-5.0, 5.0, b), v=v0.copy(), mode=np.zeros(b, dtype=np.int64),
-        lane=np.zeros(b, dtype=np.int64), m_active=np.zeros(b, dtype=bool), m_start=np.zeros(b),
-        m_target=np.zeros(b), m_elapsed=np.zeros(b), m_duration=np.zeros(b),
-    )  # fmt: skip
+    rows = np.zeros((b, len(ego.STATE)))
+    rows[:, ego.X], rows[:, ego.V] = rng.uniform(-5.0, 5.0, b), v0
     refs = [ModeReference(W, P.t_qlc, P.de, P.ac) for _ in range(b)]
-    x, v = batch.x.copy(), batch.v.copy()
+    x, v = rows[:, ego.X].copy(), v0.copy()
+    mask, xs, lats = np.zeros(5, dtype=bool), np.empty((P.substeps, b)), np.empty((P.substeps, b))
     t = 0.0
     for _ in range(periods):
-        mask = batch.allowed(P)
-        modes = np.array([rng.choice(np.flatnonzero(row)) for row in mask])
         for i, ref in enumerate(refs):
+            ego.allowed(rows[i], ALLOWED, RECOVER_GUARDED, W, mask)
             ref.update(t)
             expected = np.flatnonzero(allowed_modes(ref.mode, ref.lateral_complete(t), ref.at_target(t)))
-            assert set(np.flatnonzero(mask[i])) == set(expected)
-            ref.start(Mode(int(modes[i])), t)
-        batch.switch(modes, P)
-        xs, lats = batch.advance(P)
+            assert set(np.flatnonzero(mask)) == set(expected)
+            mode = int(rng.choice(expected))
+            ref.start(Mode(mode), t)
+            ego.switch(rows[i], mode, W, P.t_qlc)
+            ego.advance(rows[i], P.substeps, P.dt, ACC, MAX_SPEED, W, xs[:, i], lats[:, i])
         for k in range(P.substeps):
             t_next = t + (k + 1) * P.dt
             acc = np.array([ref.acceleration for ref in refs])
@@ -117,39 +112,8 @@ def test_ego_batch_steps_as_the_envs_ideal_low_level():
             lat = np.array([float(ref.lat(t_next)) for ref in refs])
             np.testing.assert_allclose(lats[k], lat, atol=1e-9)
         t += P.period
-        assert np.array_equal(batch.v, v)
-    assert (batch.v == 0.0).any() and np.isclose(batch.v, MAX_SPEED).any(), "stops and the cap were exercised"
-
-
-def test_ego_kernels_step_as_the_ego_batch():
-    """One row of ego_kernels == one hypothesis of EgoBatch: allowed modes, switch, advance, the
-    lane held, from random mid-manoeuvre states: x, v, modes, lanes and clocks bit for bit; the
-    lateral reference to 1e-12 (numpy's array power may round the quintic's s³ differently from
-    libm's, which the kernels and the env's scalar reference use)."""
-    rng = np.random.default_rng(10)
-    mask, xs, lats = np.zeros(5, dtype=bool), np.empty(P.substeps), np.empty(P.substeps)
-    for _ in range(40):
-        batch = EgoBatch.from_scene(random_scene(rng, n=0), P)
-        batch.v = np.array([rng.choice([rng.uniform(0.0, 2.0), rng.uniform(0.0, MAX_SPEED)])])
-        row = ego.pack(batch)[0]
-        for _ in range(10):
-            allowed = batch.allowed(P)[0]
-            ego.allowed(row, ALLOWED, RECOVER_GUARDED, W, mask)
-            assert mask.tolist() == allowed.tolist()
-            mode = int(rng.choice(np.flatnonzero(allowed)))
-            batch.switch(np.array([mode]), P)
-            ego.switch(row, mode, W, P.t_qlc)
-            before = batch.settled_lane()
-            expected_xs, expected_lats = batch.advance(P)
-            after = batch.settled_lane()
-            settled = ego.advance(row, P.substeps, P.dt, ACC, MAX_SPEED, W, xs, lats)
-            assert settled == (before[0] if before[0] == after[0] else -1)
-            assert xs.tolist() == expected_xs[:, 0].tolist()
-            np.testing.assert_allclose(lats, expected_lats[:, 0], rtol=0.0, atol=1e-12)
-            expected = ego.pack(batch)[0]
-            exact = [ego.X, ego.V, ego.MODE, ego.LANE, ego.ACTIVE, ego.TARGET, ego.ELAPSED]
-            assert row[exact].tolist() == expected[exact].tolist()
-            np.testing.assert_allclose(row, expected, rtol=0.0, atol=1e-12)
+        assert np.array_equal(rows[:, ego.V], v)
+    assert (v == 0.0).any() and np.isclose(v, MAX_SPEED).any(), "stops and the cap were exercised"
 
 
 # ----------------------------------------------------------------------------- others
@@ -262,18 +226,20 @@ def test_the_compiled_rule_matches_the_scalar_rule(prediction):
     for _ in range(25):
         scene = random_scene(rng)
         others = OthersPrediction(scene, P, 40, prediction)
-        # Many hypotheses at once: random positions, speeds and manoeuvre progress.
-        root = EgoBatch.from_scene(scene, P)
+        # Many hypotheses: random positions, speeds and manoeuvre progress.
         b = 40
-        batch = root.take(np.zeros(b, dtype=np.int64))
-        batch.x = rng.uniform(-40.0, 40.0, b)
-        batch.v = rng.uniform(0.0, 40.0, b)
-        batch.m_elapsed = batch.m_elapsed + rng.uniform(0.0, 1.0, b) * batch.m_active
+        rows = np.tile(ego.from_scene(scene, P), (b, 1))
+        rows[:, ego.X], rows[:, ego.V] = rng.uniform(-40.0, 40.0, b), rng.uniform(0.0, 40.0, b)
+        rows[:, ego.ELAPSED] += rng.uniform(0.0, 1.0, b) * rows[:, ego.ACTIVE]
         k = int(rng.integers(0, 40))
         for respect in (True, False):
-            states = [{f: getattr(batch, f)[i].item() for f in EgoBatch.FIELDS} for i in range(b)]
-            rows, tables = ego.pack(batch), others.tables()
-            fast = [rule_mode(row, k, tables, C, ALLOWED, respect, rule_policy()) for row in rows]
+            states = [
+                {f: (bool(v) if f == "m_active" else int(v) if f in ("mode", "lane") else float(v))
+                 for f, v in zip(ego.STATE, row, strict=True)}
+                for row in rows
+            ]  # fmt: skip
+            tables = others.tables()
+            fast = [rule_mode(row.copy(), k, tables, C, ALLOWED, respect, rule_policy()) for row in rows]
             slow = [ref_baseline(s, k, others, scene.others_length, respect) for s in states]
             assert fast == [int(m) for m in slow]
             checked.update(slow)
@@ -287,20 +253,15 @@ def test_constraints_match_a_vehicle_by_vehicle_check():
     for _ in range(30):
         scene = random_scene(rng, n=int(rng.integers(1, 8)))
         others = OthersPrediction(scene, P, 40, str(rng.choice(["constant-acceleration", "interval"])))
-        cons = Constraints(others, P)
         b, k0 = 30, 4 * int(rng.integers(0, 8))
         xs = np.sort(rng.uniform(-60.0, 60.0, (P.substeps, b)), axis=0)
         lats = rng.uniform(-0.2, W + 0.2, (P.substeps, b))
         settled = rng.integers(-1, 2, b)
-        fast, blocked = cons.violated(k0, xs, lats, settled), cons.qlc_blocked(k0, xs[0])
-        clear = cons.clearance(k0, xs, lats, settled)
         tables = others.tables()
-        for i in range(b):  # the compiled checks, one hypothesis at a time, give the same
-            column = np.ascontiguousarray(xs[:, i]), np.ascontiguousarray(lats[:, i]), int(settled[i])
-            assert kernels.violated(k0, *column, tables, C) == fast[i]
-            assert kernels.clearance(k0, *column, tables, C) == clear[i]
-            assert kernels.qlc_blocked(k0, xs[0, i], tables, P.d_safe) == blocked[i]
         for i in range(b):
+            column = np.ascontiguousarray(xs[:, i]), np.ascontiguousarray(lats[:, i]), int(settled[i])
+            fast, clear = kernels.violated(k0, *column, tables, C), kernels.clearance(k0, *column, tables, C)
+            blocked = kernels.qlc_blocked(k0, xs[0, i], tables, P.d_safe)
             bad, gaps = False, [math.inf]
             for kk in range(P.substeps):
                 x, lat, k = xs[kk, i], lats[kk, i], k0 + 1 + kk
@@ -316,8 +277,8 @@ def test_constraints_match_a_vehicle_by_vehicle_check():
                         gaps.append(signed)
                     if right and others.ahead[j] and lat < 0.5 * W and others.high[k, j] >= x:
                         bad |= others.low[k, j] - x - r < P.d_safe
-            assert fast[i] == bad
-            assert clear[i] == min(gaps)
+            assert fast == bad
+            assert clear == min(gaps)
             near = [
                 max(others.low[k0, j] - xs[0, i], xs[0, i] - others.high[k0, j], 0.0)
                 - reach(scene.others_length, j)
@@ -325,7 +286,7 @@ def test_constraints_match_a_vehicle_by_vehicle_check():
                 for j in range(others.n)
                 if others.lane[j] == 1
             ]
-            assert blocked[i] == any(near)
+            assert blocked == any(near)
 
 
 # ----------------------------------------------------------------------------- branch and bound
@@ -338,7 +299,7 @@ def exhaustive_plan(agent, scene: Scene):
         agent.acceleration_range, agent.interval_duration,
     )  # fmt: skip
     tables, c = others.tables(), p.scalars(agent._goal_cost)
-    root = ego.pack(EgoBatch.from_scene(scene, p))[0]
+    root = ego.from_scene(scene, p)
     leaves, sequences, running, goal_step, _, _ = kernels.expand(
         root, agent.horizon, True, tables, c, ACC, agent._cost, ALLOWED, RECOVER_GUARDED
     )
