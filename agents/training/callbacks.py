@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import gymnasium as gym
@@ -65,13 +66,22 @@ class ValidationCallback(BaseCallback):
     """Every ``eval_freq`` timesteps, run the same seeded validation episodes; keep the best model.
 
     "Best" is the highest success rate, ties broken by the mean return. Results go to
-    TensorBoard (``eval/*``), ``evaluations.json`` and ``learning_curve.png``.
+    TensorBoard (``eval/*``), ``evaluations.json`` and ``learning_curve.png``. ``on_validation``
+    (the hyperparameter search's pruner) gets each validation's stats and returns False to stop.
     """
 
     def __init__(
-        self, algo: str, env_config: dict, out: Path, eval_freq: int, episodes: int, history: dict
+        self,
+        algo: str,
+        env_config: dict,
+        out: Path,
+        eval_freq: int,
+        episodes: int,
+        history: dict,
+        on_validation: Callable[[dict], bool] | None = None,
     ) -> None:
         super().__init__()
+        self.on_validation = on_validation
         self.algo = algo
         self.env = gym.make(hmdp_gym.ENV_ID, config=copy.deepcopy(env_config))
         self.out = out
@@ -87,7 +97,8 @@ class ValidationCallback(BaseCallback):
     def _on_step(self) -> bool:
         if self.eval_freq > 0 and self.num_timesteps - self._last >= self.eval_freq:
             self._last = self.num_timesteps
-            self.evaluate()
+            stats = self.evaluate()
+            return self.on_validation is None or bool(self.on_validation(stats))
         return True
 
     def evaluate(self) -> dict:

@@ -22,6 +22,7 @@ import os
 import shutil
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -158,8 +159,19 @@ def _segment_timing(
     }
 
 
-def train(run: dict, out: Path, resume: bool, progress_bar: bool = True, threads: int = 1) -> dict:
-    """Train (or resume) the run described by ``run`` in ``out``; returns the final config dict."""
+def train(
+    run: dict,
+    out: Path,
+    resume: bool,
+    progress_bar: bool = True,
+    threads: int = 1,
+    on_validation: Callable[[dict], bool] | None = None,
+) -> dict:
+    """Train (or resume) the run described by ``run`` in ``out``; returns the final config dict.
+
+    :param on_validation: called with each validation's stats; returning False stops training
+        there (the hyperparameter search's pruner)
+    """
     import torch
 
     torch.set_num_threads(max(1, threads))
@@ -182,7 +194,7 @@ def train(run: dict, out: Path, resume: bool, progress_bar: bool = True, threads
     config["status"] = "running"
     write_json(out / "config.json", config)
     validation = ValidationCallback(
-        algo, run["env_overrides"], out, run["eval_freq"], run["eval_episodes"], history
+        algo, run["env_overrides"], out, run["eval_freq"], run["eval_episodes"], history, on_validation
     )
     checkpoints = CheckpointCallback(
         run["checkpoint_freq"],
