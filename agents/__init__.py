@@ -66,6 +66,11 @@ REGISTRY: dict[str, AgentSpec] = {
         {"algo": "maskable-ppo"},
         needs_model=True,
     ),
+    "maskable-ppo-shielded": AgentSpec(
+        "agents.rl.shielded_agent:ShieldedRLAgent",
+        "MaskablePPO behind a shield: hmdp-mpc-safe's safety check removes unsafe modes from its mask",
+        needs_model=True,
+    ),
 }
 AGENT_NAMES = tuple(REGISTRY)
 MODEL_AGENTS = tuple(name for name, spec in REGISTRY.items() if spec.needs_model)

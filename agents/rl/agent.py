@@ -88,15 +88,8 @@ class RLAgent(Agent):
         """
         start = time.perf_counter()
         obs = check_observation(obs, self.observation_space)
-        x = self.model_input(obs)
-        if self.masked:
-            mask = info.get("action_mask") if info else None
-            mask = mask_from_observation(obs) if mask is None else np.asarray(mask, dtype=bool)
-            action, _ = self.model.predict(x, deterministic=self.deterministic, action_masks=mask)
-        else:
-            mask = None
-            action, _ = self.model.predict(x, deterministic=self.deterministic)
-        action = int(np.asarray(action).reshape(()))
+        mask = self.env_mask(obs, info) if self.masked else None
+        action = self.predict(obs, mask)
         self.diagnostics = {
             "action": action,
             "mode": Mode(action).label,
@@ -106,3 +99,18 @@ class RLAgent(Agent):
         if mask is not None:
             self.diagnostics["action_mask"] = mask.tolist()
         return action
+
+    @staticmethod
+    def env_mask(obs: np.ndarray, info: dict | None) -> np.ndarray:
+        """The env's action mask: ``info["action_mask"]``, or rebuilt from the observation."""
+        mask = info.get("action_mask") if info else None
+        return mask_from_observation(obs) if mask is None else np.asarray(mask, dtype=bool)
+
+    def predict(self, obs: np.ndarray, mask: np.ndarray | None) -> int:
+        """The model's mode for a checked raw observation, among ``mask`` if one is given."""
+        x = self.model_input(obs)
+        if mask is None:
+            action, _ = self.model.predict(x, deterministic=self.deterministic)
+        else:
+            action, _ = self.model.predict(x, deterministic=self.deterministic, action_masks=mask)
+        return int(np.asarray(action).reshape(()))

@@ -14,6 +14,7 @@ from gymnasium import spaces
 from agents.rl.observation import ModelInput, ObservationLayout, check_env_space
 
 ALGOS = ("dqn", "ppo", "maskable-ppo")
+SHIELDED = "maskable-ppo-shielded"  # MaskablePPO behind the shield (agents.rl.shield), a model of its own
 MODELS_DIR = Path(__file__).resolve().parent / "models"
 # The SB3 policy class each algorithm saves, to tell a PPO zip loaded as DQN from a good one.
 POLICY_CLASSES = {
@@ -49,11 +50,11 @@ def algo_class(algo: str) -> type:
         ) from error
 
 
-def default_model_path(algo: str) -> Path:
-    """The shipped model of ``algo``: ``agents/models/{dqn,ppo,maskable_ppo}.zip``."""
-    if algo not in ALGOS:
-        raise ValueError(f"algo: unknown algorithm {algo!r}, expected one of {list(ALGOS)}")
-    return MODELS_DIR / f"{algo.replace('-', '_')}.zip"
+def default_model_path(name: str) -> Path:
+    """The shipped model of an RL agent: ``agents/rl/models/{dqn,ppo,maskable_ppo,maskable_ppo_shielded}.zip``."""
+    if name not in (*ALGOS, SHIELDED):
+        raise ValueError(f"name: no shipped model for {name!r}, expected one of {[*ALGOS, SHIELDED]}")
+    return MODELS_DIR / f"{name.replace('-', '_')}.zip"
 
 
 def load_model(

@@ -156,7 +156,8 @@ def check_env_space(space: gym.Space) -> int:
 class ScaledObservation(gym.ObservationWrapper):
     """The env's observation as a model takes it (:class:`ModelInput`; by default every feature).
 
-    ``action_masks()`` is forwarded from the unwrapped env, for sb3-contrib's MaskablePPO.
+    ``action_masks()`` is forwarded from the env it wraps (a shield's, :class:`agents.rl.shield.ShieldedEnv`,
+    if there is one, else the unwrapped env's), for sb3-contrib's MaskablePPO.
     """
 
     def __init__(self, env: gym.Env, layout: ObservationLayout | None = None) -> None:
@@ -169,7 +170,7 @@ class ScaledObservation(gym.ObservationWrapper):
         return self.model_input(obs)
 
     def action_masks(self) -> np.ndarray:
-        return self.env.unwrapped.action_masks()
+        return self.env.get_wrapper_attr("action_masks")()
 
 
 def mask_from_observation(obs: np.ndarray) -> np.ndarray:

@@ -14,6 +14,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 import hmdp_gym
 from agents.evaluation.rollout import Episode, run_episode
 from agents.rl.agent import RLAgent
+from agents.rl.shielded_agent import ShieldedRLAgent
 from agents.training.files import atomic_save, plot_learning_curve, save_checkpoint, write_json
 
 VALIDATION_SEED_BASE = 1_000_000  # validation episodes during training: seeds 1_000_000 + i
@@ -68,6 +69,7 @@ class ValidationCallback(BaseCallback):
     "Best" is the highest success rate, ties broken by the mean return. Results go to
     TensorBoard (``eval/*``), ``evaluations.json`` and ``learning_curve.png``. ``on_validation``
     (the hyperparameter search's pruner) gets each validation's stats and returns False to stop.
+    With ``shield`` the validation episodes are played behind the shield, as the model acts.
     """
 
     def __init__(
@@ -79,9 +81,11 @@ class ValidationCallback(BaseCallback):
         episodes: int,
         history: dict,
         on_validation: Callable[[dict], bool] | None = None,
+        shield: bool = False,
     ) -> None:
         super().__init__()
         self.on_validation = on_validation
+        self.agent_class = ShieldedRLAgent if shield else RLAgent
         self.algo = algo
         self.env = gym.make(hmdp_gym.ENV_ID, config=copy.deepcopy(env_config))
         self.out = out
@@ -103,7 +107,7 @@ class ValidationCallback(BaseCallback):
 
     def evaluate(self) -> dict:
         start = time.perf_counter()
-        agent = RLAgent.from_model(self.env, self.algo, self.model, deterministic=True)
+        agent = self.agent_class.from_model(self.env, self.algo, self.model, deterministic=True)
         stats = validation_summary([run_episode(self.env, agent, seed) for seed in self.seeds])
         stats["timesteps"] = int(self.num_timesteps)
         self.history["evaluations"].append(stats)

@@ -31,6 +31,7 @@ RESUMABLE = (
     "low_level",
     "env_config",
     "eval_episodes",
+    "shield",
 )
 """Settings a resumed run keeps: an argument that contradicts them is an error."""
 ENV_ARGUMENTS = ("scenario", "traffic_settings", "low_level")
@@ -63,6 +64,12 @@ def _run_arguments(parser: argparse.ArgumentParser) -> None:
         help="override a hyperparameter (VALUE is JSON); repeatable; net_arch=[64,64] sets the policy network",
     )
     group.add_argument("--threads", type=int, default=1, help="torch threads")
+    group.add_argument(
+        "--shield",
+        action="store_true",
+        default=None,
+        help="maskable-ppo only: train behind the shield (agents.rl.shield), the maskable-ppo-shielded agent's model",
+    )
 
 
 def _env_arguments(parser: argparse.ArgumentParser) -> None:
@@ -153,7 +160,17 @@ def build_parser() -> argparse.ArgumentParser:
 # --------------------------------------------------------------------------- checks
 def _given(parser: argparse.ArgumentParser, args: argparse.Namespace) -> dict:
     """Arguments given on the command line, parsed (None means not given)."""
-    keys = ("algo", "timesteps", "seed", "n_envs", "scenario", "low_level", "eval_freq", "eval_episodes")
+    keys = (
+        "algo",
+        "timesteps",
+        "seed",
+        "n_envs",
+        "scenario",
+        "low_level",
+        "eval_freq",
+        "eval_episodes",
+        "shield",
+    )
     given = {key: getattr(args, key) for key in (*keys, "checkpoint_freq", "keep_checkpoints")}
     given = {key: value for key, value in given.items() if value is not None}
     if args.traffic_settings is not None:
@@ -237,6 +254,8 @@ def _check_numbers(run: dict, parser: argparse.ArgumentParser) -> None:
     ):
         if not isinstance(run[key], int) or run[key] < low:
             parser.error(f"--{key.replace('_', '-')}: expected an integer >= {low}, got {run[key]!r}")
+    if run["shield"] and run["algo"] != "maskable-ppo":
+        parser.error(f"--shield: needs --algo maskable-ppo (the shield is an action mask), got {run['algo']}")
     cpus = os.cpu_count() or 1
     if run["n_envs"] > 8 * cpus:
         parser.error(f"--n-envs: {run['n_envs']} processes on {cpus} cores is surely a mistake")

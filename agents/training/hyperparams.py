@@ -48,6 +48,7 @@ RUN_DEFAULTS = {
     "eval_episodes": 100,
     "checkpoint_freq": 10_000,
     "keep_checkpoints": 2,
+    "shield": False,
 }
 
 

@@ -33,6 +33,7 @@ import hmdp_gym
 from agents.evaluation.provenance import versions
 from agents.rl.loading import algo_class
 from agents.rl.observation import ObservationLayout, ScaledObservation, check_env_space
+from agents.rl.shield import ShieldedEnv
 from agents.training.callbacks import (
     VALIDATION_SEED_BASE,
     CheckpointCallback,
@@ -53,19 +54,22 @@ TRAIN_SEED_TAG = 0x4D445054  # mixed into the training envs' seeds
 RUN_FILES = ("config.json", "model.zip", "best_model.zip", "evaluations.json", "learning_curve.png")
 
 
-def make_env(env_config: dict) -> gym.Env:
-    """One training env: ``hmdp-lane-change-v0`` -> :class:`ScaledObservation` -> ``Monitor``."""
+def make_env(env_config: dict, shield: bool = False) -> gym.Env:
+    """One training env: ``hmdp-lane-change-v0`` [-> :class:`ShieldedEnv`] -> :class:`ScaledObservation`
+    -> ``Monitor``; with ``shield`` the learner's action mask is the shield's."""
     from stable_baselines3.common.monitor import Monitor
 
     env = gym.make(hmdp_gym.ENV_ID, config=copy.deepcopy(env_config))
+    if shield:
+        env = ShieldedEnv(env)
     return Monitor(ScaledObservation(env), info_keywords=("success", "crashed"))
 
 
-def make_vec_env(env_config: dict, n_envs: int):
+def make_vec_env(env_config: dict, n_envs: int, shield: bool = False):
     """``n_envs`` training envs: a ``DummyVecEnv`` for one, a ``SubprocVecEnv`` for more."""
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-    fns = [functools.partial(make_env, env_config) for _ in range(n_envs)]
+    fns = [functools.partial(make_env, env_config, shield) for _ in range(n_envs)]
     return SubprocVecEnv(fns) if n_envs > 1 else DummyVecEnv(fns)
 
 
@@ -177,7 +181,8 @@ def train(
     torch.set_num_threads(max(1, threads))
     algo, prefix = run["algo"], run["algo"].replace("-", "_")
     out.mkdir(parents=True, exist_ok=True)
-    vec_env = make_vec_env(run["env_overrides"], run["n_envs"])
+    shield = bool(run.get("shield"))
+    vec_env = make_vec_env(run["env_overrides"], run["n_envs"], shield)
     model, config, history, start_steps = (_resume if resume else _fresh)(run, out, vec_env)
     seed = training_seed(run["seed"], start_steps)
     model.set_random_seed(seed)
@@ -194,7 +199,14 @@ def train(
     config["status"] = "running"
     write_json(out / "config.json", config)
     validation = ValidationCallback(
-        algo, run["env_overrides"], out, run["eval_freq"], run["eval_episodes"], history, on_validation
+        algo,
+        run["env_overrides"],
+        out,
+        run["eval_freq"],
+        run["eval_episodes"],
+        history,
+        on_validation,
+        shield,
     )
     checkpoints = CheckpointCallback(
         run["checkpoint_freq"],
