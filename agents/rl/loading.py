@@ -11,7 +11,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from agents.rl.observation import ModelInput, ObservationLayout, check_env_space
+from agents.rl.observation import OLDER_VEHICLE_FEATURES, ModelInput, ObservationLayout, check_env_space
 
 ALGOS = ("dqn", "ppo", "maskable-ppo")
 SHIELDED = "maskable-ppo-shielded"  # MaskablePPO behind the shield (agents.rl.shield), a model of its own
@@ -117,15 +117,34 @@ def load_model(
 
 
 def model_layout(path: Path, config: dict | None, saved_size: int, env_k: int) -> ObservationLayout:
-    """The features a model takes: its config's ``observation`` entry; a config without it means the
-    old layout (no ``length``); a model without any config, the layout its input size fits (the
-    current one first). A bad entry raises naming the file."""
+    """The features a model takes: its config's ``observation`` entry; a model without any config,
+    every feature the env observes now.
+
+    :raises ModelLoadError: naming the file: a config without the entry, or a model without a
+        config whose input is the old vehicle rows (no ``length``), was trained on an older
+        observation; a malformed entry
+    """
+    current = ObservationLayout.current(env_k)
+    if config is None:
+        k, rest = divmod(saved_size - len(current.ego_features), len(OLDER_VEHICLE_FEATURES))
+        if current.vehicles_count_of(saved_size) is None and not rest and k > 0:
+            raise ModelLoadError(f"model file {path}: {older_observation(saved_size)}")
+        return current
+    if config.get("observation") is None:
+        raise ModelLoadError(f"model file {path}: {older_observation(saved_size)}")
     try:
-        layout = ObservationLayout.from_config(config, env_k)
+        return ObservationLayout.from_config(config)
     except ValueError as error:
         raise ModelLoadError(f"model file {path}: its training config: {error}") from error
-    current = ObservationLayout.current(env_k)
-    return current if config is None and saved_size == current.size else layout
+
+
+def older_observation(saved_size: int) -> str:
+    """Why a model trained before the observation gained vehicle lengths is refused."""
+    return (
+        f"trained on an older observation (its input of {saved_size} values has vehicle rows "
+        f"{list(OLDER_VEHICLE_FEATURES)}, without 'length', and its config records no observation "
+        "layout); the env's observation has changed since: retrain it with hmdp-train"
+    )
 
 
 def _check_spaces(

@@ -19,8 +19,8 @@ from hmdp_gym import hmdp, observation
 from hmdp_gym.constants import COMPLETE_TOLERANCE
 from hmdp_gym.hmdp import Mode
 
-LEGACY_VEHICLE_FEATURES = ("presence", "dx", "dy", "dv", "acceleration")
-"""The vehicle rows of models whose config records no layout (trained before ``length`` existed)."""
+OLDER_VEHICLE_FEATURES = ("presence", "dx", "dy", "dv", "acceleration")
+"""The vehicle rows before the observation gained ``length``; models trained on them are refused."""
 
 
 def vehicles_count_of(space: gym.Space) -> int:
@@ -73,14 +73,12 @@ class ObservationLayout:
         return cls(observation.EGO_FEATURES, observation.VEHICLE_FEATURES, vehicles_count)
 
     @classmethod
-    def from_config(cls, config: dict | None, vehicles_count: int) -> ObservationLayout:
-        """The layout a training config records; without one, the old rows (no ``length``).
+    def from_config(cls, config: dict) -> ObservationLayout:
+        """The layout a training config records (``config["observation"]``).
 
-        :param vehicles_count: the env's K, used where the config names none
+        :raises ValueError: the entry is missing or malformed, or names a feature the env lacks
         """
-        entry = (config or {}).get("observation")
-        if entry is None:
-            return cls(observation.EGO_FEATURES, LEGACY_VEHICLE_FEATURES, vehicles_count)
+        entry = config.get("observation")
         try:
             layout = cls(
                 tuple(entry["ego_features"]), tuple(entry["vehicle_features"]), int(entry["vehicles_count"])

@@ -100,6 +100,35 @@ def plot_learning_curve(evaluations: list[dict], path: Path, title: str = "") ->
     os.replace(tmp, path)
 
 
+def plot_learning_curves(curves: dict[str, list[dict]], path: Path) -> None:
+    """One PNG of several runs' validation success and collision rates against env steps.
+
+    :param curves: run name -> its validation evaluations (``evaluations.json``'s list)
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6), dpi=90, sharex=True)
+    for name, evaluations in curves.items():
+        steps = [e["timesteps"] for e in evaluations]
+        for ax, key in zip(axes, ("success_rate", "collision_rate"), strict=True):
+            ax.plot(steps, [100 * e[key] for e in evaluations], ".-", label=name, linewidth=1.2)
+    for ax, title in zip(axes, ("success", "collisions"), strict=True):
+        ax.set_title(f"{title} on the validation episodes [%]", fontsize=10)
+        ax.set_xlabel("env steps")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylim(0, 101)
+    axes[1].set_ylim(bottom=0)
+    axes[0].legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    tmp = path.with_name(path.stem + ".tmp.png")
+    fig.savefig(tmp)
+    plt.close(fig)
+    os.replace(tmp, path)
+
+
 def export_model(src: Path, dst: Path, algo: str) -> Path:
     """Copy a model for shipping: the optimizer's running statistics are dropped (kept: weights).
 

@@ -269,6 +269,8 @@ def export_run(out: Path, dst: Path, algo: str) -> None:
     export_model(out / "best_model.zip", dst, algo)
     config = json.loads((out / "config.json").read_text())
     config["exported_from"] = str(out / "best_model.zip")
+    if (out / "evaluations.json").is_file():  # the learning curve, to plot the shipped models together
+        config["evaluations"] = json.loads((out / "evaluations.json").read_text())["evaluations"]
     write_json(dst.with_suffix(".json"), config)
     if (out / "learning_curve.png").is_file():
         shutil.copyfile(out / "learning_curve.png", dst.with_suffix(".png"))

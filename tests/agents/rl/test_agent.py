@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import zipfile
 from pathlib import Path
 
@@ -14,11 +15,11 @@ pytest.importorskip("stable_baselines3")
 pytest.importorskip("sb3_contrib")
 
 import hmdp_gym  # noqa: E402
-from agents import make_agent  # noqa: E402
+from agents import MODEL_AGENTS, make_agent  # noqa: E402
 from agents.evaluation.rollout import run_episode  # noqa: E402
 from agents.rl.loading import ALGOS, ModelLoadError, default_model_path  # noqa: E402
 from agents.rl.observation import (  # noqa: E402
-    LEGACY_VEHICLE_FEATURES,
+    OLDER_VEHICLE_FEATURES,
     ModelInput,
     ObservationLayout,
     mask_from_observation,
@@ -76,16 +77,38 @@ def test_shipped_models_load_from_the_package_and_act(algo, env):
 RECORDED = json.loads((Path(__file__).parent / "shipped_model_actions.json").read_text())
 
 
-@pytest.mark.parametrize("algo", ALGOS)
-def test_shipped_models_act_as_before_the_observation_gained_length(algo):
-    """The shipped models take the features they were trained on (their config has no layout: the
-    old vehicle rows), so they act as they did before the env's observation gained ``length`` (in
-    the env of then: no emergency brake in the low level)."""
-    env = gym.make(hmdp_gym.ENV_ID, config={**RECORDED["config"], "emergency_braking": False})
+@pytest.mark.parametrize("algo", MODEL_AGENTS)
+def test_shipped_models_act_as_recorded(algo):
+    """The shipped models take every feature the env observes (their configs record the layout)
+    and act as they did when they were shipped (recorded then, on the random scenario's seeds)."""
+    env = gym.make(hmdp_gym.ENV_ID, config=RECORDED["config"])
     agent = make_agent(algo, env)
-    assert agent.model_input.layout.vehicle_features == LEGACY_VEHICLE_FEATURES
-    assert env.observation_space.shape[0] > agent.model_input.layout.size
+    assert agent.model_input.layout == ObservationLayout.current(8)
     assert [_actions(agent, env, seed) for seed in RECORDED["seeds"]] == RECORDED["actions"][algo]
+
+
+def test_a_model_trained_on_an_older_observation_is_refused(env, tmp_path):
+    """A config without an observation layout means the old vehicle rows (no ``length``): such a
+    model is refused with an error that says so, as is one without a config whose input has them."""
+    old = tmp_path / "old_ppo.zip"
+    shutil.copyfile(default_model_path("ppo"), old)
+    config = json.loads(default_model_path("ppo").with_suffix(".json").read_text())
+    del config["observation"]
+    old.with_suffix(".json").write_text(json.dumps(config))
+    message = _load_error(env, "ppo", old)
+    assert "trained on an older observation" in message and "without 'length'" in message
+
+    from stable_baselines3 import DQN
+
+    class OldRows(gym.Env):
+        size = observation.N_EGO + len(OLDER_VEHICLE_FEATURES) * 8
+        observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float32)
+        action_space = gym.spaces.Discrete(5)
+
+    no_config = tmp_path / "no_config" / "dqn.zip"
+    DQN("MlpPolicy", OldRows(), device="cpu", learning_starts=0, buffer_size=10).save(no_config)
+    message = _load_error(env, "dqn", no_config)
+    assert "trained on an older observation (its input of 52 values" in message
 
 
 def test_a_recorded_layout_selects_its_features(env):
@@ -96,8 +119,7 @@ def test_a_recorded_layout_selects_its_features(env):
                 "vehicle_features": ["length", "dx"],
                 "vehicles_count": 8,
             }
-        },
-        8,
+        }
     )
     obs, _ = env.reset(seed=3)
     x = ModelInput(layout)(obs)
@@ -109,7 +131,7 @@ def test_a_recorded_layout_selects_its_features(env):
     np.testing.assert_array_equal(x[3 : 3 + 2 * n : 2], (scene.dx / 100.0).astype(np.float32))
     with pytest.raises(ValueError, match=r"config\.observation\.vehicle_features: unknown \['colour'\]"):
         ObservationLayout.from_config(
-            {"observation": {"ego_features": [], "vehicle_features": ["colour"], "vehicles_count": 8}}, 8
+            {"observation": {"ego_features": [], "vehicle_features": ["colour"], "vehicles_count": 8}}
         )
 
 
