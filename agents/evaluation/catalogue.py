@@ -32,11 +32,21 @@ def benchmark_catalogue() -> str:
     return "\n\n".join(_section(title, entries) for title, entries in sections)
 
 
+def _training_line(name: str) -> str:
+    text = REGISTRY[name].description
+    return (
+        f"{text} (--algo {name.removesuffix('-shielded')} --shield)" if name.endswith("-shielded") else text
+    )
+
+
 def training_catalogue(algorithms: Sequence[str] = MODEL_AGENTS) -> str:
-    """Algorithms, scenarios, traffic settings (``--traffic-settings``) and adversarial kinds."""
+    """Algorithms, scenarios, traffic settings (``--traffic-settings``) and adversarial kinds.
+
+    A shielded agent's line says how to train it (``--algo maskable-ppo --shield``).
+    """
     (settings_title, settings), (kinds_title, kinds) = _settings()
     sections = [
-        ("algorithms (--algo)", {name: REGISTRY[name].description for name in algorithms}),
+        ("algorithms (--algo)", {name: _training_line(name) for name in algorithms}),
         (
             "scenarios (--scenario; or a scenario JSON file)",
             {kind: SUITE_DESCRIPTIONS[kind] for kind in SCENARIO_KINDS},

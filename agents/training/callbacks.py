@@ -35,6 +35,7 @@ def validation_summary(episodes: list[Episode]) -> dict:
         "invalid_rate": sum(e.invalid_requests for e in episodes) / max(decisions, 1),
         "masked_actions": sum(e.masked_requests for e in episodes),
         "mean_decision_time_s": sum(sum(e.decision_times) for e in episodes) / max(decisions, 1),
+        "fallback_decisions": sum(bool(s.diagnostics.get("fallback")) for e in episodes for s in e.steps),
     }
 
 

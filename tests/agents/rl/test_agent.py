@@ -17,7 +17,7 @@ pytest.importorskip("sb3_contrib")
 import hmdp_gym  # noqa: E402
 from agents import MODEL_AGENTS, make_agent  # noqa: E402
 from agents.evaluation.rollout import run_episode  # noqa: E402
-from agents.rl.loading import ALGOS, ModelLoadError, default_model_path  # noqa: E402
+from agents.rl.loading import ModelLoadError, default_model_path  # noqa: E402
 from agents.rl.observation import (  # noqa: E402
     OLDER_VEHICLE_FEATURES,
     ModelInput,
@@ -63,15 +63,17 @@ def test_shipped_maskable_ppo_never_emits_a_masked_action(env):
             done = terminated or truncated
 
 
-@pytest.mark.parametrize("algo", ALGOS)
-def test_shipped_models_load_from_the_package_and_act(algo, env):
-    path = default_model_path(algo)
+@pytest.mark.parametrize("name", MODEL_AGENTS)
+def test_shipped_models_load_from_the_package_with_their_training_config(name, env):
+    path = default_model_path(name)
     assert path.is_file() and path.stat().st_size < 1_000_000
-    assert path.with_suffix(".json").is_file()
-    agent = make_agent(algo, env)
-    assert agent.model_path == path
-    assert agent.training_config["algo"] == algo and agent.training_config["run"]["scenario"] == "random"
-    assert len(_actions(agent, env, seed=5)) > 0
+    agent = make_agent(name, env)
+    config = agent.training_config
+    assert agent.model_path == path and config == json.loads(path.with_suffix(".json").read_text())
+    assert config["algo"] == name.removesuffix("-shielded") and config["run"]["scenario"] == "random"
+    assert config["run"]["shield"] == name.endswith("-shielded")
+    assert config["env_config"]["after_goal"] == "idm" and config["env_config"]["emergency_braking"]
+    assert config["versions"]["hmdp_gym_sources_sha256"] and "hmdp-train" in " ".join(config["command"])
 
 
 RECORDED = json.loads((Path(__file__).parent / "shipped_model_actions.json").read_text())

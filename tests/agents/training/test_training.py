@@ -89,6 +89,21 @@ def test_short_training_writes_model_config_curve_and_the_model_acts(algo, tmp_p
 
 
 @pytest.mark.slow
+def test_shielded_training_validates_behind_the_shield_and_ships_a_shielded_model(tmp_path, env):
+    out, export = tmp_path / "shielded", tmp_path / "shipped" / "maskable_ppo_shielded.zip"
+    argv = ["--algo", "maskable-ppo", "--shield", "--out", str(out), *SHORT_RUN, *SHORT_HP["maskable-ppo"]]
+    assert main([*argv, "--no-progress", "--export", str(export)]) == 0
+    config = json.loads((out / "config.json").read_text())
+    assert config["run"]["shield"] is True and config["algo"] == "maskable-ppo"
+    shipped = json.loads(export.with_suffix(".json").read_text())
+    assert [e["timesteps"] for e in shipped["evaluations"]][:2] == [500, 1000]  # the curve ships too
+    assert all("fallback_decisions" in e for e in shipped["evaluations"])
+    agent = make_agent("maskable-ppo-shielded", env, model_path=export)
+    episode = run_episode(env, agent, 0)
+    assert [step.diagnostics["shield"]["mode"] for step in episode.steps] == [s.action for s in episode.steps]
+
+
+@pytest.mark.slow
 def test_resume_after_kill_continues_from_the_checkpoint(tmp_path):
     out = tmp_path / "run"
     target = 1600
@@ -154,6 +169,10 @@ def test_resume_requires_a_run(tmp_path, capsys):
             "--traffic-settings: 'dense-calm-slow,dense-sudden-slow': separate names with spaces, not commas",
         ),
         (["--timesteps", "10"], "--algo"),
+        (
+            ["--algo", "dqn", "--shield"],
+            "--shield: needs --algo maskable-ppo (the shield is an action mask), got dqn",
+        ),
     ],
 )
 def test_bad_arguments_fail_before_any_work_naming_the_argument(argv, named, tmp_path, capsys):
