@@ -9,33 +9,45 @@ from typing import Any
 
 from agents.rl.loading import algo_class
 
-# Hyperparameters of the shipped models; the README (RL baselines) says how they were found.
+# Hyperparameters of the shipped models: the winners of the Optuna search (hmdp-search, README
+# "Hyperparameter search"), rounded to two significant digits; gradient_steps was not searched.
 DEFAULT_HYPERPARAMS: dict[str, dict[str, Any]] = {
     "dqn": {
-        "learning_rate": 5e-4,
-        "buffer_size": 15_000,
+        "learning_rate": 8.1e-4,
+        "buffer_size": 100_000,
         "learning_starts": 200,
-        "batch_size": 32,
+        "batch_size": 128,
         "gamma": 0.99,
         "train_freq": 1,
         "gradient_steps": 1,
         "target_update_interval": 50,
-        "exploration_fraction": 0.3,
-        "exploration_final_eps": 0.05,
+        "exploration_fraction": 0.13,
+        "exploration_final_eps": 0.066,
         "policy_kwargs": {"net_arch": [256, 256]},
     },
     "ppo": {
-        "learning_rate": 5e-4,
-        "n_steps": 256,
-        "batch_size": 64,
+        "learning_rate": 6.6e-4,
+        "n_steps": 512,
+        "batch_size": 128,
         "n_epochs": 10,
         "gamma": 0.95,
         "gae_lambda": 0.95,
-        "ent_coef": 0.01,
+        "clip_range": 0.3,
+        "ent_coef": 1.1e-3,
+        "policy_kwargs": {"net_arch": [256, 256]},
+    },
+    "maskable-ppo": {
+        "learning_rate": 3.5e-4,
+        "n_steps": 256,
+        "batch_size": 128,
+        "n_epochs": 20,
+        "gamma": 0.98,
+        "gae_lambda": 0.95,
+        "clip_range": 0.3,
+        "ent_coef": 8.5e-3,
         "policy_kwargs": {"net_arch": [256, 256]},
     },
 }
-DEFAULT_HYPERPARAMS["maskable-ppo"] = copy.deepcopy(DEFAULT_HYPERPARAMS["ppo"])
 
 RUN_DEFAULTS = {
     "timesteps": 100_000,
