@@ -10,9 +10,16 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from gymnasium.envs.registration import register, registry
 
-from hmdp_gym.hmdp import Action, Mode
+from hmdp_gym.kernel_cache import drop_stale
+
+# The env's kernels inline constants and functions of other modules of the package.
+drop_stale(Path(__file__).parent, Path(__file__).parent)
+
+from hmdp_gym.hmdp import Action, Mode  # noqa: E402
 
 __version__ = "0.1.0"
 ENV_ID = "hmdp-lane-change-v0"

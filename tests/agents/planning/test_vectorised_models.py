@@ -1,10 +1,10 @@
-"""The planner's vectorised models against straightforward scalar references.
+"""The planner's fast models against straightforward scalar references.
 
-The batched code in :mod:`agents.planning.abstract_model`, :mod:`agents.planning.rule_based` and
-:mod:`agents.planning.hmdp_mpc` is written for speed (whole-array running sums, vehicle-major layouts,
-branch and bound with early exits). Each test here recomputes the same quantity one hypothesis,
-one vehicle and one T_l step at a time, the obvious way, and demands agreement: bit for bit
-where the fast code claims it, to 1e-9 elsewhere.
+The compiled kernels of :mod:`agents.planning.ego_kernels`, :mod:`agents.planning.prediction`,
+:mod:`agents.planning.rule_based` and :mod:`agents.planning.search_kernels` are written for speed
+(one hypothesis row at a time, vehicle-major tables, branch and bound with early exits). Each test here recomputes the same
+quantity one hypothesis, one vehicle and one T_l step at a time, the obvious way, and demands
+agreement: bit for bit where the fast code claims it, to 1e-9 elsewhere.
 """
 
 from __future__ import annotations
@@ -17,15 +17,15 @@ import pytest
 
 import hmdp_gym  # noqa: F401  (registers the env)
 from agents import make_agent
+from agents.planning import ego_kernels as ego
+from agents.planning import search_kernels as kernels
 from agents.planning.abstract_model import (
     ALLOWED,
-    EgoBatch,
+    RECOVER_GUARDED,
     parameters_from_config,
 )
-from agents.planning.constraints import Constraints
-from agents.planning.hmdp_mpc import _advance
 from agents.planning.prediction import OthersPrediction
-from agents.planning.rule_based import baseline_modes, crossing_time, mss
+from agents.planning.rule_based import crossing_time, mss, rule_mode, rule_policy
 from hmdp_gym.constants import MAX_SPEED, VEHICLE_LENGTH
 from hmdp_gym.ego import ModeReference, longitudinal_step, quintic
 from hmdp_gym.hmdp import Mode, allowed_modes
@@ -34,6 +34,8 @@ from hmdp_gym.observation import Scene
 CONFIG = gym.make("hmdp-lane-change-v0").unwrapped.config
 P = parameters_from_config(CONFIG)
 W = P.lane_width
+C = P.scalars(goal_cost=0.0)  # the kernels' scalars
+ACC = np.array(P.acceleration)
 
 
 def random_scene(rng: np.random.Generator, n: int | None = None, manoeuvre: bool = True) -> Scene:
@@ -77,33 +79,31 @@ def reach(lengths: np.ndarray, j: int) -> float:
 
 
 # ----------------------------------------------------------------------------- ego dynamics
-def test_ego_batch_steps_as_the_envs_ideal_low_level():
-    """EgoBatch over random mode sequences == hmdp_gym.ego.ModeReference + longitudinal_step,
-    one hypothesis and one T_l step at a time: x and v bit for bit, the lateral reference to 1e-9.
+def test_ego_kernels_step_as_the_envs_ideal_low_level():
+    """The ego rows over random mode sequences == hmdp_gym.ego.ModeReference + longitudinal_step,
+    one T_l step at a time: the modes f allows, x and v bit for bit, the lateral reference to 1e-9.
     Speeds are drawn near 0 and near MAX_SPEED so stops and the speed cap happen mid-period."""
     rng = np.random.default_rng(0)
     b, periods = 60, 12
     v0 = np.concatenate(
         [rng.uniform(0.0, 3.0, 20), rng.uniform(38.0, MAX_SPEED, 20), rng.uniform(0.0, 45.0, 20)]
     )
-    batch = EgoBatch(
-        W, x=rng.uniform(-5.0, 5.0, b), v=v0.copy(), mode=np.zeros(b, dtype=np.int64),
-        lane=np.zeros(b, dtype=np.int64), m_active=np.zeros(b, dtype=bool), m_start=np.zeros(b),
-        m_target=np.zeros(b), m_elapsed=np.zeros(b), m_duration=np.zeros(b),
-    )  # fmt: skip
+    rows = np.zeros((b, len(ego.STATE)))
+    rows[:, ego.X], rows[:, ego.V] = rng.uniform(-5.0, 5.0, b), v0
     refs = [ModeReference(W, P.t_qlc, P.de, P.ac) for _ in range(b)]
-    x, v = batch.x.copy(), batch.v.copy()
+    x, v = rows[:, ego.X].copy(), v0.copy()
+    mask, xs, lats = np.zeros(5, dtype=bool), np.empty((P.substeps, b)), np.empty((P.substeps, b))
     t = 0.0
     for _ in range(periods):
-        mask = batch.allowed(P)
-        modes = np.array([rng.choice(np.flatnonzero(row)) for row in mask])
         for i, ref in enumerate(refs):
+            ego.allowed(rows[i], ALLOWED, RECOVER_GUARDED, W, mask)
             ref.update(t)
             expected = np.flatnonzero(allowed_modes(ref.mode, ref.lateral_complete(t), ref.at_target(t)))
-            assert set(np.flatnonzero(mask[i])) == set(expected)
-            ref.start(Mode(int(modes[i])), t)
-        batch.switch(modes, P)
-        xs, lats = batch.advance(P)
+            assert set(np.flatnonzero(mask)) == set(expected)
+            mode = int(rng.choice(expected))
+            ref.start(Mode(mode), t)
+            ego.switch(rows[i], mode, W, P.t_qlc)
+            ego.advance(rows[i], P.substeps, P.dt, ACC, MAX_SPEED, W, xs[:, i], lats[:, i])
         for k in range(P.substeps):
             t_next = t + (k + 1) * P.dt
             acc = np.array([ref.acceleration for ref in refs])
@@ -112,8 +112,8 @@ def test_ego_batch_steps_as_the_envs_ideal_low_level():
             lat = np.array([float(ref.lat(t_next)) for ref in refs])
             np.testing.assert_allclose(lats[k], lat, atol=1e-9)
         t += P.period
-        assert np.array_equal(batch.v, v)
-    assert (batch.v == 0.0).any() and np.isclose(batch.v, MAX_SPEED).any(), "stops and the cap were exercised"
+        assert np.array_equal(rows[:, ego.V], v)
+    assert (v == 0.0).any() and np.isclose(v, MAX_SPEED).any(), "stops and the cap were exercised"
 
 
 # ----------------------------------------------------------------------------- others
@@ -144,7 +144,7 @@ def test_mss_is_the_maximum_over_the_window():
     dv, da = rng.uniform(-15.0, 15.0, 400), rng.uniform(-8.0, 8.0, 400)
     t0 = rng.uniform(0.0, 1.5, 400)
     t1 = t0 + rng.uniform(0.0, 2.5, 400)
-    fast = mss(dv, da, t0, t1)
+    fast = [mss(*args) for args in zip(dv, da, t0, t1, strict=True)]
     for i in range(len(dv)):
         t = np.linspace(t0[i], t1[i], 20001)
         brute = max(float(np.max(dv[i] * t + 0.5 * da[i] * t**2)), 0.0)
@@ -172,7 +172,7 @@ def ref_baseline(e: dict, k: int, others: OthersPrediction, lengths: np.ndarray,
         return Mode.CRUISE if complete else Mode.QLC
     x, v = e["x"], e["v"]
     duration = P.t_qlc * max(W - lat, 0.0) / W
-    t_c = float(crossing_time(np.array([lat]), P)[0])
+    t_c = crossing_time(lat, C, *rule_policy()[:2])
     ok, lead = True, None
     for lane, ahead in ((1, True), (1, False), (0, True)):
         best = None
@@ -193,7 +193,7 @@ def ref_baseline(e: dict, k: int, others: OthersPrediction, lengths: np.ndarray,
             v_j, a_j = others.v_high[k, j], others.a_high[j]
             dv, da = v_j - v, a_j
         t0, t1 = (t_c, max(duration, t_c)) if lane == 1 else (0.0, t_c)
-        ok &= bool(gap >= mss(np.array([dv]), np.array([da]), np.array([t0]), np.array([t1]))[0])
+        ok &= bool(gap >= mss(dv, da, t0, t1))
         if lane == 0:
             lead = (gap, v_j, min(a_j, 0.0))
     if respect_d_safe:
@@ -220,25 +220,28 @@ def ref_baseline(e: dict, k: int, others: OthersPrediction, lengths: np.ndarray,
 
 
 @pytest.mark.parametrize("prediction", ["constant-acceleration", "interval"])
-def test_baseline_modes_match_the_scalar_rule(prediction):
+def test_the_compiled_rule_matches_the_scalar_rule(prediction):
     rng = np.random.default_rng(3)
     checked = set()
     for _ in range(25):
         scene = random_scene(rng)
         others = OthersPrediction(scene, P, 40, prediction)
-        # Many hypotheses at once: random positions, speeds and manoeuvre progress.
-        root = EgoBatch.from_scene(scene, P)
+        # Many hypotheses: random positions, speeds and manoeuvre progress.
         b = 40
-        batch = root.take(np.zeros(b, dtype=np.int64))
-        batch.x = rng.uniform(-40.0, 40.0, b)
-        batch.v = rng.uniform(0.0, 40.0, b)
-        batch.m_elapsed = batch.m_elapsed + rng.uniform(0.0, 1.0, b) * batch.m_active
+        rows = np.tile(ego.from_scene(scene, P), (b, 1))
+        rows[:, ego.X], rows[:, ego.V] = rng.uniform(-40.0, 40.0, b), rng.uniform(0.0, 40.0, b)
+        rows[:, ego.ELAPSED] += rng.uniform(0.0, 1.0, b) * rows[:, ego.ACTIVE]
         k = int(rng.integers(0, 40))
         for respect in (True, False):
-            states = [{f: getattr(batch, f)[i].item() for f in EgoBatch.FIELDS} for i in range(b)]
-            fast = baseline_modes(batch.take(np.arange(b)), k, others, P, respect_d_safe=respect)
+            states = [
+                {f: (bool(v) if f == "m_active" else int(v) if f in ("mode", "lane") else float(v))
+                 for f, v in zip(ego.STATE, row, strict=True)}
+                for row in rows
+            ]  # fmt: skip
+            tables = others.tables()
+            fast = [rule_mode(row.copy(), k, tables, C, ALLOWED, respect, rule_policy()) for row in rows]
             slow = [ref_baseline(s, k, others, scene.others_length, respect) for s in states]
-            assert fast.tolist() == [int(m) for m in slow]
+            assert fast == [int(m) for m in slow]
             checked.update(slow)
     assert checked == set(Mode), "every branch of the rule was exercised"
 
@@ -250,14 +253,15 @@ def test_constraints_match_a_vehicle_by_vehicle_check():
     for _ in range(30):
         scene = random_scene(rng, n=int(rng.integers(1, 8)))
         others = OthersPrediction(scene, P, 40, str(rng.choice(["constant-acceleration", "interval"])))
-        cons = Constraints(others, P)
         b, k0 = 30, 4 * int(rng.integers(0, 8))
         xs = np.sort(rng.uniform(-60.0, 60.0, (P.substeps, b)), axis=0)
         lats = rng.uniform(-0.2, W + 0.2, (P.substeps, b))
         settled = rng.integers(-1, 2, b)
-        fast, blocked = cons.violated(k0, xs, lats, settled), cons.qlc_blocked(k0, xs[0])
-        clear = cons.clearance(k0, xs, lats, settled)
+        tables = others.tables()
         for i in range(b):
+            column = np.ascontiguousarray(xs[:, i]), np.ascontiguousarray(lats[:, i]), int(settled[i])
+            fast, clear = kernels.violated(k0, *column, tables, C), kernels.clearance(k0, *column, tables, C)
+            blocked = kernels.qlc_blocked(k0, xs[0, i], tables, P.d_safe)
             bad, gaps = False, [math.inf]
             for kk in range(P.substeps):
                 x, lat, k = xs[kk, i], lats[kk, i], k0 + 1 + kk
@@ -273,8 +277,8 @@ def test_constraints_match_a_vehicle_by_vehicle_check():
                         gaps.append(signed)
                     if right and others.ahead[j] and lat < 0.5 * W and others.high[k, j] >= x:
                         bad |= others.low[k, j] - x - r < P.d_safe
-            assert fast[i] == bad
-            assert clear[i] == min(gaps)
+            assert fast == bad
+            assert clear == min(gaps)
             near = [
                 max(others.low[k0, j] - xs[0, i], xs[0, i] - others.high[k0, j], 0.0)
                 - reach(scene.others_length, j)
@@ -282,7 +286,7 @@ def test_constraints_match_a_vehicle_by_vehicle_check():
                 for j in range(others.n)
                 if others.lane[j] == 1
             ]
-            assert blocked[i] == any(near)
+            assert blocked == any(near)
 
 
 # ----------------------------------------------------------------------------- branch and bound
@@ -294,30 +298,32 @@ def exhaustive_plan(agent, scene: Scene):
         scene, p, (agent.horizon + agent.rollout_steps) * p.substeps, agent.prediction,
         agent.acceleration_range, agent.interval_duration,
     )  # fmt: skip
-    cons = Constraints(others, p)
-    leaves, sequences, running, goal_step = agent._expand(
-        EgoBatch.from_scene(scene, p), others, cons, prune=True
+    tables, c = others.tables(), p.scalars(agent._goal_cost)
+    root = ego.from_scene(scene, p)
+    leaves, sequences, running, goal_step, _, _ = kernels.expand(
+        root, agent.horizon, True, tables, c, ACC, agent._cost, ALLOWED, RECOVER_GUARDED
     )
+    xs, lats = np.empty(p.substeps), np.empty(p.substeps)
     values, goals = [], []
     for i in range(len(leaves)):
-        e = leaves.take(np.array([i]))
+        e = leaves[i].copy()
         total, goal, k = 0.0, math.inf, agent.horizon * p.substeps
         bounds = []  # (cost so far, lower bound on the rest) at each step
-        if agent._is_goal(e)[0]:
+        if ego.at_goal(e):
             goal = agent.horizon
         for step in range(agent.rollout_steps):
             if goal < math.inf:
                 break
-            bounds.append((total, agent._cost_to_go_bound(e)[0]))
-            total += agent._cost[e.mode[0]]
-            mode = baseline_modes(e, k, others, p, respect_d_safe=True)
-            unsafe = mode[0] == Mode.QLC and cons.qlc_blocked(k, e.x)[0]
-            e.switch(mode, p)
-            xs, lats, settled = _advance(e, p)
-            if unsafe or cons.violated(k, xs, lats, settled)[0]:
+            bounds.append((total, kernels.cost_to_go_bound(e, agent._cost, c)))
+            total += agent._cost[int(e[ego.MODE])]
+            mode = rule_mode(e, k, tables, c, ALLOWED, True, rule_policy())
+            unsafe = mode == Mode.QLC and kernels.qlc_blocked(k, e[ego.X], tables, p.d_safe)
+            ego.switch(e, mode, p.lane_width, p.t_qlc)
+            settled = ego.advance(e, p.substeps, p.dt, ACC, MAX_SPEED, p.lane_width, xs, lats)
+            if unsafe or kernels.violated(k, xs, lats, settled, tables, c):
                 total = math.inf
                 break
-            if agent._is_goal(e)[0]:
+            if ego.at_goal(e):
                 goal = agent.horizon + step + 1
             k += p.substeps
         if goal < math.inf and np.isfinite(total):
