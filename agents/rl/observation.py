@@ -19,8 +19,8 @@ from hmdp_gym import hmdp, observation
 from hmdp_gym.constants import COMPLETE_TOLERANCE
 from hmdp_gym.hmdp import Mode
 
-LEGACY_VEHICLE_FEATURES = ("presence", "dx", "dy", "dv", "acceleration")
-"""The vehicle rows of models whose config records no layout (trained before ``length`` existed)."""
+OLDER_VEHICLE_FEATURES = ("presence", "dx", "dy", "dv", "acceleration")
+"""The vehicle rows before the observation gained ``length``; models trained on them are refused."""
 
 
 def vehicles_count_of(space: gym.Space) -> int:
@@ -73,14 +73,12 @@ class ObservationLayout:
         return cls(observation.EGO_FEATURES, observation.VEHICLE_FEATURES, vehicles_count)
 
     @classmethod
-    def from_config(cls, config: dict | None, vehicles_count: int) -> ObservationLayout:
-        """The layout a training config records; without one, the old rows (no ``length``).
+    def from_config(cls, config: dict) -> ObservationLayout:
+        """The layout a training config records (``config["observation"]``).
 
-        :param vehicles_count: the env's K, used where the config names none
+        :raises ValueError: the entry is missing or malformed, or names a feature the env lacks
         """
-        entry = (config or {}).get("observation")
-        if entry is None:
-            return cls(observation.EGO_FEATURES, LEGACY_VEHICLE_FEATURES, vehicles_count)
+        entry = config.get("observation")
         try:
             layout = cls(
                 tuple(entry["ego_features"]), tuple(entry["vehicle_features"]), int(entry["vehicles_count"])
@@ -156,7 +154,8 @@ def check_env_space(space: gym.Space) -> int:
 class ScaledObservation(gym.ObservationWrapper):
     """The env's observation as a model takes it (:class:`ModelInput`; by default every feature).
 
-    ``action_masks()`` is forwarded from the unwrapped env, for sb3-contrib's MaskablePPO.
+    ``action_masks()`` is forwarded from the env it wraps (a shield's, :class:`agents.rl.shield.ShieldedEnv`,
+    if there is one, else the unwrapped env's), for sb3-contrib's MaskablePPO.
     """
 
     def __init__(self, env: gym.Env, layout: ObservationLayout | None = None) -> None:
@@ -169,7 +168,7 @@ class ScaledObservation(gym.ObservationWrapper):
         return self.model_input(obs)
 
     def action_masks(self) -> np.ndarray:
-        return self.env.unwrapped.action_masks()
+        return self.env.get_wrapper_attr("action_masks")()
 
 
 def mask_from_observation(obs: np.ndarray) -> np.ndarray:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import gymnasium as gym
@@ -13,6 +14,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 import hmdp_gym
 from agents.evaluation.rollout import Episode, run_episode
 from agents.rl.agent import RLAgent
+from agents.rl.shielded_agent import ShieldedRLAgent
 from agents.training.files import atomic_save, plot_learning_curve, save_checkpoint, write_json
 
 VALIDATION_SEED_BASE = 1_000_000  # validation episodes during training: seeds 1_000_000 + i
@@ -33,6 +35,7 @@ def validation_summary(episodes: list[Episode]) -> dict:
         "invalid_rate": sum(e.invalid_requests for e in episodes) / max(decisions, 1),
         "masked_actions": sum(e.masked_requests for e in episodes),
         "mean_decision_time_s": sum(sum(e.decision_times) for e in episodes) / max(decisions, 1),
+        "fallback_decisions": sum(bool(s.diagnostics.get("fallback")) for e in episodes for s in e.steps),
     }
 
 
@@ -65,13 +68,25 @@ class ValidationCallback(BaseCallback):
     """Every ``eval_freq`` timesteps, run the same seeded validation episodes; keep the best model.
 
     "Best" is the highest success rate, ties broken by the mean return. Results go to
-    TensorBoard (``eval/*``), ``evaluations.json`` and ``learning_curve.png``.
+    TensorBoard (``eval/*``), ``evaluations.json`` and ``learning_curve.png``. ``on_validation``
+    (the hyperparameter search's pruner) gets each validation's stats and returns False to stop.
+    With ``shield`` the validation episodes are played behind the shield, as the model acts.
     """
 
     def __init__(
-        self, algo: str, env_config: dict, out: Path, eval_freq: int, episodes: int, history: dict
+        self,
+        algo: str,
+        env_config: dict,
+        out: Path,
+        eval_freq: int,
+        episodes: int,
+        history: dict,
+        on_validation: Callable[[dict], bool] | None = None,
+        shield: bool = False,
     ) -> None:
         super().__init__()
+        self.on_validation = on_validation
+        self.agent_class = ShieldedRLAgent if shield else RLAgent
         self.algo = algo
         self.env = gym.make(hmdp_gym.ENV_ID, config=copy.deepcopy(env_config))
         self.out = out
@@ -87,12 +102,13 @@ class ValidationCallback(BaseCallback):
     def _on_step(self) -> bool:
         if self.eval_freq > 0 and self.num_timesteps - self._last >= self.eval_freq:
             self._last = self.num_timesteps
-            self.evaluate()
+            stats = self.evaluate()
+            return self.on_validation is None or bool(self.on_validation(stats))
         return True
 
     def evaluate(self) -> dict:
         start = time.perf_counter()
-        agent = RLAgent.from_model(self.env, self.algo, self.model, deterministic=True)
+        agent = self.agent_class.from_model(self.env, self.algo, self.model, deterministic=True)
         stats = validation_summary([run_episode(self.env, agent, seed) for seed in self.seeds])
         stats["timesteps"] = int(self.num_timesteps)
         self.history["evaluations"].append(stats)

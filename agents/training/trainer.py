@@ -23,6 +23,7 @@ import os
 import shutil
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +34,7 @@ import hmdp_gym
 from agents.evaluation.provenance import versions
 from agents.rl.loading import algo_class
 from agents.rl.observation import ObservationLayout, ScaledObservation, check_env_space
+from agents.rl.shield import ShieldedEnv
 from agents.training.callbacks import (
     VALIDATION_SEED_BASE,
     CheckpointCallback,
@@ -53,11 +55,14 @@ TRAIN_SEED_TAG = 0x4D445054  # mixed into the training envs' seeds
 RUN_FILES = ("config.json", "model.zip", "best_model.zip", "evaluations.json", "learning_curve.png")
 
 
-def make_env(env_config: dict) -> gym.Env:
-    """One training env: ``hmdp-lane-change-v0`` -> :class:`ScaledObservation` -> ``Monitor``."""
+def make_env(env_config: dict, shield: bool = False) -> gym.Env:
+    """One training env: ``hmdp-lane-change-v0`` [-> :class:`ShieldedEnv`] -> :class:`ScaledObservation`
+    -> ``Monitor``; with ``shield`` the learner's action mask is the shield's."""
     from stable_baselines3.common.monitor import Monitor
 
     env = gym.make(hmdp_gym.ENV_ID, config=copy.deepcopy(env_config))
+    if shield:
+        env = ShieldedEnv(env)
     return Monitor(ScaledObservation(env), info_keywords=("success", "crashed"))
 
 
@@ -74,11 +79,12 @@ def vec_env_kind(kind: str, n_envs: int) -> str:
     return "subproc" if n_envs + 1 <= cores else "dummy"
 
 
-def make_vec_env(env_config: dict, n_envs: int, kind: str = "auto"):
-    """``n_envs`` training envs in a ``SubprocVecEnv`` or a ``DummyVecEnv`` (:func:`vec_env_kind`)."""
+def make_vec_env(env_config: dict, n_envs: int, kind: str = "auto", shield: bool = False):
+    """``n_envs`` training envs (behind the shield if ``shield``) in a ``SubprocVecEnv`` or a
+    ``DummyVecEnv`` (:func:`vec_env_kind`)."""
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-    fns = [functools.partial(make_env, env_config) for _ in range(n_envs)]
+    fns = [functools.partial(make_env, env_config, shield) for _ in range(n_envs)]
     return SubprocVecEnv(fns) if vec_env_kind(kind, n_envs) == "subproc" else DummyVecEnv(fns)
 
 
@@ -187,11 +193,19 @@ def _unchecked_distributions():
 
 
 def train(
-    run: dict, out: Path, resume: bool, progress_bar: bool = True, threads: int = 1, vec_env: str = "auto"
+    run: dict,
+    out: Path,
+    resume: bool,
+    progress_bar: bool = True,
+    threads: int = 1,
+    vec_env: str = "auto",
+    on_validation: Callable[[dict], bool] | None = None,
 ) -> dict:
     """Train (or resume) the run described by ``run`` in ``out``; returns the final config dict.
 
     :param threads: torch threads; ``vec_env``: one of :data:`~agents.training.hyperparams.VEC_ENVS`
+    :param on_validation: called with each validation's stats; returning False stops training
+        there (the hyperparameter search's pruner)
     """
     import torch
 
@@ -199,7 +213,7 @@ def train(
     algo, prefix = run["algo"], run["algo"].replace("-", "_")
     out.mkdir(parents=True, exist_ok=True)
     kind = vec_env_kind(vec_env, run["n_envs"])
-    vec_env = make_vec_env(run["env_overrides"], run["n_envs"], kind)
+    vec_env = make_vec_env(run["env_overrides"], run["n_envs"], kind, bool(run.get("shield")))
     model, config, history, start_steps = (_resume if resume else _fresh)(run, out, vec_env)
     seed = training_seed(run["seed"], start_steps)
     model.set_random_seed(seed)
@@ -217,7 +231,14 @@ def train(
     config["status"] = "running"
     write_json(out / "config.json", config)
     validation = ValidationCallback(
-        algo, run["env_overrides"], out, run["eval_freq"], run["eval_episodes"], history
+        algo,
+        run["env_overrides"],
+        out,
+        run["eval_freq"],
+        run["eval_episodes"],
+        history,
+        on_validation,
+        bool(run.get("shield")),
     )
     checkpoints = CheckpointCallback(
         run["checkpoint_freq"],
@@ -281,6 +302,8 @@ def export_run(out: Path, dst: Path, algo: str) -> None:
     export_model(out / "best_model.zip", dst, algo)
     config = json.loads((out / "config.json").read_text())
     config["exported_from"] = str(out / "best_model.zip")
+    if (out / "evaluations.json").is_file():  # the learning curve, to plot the shipped models together
+        config["evaluations"] = json.loads((out / "evaluations.json").read_text())["evaluations"]
     write_json(dst.with_suffix(".json"), config)
     if (out / "learning_curve.png").is_file():
         shutil.copyfile(out / "learning_curve.png", dst.with_suffix(".png"))
