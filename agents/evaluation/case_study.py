@@ -4,7 +4,7 @@ Runs both agents on the ``"paper"`` scenario (11 s, low-level MPC) and writes, i
 
 * ``states_actions.png``  HMDP state transitions s(t) and actions a(t)   (paper Fig. ex2MDPactions)
 * ``lateral.png``         lateral position of the ego under both methods (Fig. ex2MDPy)
-* ``gap.png``             gap between the ego and the rear vehicle Ob      (Fig. gap)
+* ``gap.png``             gap between the ego and the rear vehicle Ob, and d_safe (Fig. gap)
 * ``frames_hmdp.png``, ``frames_rule.png``  strips of rendered frames      (Figs. ex2MDPscreenshots, ex2rulescreenshots)
 * ``ob_speed.png``        speed of the rear vehicle Ob                      (Fig. ex2speedrearvehicle)
 * ``timeline.md``         the decision timeline of both methods, a markdown table
@@ -28,7 +28,7 @@ from tqdm import tqdm  # noqa: E402
 import hmdp_gym  # noqa: E402
 from agents import make_agent  # noqa: E402
 from agents.evaluation.rollout import run_episode  # noqa: E402
-from hmdp_gym.constants import LANE_WIDTH, VEHICLE_LENGTH  # noqa: E402
+from hmdp_gym.constants import D_SAFE, LANE_WIDTH, VEHICLE_LENGTH  # noqa: E402
 from hmdp_gym.frame_panels import LEGEND_HEIGHT  # noqa: E402
 from hmdp_gym.hmdp import Action, Mode  # noqa: E402
 
@@ -111,29 +111,49 @@ def plot_states_actions(runs: dict, out: Path) -> None:
     plt.close(fig)
 
 
-def plot_line(
-    runs: dict, key: str, ylabel: str, title: str, file: Path, lane_width: float | None = None
-) -> None:
-    """Lateral position, or the gap to Ob: solid while the ego's body is over the lane line."""
+def plot_lateral(runs: dict, file: Path, lane_width: float) -> None:
+    """The ego's lateral position under both methods, the lane line and the target lane centre."""
     fig, ax = plt.subplots(figsize=(7, 3))
     for name, label in reversed(AGENTS.items()):  # HMDP-MPC drawn last, on top
         s = series(runs[name]["trace"])
-        if key == "y":
-            ax.plot(s["t"], s["y"], label=label)
-            continue
-        (line,) = ax.plot(s["t_gap"], s["gap"], ls=":", lw=1)
-        exposed = np.where(s["over_line"], s["gap"], np.nan)
-        ax.plot(
-            s["t_gap"], exposed, color=line.get_color(), lw=2.2, label=f"{label} (body in the target lane)"
-        )
-    if lane_width is not None:
-        ax.axhline(lane_width, color="k", ls=":", lw=0.8)
-        ax.axhline(lane_width / 2, color="k", ls="--", lw=0.6)
+        ax.plot(s["t"], s["y"], label=label)
+    ax.axhline(lane_width, color="k", ls=":", lw=0.8)
+    ax.axhline(lane_width / 2, color="k", ls="--", lw=0.6)
     ax.set_xlabel("time [s]")
-    ax.set_ylabel(ylabel)
-    ax.set_title(title)
+    ax.set_ylabel("lateral position [m]")
+    ax.set_title("Lateral position of the ego")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(file, dpi=120)
+    plt.close(fig)
+
+
+def plot_gap(runs: dict, file: Path, d_safe: float = D_SAFE) -> None:
+    """The gap to Ob, a panel per method: solid while the ego's body is over the lane line (the
+    exposure the paper's figure shows), and the safety distance d_safe.
+    The time axis ends shortly after the later goal, where the gaps only grow."""
+    goal = max(r["metrics"]["time_to_goal"] or 0.0 for r in runs.values())
+    fig, axes = plt.subplots(len(AGENTS), 1, figsize=(7, 4.2), sharex=True, sharey=True)
+    for ax, (colour, (name, label)) in zip(axes, enumerate(AGENTS.items()), strict=True):
+        s = series(runs[name]["trace"])
+        shown = s["t_gap"] <= goal + 1.5
+        t, gap, exposed = s["t_gap"][shown], s["gap"][shown], s["over_line"][shown]
+        ax.plot(t, gap, ls=":", lw=1, color=f"C{colour}", label=f"{label}: ego in its lane")
+        ax.plot(
+            t,
+            np.where(exposed, gap, np.nan),
+            lw=2.2,
+            color=f"C{colour}",
+            label=f"{label}: body over the lane line",
+        )
+        ax.axhline(d_safe, color="tab:red", ls="--", lw=0.9, label=f"d_safe = {d_safe:g} m")
+        ax.set_ylim(min(gap.min(), d_safe) - 2.0, gap.max() + 1.0)
+        ax.set_ylabel("gap ego - Ob [m]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper left")
+    axes[0].set_title("Gap between the ego and the rear vehicle Ob")
+    axes[-1].set_xlabel("time [s]")
     fig.tight_layout()
     fig.savefig(file, dpi=120)
     plt.close(fig)
@@ -201,15 +221,8 @@ def reproduce(out: Path, low_level: str = "mpc") -> str:
     returns the timeline table."""
     runs = {name: run(name, low_level) for name in tqdm(AGENTS, desc="episodes")}
     plot_states_actions(runs, out)
-    plot_line(
-        runs,
-        "y",
-        "lateral position [m]",
-        "Lateral position of the ego",
-        out / "lateral.png",
-        lane_width=LANE_WIDTH,
-    )
-    plot_line(runs, "gap", "gap ego - Ob [m]", "Gap between the ego and the rear vehicle Ob", out / "gap.png")
+    plot_lateral(runs, out / "lateral.png", LANE_WIDTH)
+    plot_gap(runs, out / "gap.png")
     plot_ob_speed(runs, out / "ob_speed.png")
     save_strip(runs["hmdp-mpc"]["frames"], out / "frames_hmdp.png", "HMDP-MPC")
     save_strip(runs["rule-based"]["frames"], out / "frames_rule.png", "Rule-based")
