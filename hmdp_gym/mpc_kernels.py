@@ -27,6 +27,8 @@ import numpy as np
 from numba import njit, types
 from numba.extending import intrinsic
 
+from hmdp_gym.scalar_kernels import np_max, np_min
+
 
 @intrinsic
 def fma(typingctx, a, b, c):
@@ -37,18 +39,6 @@ def fma(typingctx, a, b, c):
         return builder.fma(*args)
 
     return signature, codegen
-
-
-@njit(cache=True)
-def np_max(a: float, b: float) -> float:
-    """``np.maximum(a, b)`` for scalars."""
-    return a if a > b or a != a else b
-
-
-@njit(cache=True)
-def np_min(a: float, b: float) -> float:
-    """``np.minimum(a, b)`` for scalars."""
-    return a if a < b or a != a else b
 
 
 @njit(cache=True)

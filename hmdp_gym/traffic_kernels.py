@@ -23,17 +23,7 @@ import math
 
 from numba import njit
 
-
-@njit(cache=True)
-def np_max(a: float, b: float) -> float:
-    """``np.maximum(a, b)`` for scalars: a NaN wins, and so does the second operand of a tie."""
-    return a if a > b or a != a else b
-
-
-@njit(cache=True)
-def np_min(a: float, b: float) -> float:
-    """``np.minimum(a, b)`` for scalars."""
-    return a if a < b or a != a else b
+from hmdp_gym.scalar_kernels import np_max, np_min
 
 
 @njit(cache=True)
