@@ -76,7 +76,8 @@ def test_shipped_models_load_from_the_package_with_their_training_config(name, e
     assert config["versions"]["hmdp_gym_sources_sha256"] and "hmdp-train" in " ".join(config["command"])
 
 
-RECORDED = json.loads((Path(__file__).parent / "shipped_model_actions.json").read_text())
+RECORDED_FILE = Path(__file__).parent / "shipped_model_actions.json"
+RECORDED = json.loads(RECORDED_FILE.read_text())
 
 
 @pytest.mark.parametrize("algo", MODEL_AGENTS)
@@ -187,3 +188,27 @@ def test_incompatible_models_are_named(tmp_path):
     wrong = tmp_path / "three_actions.zip"
     DQN("MlpPolicy", ThreeActions(), device="cpu", learning_starts=0, buffer_size=10).save(wrong)
     assert "incompatible action space" in _load_error(env, "dqn", wrong)
+
+
+def record_shipped_actions() -> None:
+    """Re-record ``shipped_model_actions.json`` after shipping new models:
+    ``python tests/agents/rl/test_agent.py``."""
+    import subprocess
+
+    env = gym.make(hmdp_gym.ENV_ID, config=RECORDED["config"])
+    actions = {
+        name: [_actions(make_agent(name, env), env, seed) for seed in RECORDED["seeds"]]
+        for name in MODEL_AGENTS
+    }
+    commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+    record = {
+        "recorded_at_commit": commit,
+        "config": RECORDED["config"],
+        "seeds": RECORDED["seeds"],
+        "actions": actions,
+    }
+    RECORDED_FILE.write_text(json.dumps(record, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    record_shipped_actions()
