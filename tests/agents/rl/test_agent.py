@@ -73,7 +73,12 @@ def test_shipped_models_load_from_the_package_with_their_training_config(name, e
     assert config["algo"] == name.removesuffix("-shielded") and config["run"]["scenario"] == "random"
     assert config["run"]["shield"] == name.endswith("-shielded")
     assert config["env_config"]["after_goal"] == "idm" and config["env_config"]["emergency_braking"]
-    assert config["versions"]["hmdp_gym_sources_sha256"] and "hmdp-train" in " ".join(config["command"])
+    command = config["command"]  # the command that reproduces it: hmdp-train or scripts/train_rl.py
+    assert config["versions"]["hmdp_gym_sources_sha256"] and Path(command[0]).name in (
+        "hmdp-train",
+        "train_rl.py",
+    )
+    assert f"agents/rl/models/{path.name}" in command
 
 
 RECORDED_FILE = Path(__file__).parent / "shipped_model_actions.json"
