@@ -27,7 +27,7 @@ import numpy as np
 from numba import njit, types
 from numba.extending import intrinsic
 
-from hmdp_gym.scalar_kernels import np_max, np_min
+from hmdp_gym.numpy_rules import np_max, np_min
 
 
 @intrinsic

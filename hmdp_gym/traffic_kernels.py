@@ -23,7 +23,7 @@ import math
 
 from numba import njit
 
-from hmdp_gym.scalar_kernels import np_max, np_min
+from hmdp_gym.numpy_rules import np_max, np_min
 
 
 @njit(cache=True)
