@@ -19,6 +19,7 @@ from hmdp_gym.mpc import MPC_DEFAULTS
 from hmdp_gym.mpc import validate_config as validate_mpc_config
 from hmdp_gym.replay import REPLAY_MODES
 from hmdp_gym.scenarios.schema import Scenario, load_scenario_file, parse_scenario
+from hmdp_gym.validation import finite_number
 
 SCENARIO_KINDS = ("paper", "random", "nominal", "adversarial")
 LOW_LEVELS = ("mpc", "ideal")
@@ -107,19 +108,12 @@ def validate_config(config: dict) -> None:
     """
 
     def number(key: str, positive: bool = False, nonnegative: bool = False) -> float:
-        value = config[key]
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, (int, float))
-            or math.isnan(value)
-            or math.isinf(value)
-        ):
-            raise ValueError(f"config.{key}: expected a finite number, got {value!r}")
-        if positive and value <= 0:
-            raise ValueError(f"config.{key}: must be > 0, got {value!r}")
-        if nonnegative and value < 0:
-            raise ValueError(f"config.{key}: must be >= 0, got {value!r}")
-        return float(value)
+        return finite_number(
+            f"config.{key}",
+            config[key],
+            above=0.0 if positive else None,
+            at_least=0.0 if nonnegative else None,
+        )
 
     for key in (
         "simulation_frequency",

@@ -14,6 +14,8 @@ from enum import IntEnum
 
 import numpy as np
 
+from hmdp_gym.validation import finite_number
+
 
 class Mode(IntEnum):
     """MDP states (paper ζ1..ζ5); the value is the env action that requests the mode."""
@@ -184,11 +186,9 @@ def validate_costs(costs: dict) -> dict[str, float]:
     for key, value in costs.items():
         if key not in DEFAULT_COSTS:
             raise ValueError(f"costs.{key}: unknown cost, expected one of {sorted(DEFAULT_COSTS)}")
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
-            raise ValueError(f"costs.{key}: expected a finite number, got {value!r}")
-        if value < 0:
-            raise ValueError(f"costs.{key}: costs are non-negative (paper eq. 5), got {value!r}")
-        merged[key] = float(value)
+        merged[key] = finite_number(
+            f"costs.{key}", value, at_least=0.0, why="costs are non-negative (paper eq. 5)"
+        )
     if merged["c1"] != 0.0:
         raise ValueError(f"costs.c1: the goal's cost must be 0 (J = 0 iff goal), got {merged['c1']!r}")
     for key in ("c0", "c2", "c3", "c4", "c5"):

@@ -17,6 +17,7 @@ import numpy as np
 
 from hmdp_gym.constants import MAX_SPEED
 from hmdp_gym.hmdp import GUARDED_RECOVER, TRANSITIONS, Action, Mode, mode_acceleration
+from hmdp_gym.validation import finite_number
 
 # Mode ids as plain ints: an IntEnum member lookup costs a microsecond in the hot loops.
 CRUISE, BRAKING, QLC, ACCELERATION, RETURN = (int(m) for m in Mode)
@@ -80,9 +81,7 @@ def parameters_from_config(config: dict, **overrides) -> ModelParameters:
     for key, value in overrides.items():
         if key not in values:
             raise ValueError(f"{key}: unknown model parameter, expected one of {sorted(values)}")
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
-            raise ValueError(f"{key}: expected a finite number, got {value!r}")
-        values[key] = float(value)
+        values[key] = finite_number(key, value)
     for key in ("lane_width", "t_qlc", "dt"):
         if values[key] <= 0:
             raise ValueError(f"{key}: must be > 0, got {values[key]!r}")

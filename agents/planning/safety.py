@@ -32,6 +32,7 @@ from numba import njit
 from agents.planning.abstract_model import ModelParameters
 from hmdp_gym.constants import MAX_SPEED, VEHICLE_LENGTH
 from hmdp_gym.observation import Scene
+from hmdp_gym.validation import finite_number
 
 NEVER = np.iinfo(np.int32).max // 2
 """Entry index of a lane the ego never enters."""
@@ -71,10 +72,7 @@ class SafetyAssumptions:
         for key, value in values.items():
             if key not in names:
                 raise ValueError(f"assumptions.{key}: unknown assumption, expected one of {sorted(names)}")
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
-                raise ValueError(f"assumptions.{key}: expected a finite number, got {value!r}")
-            if value < 0:
-                raise ValueError(f"assumptions.{key}: must be >= 0, got {value!r}")
+            finite_number(f"assumptions.{key}", value, at_least=0.0)
         return cls(**{k: float(v) for k, v in values.items()})
 
 
