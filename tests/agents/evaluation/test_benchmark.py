@@ -171,9 +171,14 @@ def test_workers_do_not_change_the_episodes(reference, small_run, tmp_path):
 
 
 def _descendants(pid: int) -> list[int]:
-    """Child processes of ``pid``, their children, ... (Linux /proc)."""
-    path = Path(f"/proc/{pid}/task/{pid}/children")
-    children = [int(c) for c in path.read_text().split()] if path.exists() else []
+    """Child processes of ``pid``, their children, ... (Linux /proc). Every thread's children: the
+    benchmark starts its helpers (and the fork server) from a thread of its own."""
+    children = []
+    for children_file in Path(f"/proc/{pid}/task").glob("*/children"):
+        try:
+            children += [int(c) for c in children_file.read_text().split()]
+        except OSError:  # the thread ended meanwhile
+            continue
     return children + [d for c in children for d in _descendants(c)]
 
 
@@ -205,7 +210,10 @@ def test_resume_after_a_kill_gives_the_uninterrupted_result(reference, small_run
     try:
         deadline = time.monotonic() + 90
         while time.monotonic() < deadline and process.poll() is None:
-            if episodes.exists() and episodes.read_bytes().count(b"\n") >= 3:
+            # Mid-run, once a helper is up (fork server, resource tracker, helper); this process
+            # plays episodes too and may get far while its helpers start: then two before the end.
+            written = episodes.read_bytes().count(b"\n") if episodes.exists() else 0
+            if written >= 1 and (len(_descendants(process.pid)) >= 3 or written >= small_run.episodes - 2):
                 break
             time.sleep(0.01)
         assert process.poll() is None, process.stderr.read().decode()
@@ -220,9 +228,9 @@ def test_resume_after_a_kill_gives_the_uninterrupted_result(reference, small_run
         if any(_alive(w) for w in workers) or process.poll() is None:
             os.killpg(process.pid, signal.SIGKILL)
         process.stderr.close()
-    assert process.returncode == -signal.SIGKILL and len(workers) >= 3
+    assert process.returncode == -signal.SIGKILL and len(workers) >= 2  # at least the fork server's
     written = episodes.read_bytes().count(b"\n")
-    assert 3 <= written < small_run.episodes  # killed midway
+    assert 1 <= written < small_run.episodes  # killed midway
     with open(episodes, "ab") as handle:  # as if the kill had landed mid-write
         handle.write(b'{"key": "hmdp-mpc|adversarial|emerging-rear|1", "agent": "hmdp-m')
     with pytest.raises(SystemExit) as error:  # a rerun must say whether it continues or restarts
