@@ -23,6 +23,16 @@ def _pyplot():
     return plt
 
 
+def _save(plt, fig, ax, path: Path, grid: str = "major") -> Path:
+    """A plot's grid (on ``grid`` ticks) and legend, laid out and written to ``path``."""
+    ax.grid(alpha=0.3, which=grid)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return path
+
+
 def _planner_plot(rows: list[dict], key: str, xlabel: str, title: str, path: Path, log_x: bool) -> Path:
     """Median decision time per planner against ``key``, the p90 as a shaded band."""
     plt = _pyplot()
@@ -41,12 +51,7 @@ def _planner_plot(rows: list[dict], key: str, xlabel: str, title: str, path: Pat
     ax.set_xlabel(xlabel)
     ax.set_ylabel("decision time [ms] (band: to the p90)")
     ax.set_title(title, fontsize=10)
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, ax, path, grid="both")
 
 
 def _env_plot(rows: list[dict], path: Path) -> Path:
@@ -61,12 +66,7 @@ def _env_plot(rows: list[dict], path: Path) -> Path:
     ax.set_ylabel("env step time [ms]")
     ax.set_ylim(bottom=0)
     ax.set_title("hmdp-lane-change-v0 step (MPC low level, random valid actions)", fontsize=10)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, ax, path)
 
 
 def _workers_plot(rows: list[dict], path: Path) -> Path:
@@ -82,12 +82,7 @@ def _workers_plot(rows: list[dict], path: Path) -> Path:
     ax.set_ylabel("wall time [s]")
     ax.set_ylim(bottom=0)
     ax.set_title("hmdp-benchmark, the same episodes, runs alternating", fontsize=10)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, ax, path)
 
 
 def _table(header: tuple[str, ...], rows: list[tuple]) -> list[str]:
