@@ -17,7 +17,7 @@ import numpy as np
 
 from hmdp_gym.constants import IDM_MAX_ACCELERATION
 from hmdp_gym.ego import longitudinal_step_scalar
-from hmdp_gym.traffic import idm_acceleration_scalar, idm_denominator
+from hmdp_gym.idm import idm_acceleration
 
 
 class EgoFollower:
@@ -31,11 +31,10 @@ class EgoFollower:
 
     def __init__(self, lane: int, desired_speed: float, brake_limit: float, length: float) -> None:
         self.lane = lane
-        self.desired_speed = max(desired_speed, 1e-3)  # the IDM's free-road term divides by it
+        self.desired_speed = desired_speed
         self.brake_limit = brake_limit
         self.length = length
         self.max_acceleration = IDM_MAX_ACCELERATION
-        self._denominator = float(idm_denominator(self.max_acceleration))
 
     def acceleration(
         self, x: float, speed: float, others_x, others_speed, others_lane, others_length
@@ -50,16 +49,9 @@ class EgoFollower:
                 gap_j = xj - x - 0.5 * (self.length + length)
                 if gap_j < gap:
                     gap, lead_speed = gap_j, vj
-        acc = idm_acceleration_scalar(
-            max(speed, 0.0),
-            self.desired_speed,
-            gap,
-            lead_speed,
-            self.max_acceleration,
-            self._denominator,
-            self.brake_limit,
+        return idm_acceleration(
+            speed, self.desired_speed, gap, lead_speed, self.max_acceleration, self.brake_limit
         )
-        return float(acc)
 
     def step(self, state: np.ndarray, acceleration: float, dt: float) -> tuple[np.ndarray, float]:
         """The ego state ``[x, lat, heading, speed]`` after ``dt`` at ``acceleration`` (exact double

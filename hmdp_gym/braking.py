@@ -32,7 +32,11 @@ STOP_MARGIN = 2.0
 def _room(gap, leader_speed):
     """Distance to the point the vehicle ahead stops at in the worst case, minus the margin [m]."""
     leader_speed = np.asarray(leader_speed, dtype=float)
-    return np.asarray(gap, dtype=float) - STOP_MARGIN + leader_speed**2 / (2.0 * LEADER_MAX_DECELERATION)
+    return (
+        np.asarray(gap, dtype=float)
+        - STOP_MARGIN
+        + leader_speed * leader_speed / (2.0 * LEADER_MAX_DECELERATION)
+    )
 
 
 def braking_acceleration(speed, gap, leader_speed, de: float, emergency: float):

@@ -6,9 +6,9 @@ The geometry is compiled (numba, cached): it runs at every low-level step agains
 
 from __future__ import annotations
 
-import math
-
 from numba import njit
+
+from hmdp_gym import elementary
 
 
 @njit(cache=True)
@@ -30,7 +30,7 @@ def rectangles_intersect(
 ) -> bool:
     """Separating-axis test: the ego's rectangle at the origin rotated by ``heading`` [rad], the
     other's axis-aligned with its centre at (dx, dy) [m]; sizes [m]. Touching is no intersection."""
-    c, s = math.cos(heading), math.sin(heading)
+    c, s = elementary.cos(heading), elementary.sin(heading)
     half_l, half_w = 0.5 * ego_length, 0.5 * ego_width
     ego_corners = (
         (c * half_l - s * half_w, s * half_l + c * half_w),

@@ -13,11 +13,13 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from hmdp_gym import elementary
 from hmdp_gym.constants import COMPLETE_TOLERANCE, ELAPSED_DECIMALS, MAX_SPEED, MIN_SPEED, VEHICLE_LENGTH
 from hmdp_gym.hmdp import Mode, mode_acceleration
 from hmdp_gym.numpy_rules import clip, minimum
 
 
+@njit(cache=True)
 def bicycle_step(state: np.ndarray, steering: float, acceleration: float, dt: float) -> np.ndarray:
     """One Euler step of highway-env's ``Vehicle.step`` (slip angle at the centre of gravity).
 
@@ -27,26 +29,26 @@ def bicycle_step(state: np.ndarray, steering: float, acceleration: float, dt: fl
     :param dt: [s]
     :return: the next state, shape ``(4,)``
     """
-    x, lat, heading, speed = np.asarray(state, dtype=float).tolist()  # floats: cheap arithmetic
-    # numpy's tan, arctan, cos and sin (its SIMD tan and arctan round unlike the C library's)
-    beta = float(np.arctan(0.5 * np.tan(steering)))
-    x = x + speed * float(np.cos(heading + beta)) * dt
-    lat = lat + speed * float(np.sin(heading + beta)) * dt
-    heading = heading + speed * float(np.sin(beta)) / (VEHICLE_LENGTH / 2) * dt
-    speed = min(max(speed + acceleration * dt, MIN_SPEED), MAX_SPEED)
-    return np.array([x, lat, heading, speed])
+    x, lat, heading, speed = state[0], state[1], state[2], state[3]
+    beta = elementary.atan(0.5 * elementary.tan(steering))
+    out = np.empty(4)
+    out[0] = x + speed * elementary.cos(heading + beta) * dt
+    out[1] = lat + speed * elementary.sin(heading + beta) * dt
+    out[2] = heading + speed * elementary.sin(beta) / (VEHICLE_LENGTH / 2) * dt
+    out[3] = min(max(speed + acceleration * dt, MIN_SPEED), MAX_SPEED)
+    return out
 
 
 def quintic(s: np.ndarray | float) -> np.ndarray | float:
     """Normalised lane-change shape of paper eq. (yupdate): 10s³ - 15s⁴ + 6s⁵ on s in [0, 1]."""
     s = np.clip(s, 0.0, 1.0)
-    return s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
+    return (s * s) * s * (10.0 - 15.0 * s + 6.0 * (s * s))
 
 
 def quintic_rate(s: np.ndarray | float) -> np.ndarray | float:
     """d quintic / ds: 30s² - 60s³ + 30s⁴ (zero outside [0, 1])."""
     inside = (np.asarray(s) >= 0.0) & (np.asarray(s) <= 1.0)
-    return np.where(inside, 30.0 * s**2 * (1.0 - s) ** 2, 0.0)
+    return np.where(inside, 30.0 * (s * s) * ((1.0 - s) * (1.0 - s)), 0.0)
 
 
 def manoeuvre_duration(start_lat: float, target_lat: float, lane_width: float, t_qlc: float) -> float:
@@ -64,7 +66,7 @@ def advance_longitudinal(x, v, a, dt):
     a = np.broadcast_to(np.asarray(a, dtype=float), np.broadcast(x, v).shape)
     stops = (a < 0.0) & (v + a * dt < 0.0)
     t_move = np.where(stops, np.divide(v, -a, out=np.zeros_like(v), where=a < 0.0), dt)
-    x_next = x + v * t_move + 0.5 * a * t_move**2
+    x_next = x + v * t_move + 0.5 * a * (t_move * t_move)
     v_next = np.where(stops, 0.0, v + a * dt)
     return x_next, v_next
 
@@ -105,7 +107,7 @@ def manoeuvre_time(t, start):
     return np.round(np.asarray(t, dtype=float) - start, ELAPSED_DECIMALS)
 
 
-ELAPSED_SCALE = 10.0**ELAPSED_DECIMALS
+ELAPSED_SCALE = float(10**ELAPSED_DECIMALS)
 """numpy rounds to d decimals as rint(x · 10^d) / 10^d [1/s]."""
 
 
@@ -133,13 +135,13 @@ def _phases(times, start_time, duration, scale) -> tuple[np.ndarray, np.ndarray]
 
 
 @njit(cache=True)
-def _quintic_profile(phases, clipped, cubes, start_lat, span, duration) -> tuple[np.ndarray, np.ndarray]:
+def _quintic_profile(phases, clipped, start_lat, span, duration) -> tuple[np.ndarray, np.ndarray]:
     """Lateral position [m] and speed [m/s] of a quintic path of ``span`` [m] over ``duration`` [s]:
-    :func:`quintic` and :func:`quintic_rate` of an array, with the cubes numpy's."""
+    :func:`quintic` and :func:`quintic_rate` of an array."""
     lat, rate = np.empty(phases.shape[0]), np.empty(phases.shape[0])
     for k in range(phases.shape[0]):
         c, s = clipped[k], phases[k]
-        lat[k] = start_lat + span * (cubes[k] * (10.0 - 15.0 * c + 6.0 * (c * c)))
+        lat[k] = start_lat + span * ((c * c) * c * (10.0 - 15.0 * c + 6.0 * (c * c)))
         inside = 30.0 * (s * s) * ((1.0 - s) * (1.0 - s)) if 0.0 <= s <= 1.0 else 0.0
         rate[k] = span * inside / duration
     return lat, rate
@@ -150,9 +152,7 @@ class LateralManoeuvre:
     """A quintic path from ``start_lat`` to ``target_lat`` begun at ``start_time`` [m, m, s].
 
     At a float time the path is computed in floats, at an array of times it is :meth:`profile`'s:
-    each bit for bit what :func:`quintic` and :func:`quintic_rate` give on a numpy scalar and on
-    an array respectively (numpy's array ``power`` rounds differently from the C library's
-    ``pow``, which a numpy scalar and a float use).
+    the same arithmetic as :func:`quintic` and :func:`quintic_rate`.
     """
 
     start_lat: float
@@ -181,14 +181,16 @@ class LateralManoeuvre:
         if self.duration <= 0.0:
             return self.target_lat
         c = clip(self._phase(t), 0.0, 1.0)
-        return self.start_lat + (self.target_lat - self.start_lat) * (c**3 * (10.0 - 15.0 * c + 6.0 * c**2))
+        return self.start_lat + (self.target_lat - self.start_lat) * (
+            (c * c) * c * (10.0 - 15.0 * c + 6.0 * (c * c))
+        )
 
     def lat_rate_at(self, t: float) -> float:
         """Reference lateral speed at absolute time t [s], a float [m/s]."""
         if self.duration <= 0.0:
             return 0.0
         s = self._phase(t)
-        rate = 30.0 * s**2 * (1.0 - s) ** 2 if 0.0 <= s <= 1.0 else 0.0
+        rate = 30.0 * (s * s) * ((1.0 - s) * (1.0 - s)) if 0.0 <= s <= 1.0 else 0.0
         return (self.target_lat - self.start_lat) * rate / self.duration
 
     def profile(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -196,9 +198,8 @@ class LateralManoeuvre:
         if self.duration <= 0.0:
             return np.full(times.shape, float(self.target_lat)), np.zeros(times.shape)
         phases, clipped = _phases(times, self.start_time, self.duration, ELAPSED_SCALE)
-        cubes = np.power(clipped, 3)  # numpy's array power, as quintic's s**3 of an array
         span = self.target_lat - self.start_lat
-        return _quintic_profile(phases, clipped, cubes, self.start_lat, span, self.duration)
+        return _quintic_profile(phases, clipped, self.start_lat, span, self.duration)
 
     def complete(self, t: float) -> bool:
         # A small tolerance absorbs the rounding of t accumulated over low-level steps.

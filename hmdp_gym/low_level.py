@@ -8,18 +8,16 @@ decision (and for the post-goal window). It reads and writes the env's state: ``
 ``[x, lat, heading, speed]``, ``ego_acceleration``, ``ref_speed``, ``mode``, ``reference``,
 ``traffic``, ``controller``, ``follower``, ``metrics``, ``time``, ``crashed``.
 
-Scalar arithmetic is done on floats with numpy's rules (:mod:`hmdp_gym.numpy_rules`), and what
-numpy computes with its own SIMD functions (the bicycle model's ``tan`` / ``arctan``, array
-``power``) stays numpy's, so every step is bit for bit what the numpy formulation gave
+Scalar arithmetic is done on floats with numpy's rules (:mod:`hmdp_gym.numpy_rules`) and the
+elementary functions of :mod:`hmdp_gym.elementary`, so every step is the same on every machine
 (``tests/hmdp_gym/test_env_golden.py``).
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from hmdp_gym import elementary
 from hmdp_gym.after_goal import EgoFollower, window_steps
 from hmdp_gym.braking import braking_acceleration_scalar, emergency_acceleration_scalar
 from hmdp_gym.collision import at_fault
@@ -143,7 +141,7 @@ class LowLevel:
         x1, v1, acc = longitudinal_step_scalar(x, v, self._commanded_acceleration(), self.dt)
         self.ego_acceleration = acc
         lat = self.reference.lat(t1)
-        heading = math.atan2(self.reference.lat_rate(t1), max(v1, 1e-6))
+        heading = elementary.atan2(float(self.reference.lat_rate(t1)), max(v1, 1e-6))
         self.ego_state = np.array([x1, lat, heading, v1])
 
     def _mpc_step(self, t1: float, acc: float | None = None) -> None:

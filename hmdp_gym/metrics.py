@@ -23,7 +23,8 @@ RSS_BRAKE_MAX = 8.0  # b_max: front vehicle's hardest braking [m/s²]
 def rss_safe_distance(v_rear: np.ndarray, v_front: np.ndarray) -> np.ndarray:
     """RSS minimum safe gap [m] between a rear and a front vehicle in one lane (elementwise)."""
     rho, a, b_min, b_max = RSS_RESPONSE_TIME, RSS_ACCEL_MAX, RSS_BRAKE_MIN, RSS_BRAKE_MAX
-    d = v_rear * rho + 0.5 * a * rho**2 + (v_rear + rho * a) ** 2 / (2 * b_min) - v_front**2 / (2 * b_max)
+    w = v_rear + rho * a
+    d = v_rear * rho + 0.5 * a * (rho * rho) + w * w / (2 * b_min) - v_front * v_front / (2 * b_max)
     return np.maximum(d, 0.0)
 
 

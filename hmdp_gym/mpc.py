@@ -27,11 +27,9 @@ Each call of :meth:`MPCController.control` is one real-time iteration:
 The sparsity pattern is fixed (``max_obstacles`` constraint slots, unused ones are free rows), so
 OSQP is set up once per episode and every later step is one in-place update of q, l, u and of the
 values of P and A, and a warm-started solve. The per-step linearisation, condensing, cost and
-half-plane construction are compiled kernels (``hmdp_gym/mpc_kernels.py``, numba) that reproduce
-the numpy formulation to the last bit; the few matrix-vector products stay with ``np.matmul``.
-OSQP's extension object is driven directly, with the data and settings its Python wrapper would
-pass: the wrapper's bookkeeping cost more than the warm solve itself (about 0.3 ms per set-up and
-25 us per step).
+half-plane construction are compiled kernels (``hmdp_gym/mpc_kernels.py``, numba) that write every
+product out in a fixed order, so the QP is the same on every machine. OSQP's extension object is
+driven directly, with the data and settings its Python wrapper would pass.
 """
 
 from __future__ import annotations
@@ -42,6 +40,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
+from hmdp_gym import elementary
 from hmdp_gym import mpc_kernels as kernels
 from hmdp_gym.constants import EMERGENCY_DECELERATION, MAX_SPEED, MIN_SPEED, VEHICLE_LENGTH
 
@@ -138,6 +137,26 @@ def validate_config(config: dict | None) -> dict:
     return merged
 
 
+def input_hessian(input_weights: np.ndarray, rate_weights: np.ndarray) -> np.ndarray:
+    """The input and input-rate part of P, ``2 (diag(w_u) + Dᵀ diag(w_rate) D)`` ``(2N, 2N)``.
+
+    D's rows are u_k - u_{k-1} (u_{-1} enters q), so each entry sums at most two products, in
+    row order. :param input_weights, rate_weights: per input ``(2N,)``
+    """
+    nu = len(input_weights)
+    hessian = np.zeros((nu, nu))
+    for a in range(nu):
+        for b in range(nu):
+            total = input_weights[a] if a == b else 0.0
+            for row in range(nu):  # D[row, a] is 1 at row == a, -1 at row == a + 2
+                d_a = (row == a) - (row == a + 2)
+                d_b = (row == b) - (row == b + 2)
+                if d_a and d_b:
+                    total = total + rate_weights[row] * float(d_a * d_b)
+            hessian[a, b] = 2.0 * total
+    return hessian
+
+
 def linearised_rollout(
     state: np.ndarray, inputs: np.ndarray, dt: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -228,7 +247,9 @@ class MPCController:
         if self._prediction is None:
             return None
         offset, sens, plan = self._prediction
-        return offset + sens @ plan.ravel()
+        states = np.empty_like(offset)
+        kernels.condensed_states(offset, sens, plan, 1.0, states)
+        return states
 
     # -- QP data -----------------------------------------------------------------------------
 
@@ -242,8 +263,7 @@ class MPCController:
         rate_weights = np.tile([c["weight_steering_rate"], c["weight_acceleration_rate"]], n)
         self._acceleration_weight_2 = 2.0 * c["weight_acceleration"]
         self._first_rate_weights_2 = 2.0 * rate_weights[:2]
-        diff = np.eye(nu) - np.eye(nu, k=-2)  # rows u_k - u_{k-1}; u_{-1} enters q
-        self._input_hessian = 2.0 * (np.diag(input_weights) + diff.T @ (rate_weights[:, None] * diff))
+        self._input_hessian = input_hessian(input_weights, rate_weights)
         self._reference = np.empty((n, 3))  # lat*, ψ*, v* per step
 
         # P (upper triangle, CSC): dense over the inputs, diagonal over the slacks.
@@ -252,7 +272,9 @@ class MPCController:
         self._triu = (rows[order], cols[order])
         n_triu = len(order)
         p_indices = np.concatenate([self._triu[0], nu + np.arange(ns)])
-        p_indptr = np.concatenate([[0], np.cumsum(np.arange(1, nu + 1)), n_triu + np.arange(1, ns + 1)])
+        p_indptr = np.concatenate(
+            [[0], [k * (k + 1) // 2 for k in range(1, nu + 1)], n_triu + np.arange(1, ns + 1)]
+        )
         self._p_pattern = (p_indices.astype(np.int64), p_indptr.astype(np.int64))
         self._px = np.empty(n_triu + ns)
         self._px_inputs = self._px[:n_triu]
@@ -283,7 +305,7 @@ class MPCController:
         self._lower_ellipse = self._lower[nu : nu + ns]
         self._ellipse_rows_used = 0
         axes = np.array([c["ellipse_longitudinal"], c["ellipse_lateral"]])
-        inverse_axes_squared = 1.0 / axes**2
+        inverse_axes_squared = 1.0 / (axes * axes)
         self._ellipse_shape = np.concatenate(
             [inverse_axes_squared, [c["ellipse_longitudinal"], SAME_LANE_OFFSET, -OSQP_INFINITY]]
         )
@@ -381,7 +403,8 @@ class MPCController:
         reference = self._reference
         reference[:, 0] = ref_lat
         reference[:, 2] = ref_speed
-        reference[:, 1] = np.arctan2(ref_lat_rate, reference[:, 2])
+        for k in range(self.horizon):
+            reference[k, 1] = elementary.atan2(float(ref_lat_rate[k]), float(reference[k, 2]))
         has_plan = self.last_plan is not None
         nominal_u, nominal_z, sens = self._nominal_u, self._nominal_z, self._sens
         kernels.linearise_step(
@@ -399,7 +422,8 @@ class MPCController:
             self._jac_u,
             sens,
         )
-        offset = nominal_z - sens @ nominal_u.ravel()  # z_k = offset_k + S_k u
+        offset = np.empty_like(nominal_z)  # z_k = offset_k + S_k u
+        kernels.condensed_states(nominal_z, sens, nominal_u, -1.0, offset)
         self._set_cost(sens, offset)
         self._ellipse_rows_used = kernels.ellipse_rows(
             sens,
@@ -435,8 +459,8 @@ class MPCController:
             error,
             weighted,
             self._px_inputs,
+            gradient,
         )
-        np.matmul(error, weighted, out=gradient)
         kernels.finish_gradient(
             gradient,
             self._ref_accel,
@@ -458,7 +482,7 @@ class MPCController:
         self.last_status = info.status
         self.last_iterations = info.iter
         solution = self._solver.solution.x
-        if not math.isfinite(np.add.reduce(solution)):  # ndarray.sum's reduction, without its wrapper
+        if not np.isfinite(solution).all():
             self._solver = None  # set up afresh at the next call: no warm start from NaNs
             return None
         if self.last_status not in ACCEPTED_STATUS:

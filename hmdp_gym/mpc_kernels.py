@@ -1,22 +1,14 @@
 """Compiled kernels of the low-level MPC's QP construction (numba, cached on disk).
 
 ``hmdp_gym/mpc.py`` calls these once per low-level step instead of a few dozen small numpy
-operations. Each kernel computes, operation for operation, what the numpy code it replaced
-computed, so the controller's outputs are the same to the last bit
-(``tests/hmdp_gym/test_mpc_golden.py``):
+operations. Every product and sum is written out in a fixed order (no BLAS, whose kernels the CPU
+picks at run time and which sum in a kernel-specific order), and the elementary functions are
+:mod:`hmdp_gym.elementary`'s, so the controller's outputs are the same on every machine
+(``tests/hmdp_gym/test_mpc_golden.py``). :func:`np_max` and :func:`np_min` keep numpy's
+``maximum`` / ``minimum`` rules (a NaN wins, and so does the second operand of a tie).
 
-* elementary functions come from the same C library (numba's ``math`` calls libm as CPython's
-  does; numba's ``np.hypot`` is numpy's); nothing is contracted into a fused multiply-add
-  unless written so;
-* :func:`np_max` and :func:`np_min` keep numpy's ``maximum`` / ``minimum`` rules (a NaN
-  wins, and so does the second operand of a tie, which decides ``-0.0`` against ``0.0``);
-* a small matrix product is a fused multiply-add chain along the inner dimension, the way the
-  BLAS ``dgemm`` kernels behind ``np.matmul`` compute it; matrix-vector products stay with
-  ``np.matmul`` in the caller, since BLAS ``dgemv`` sums in a kernel-specific order.
-
-Every constant comes in as an argument: numba freezes the globals it reads into its on-disk cache
-and does not notice when another module changes them. The first call in a fresh checkout compiles
-(a few seconds); later processes load the compiled code from ``__pycache__``.
+The first call in a fresh checkout compiles (a few seconds); later processes load the compiled
+code from ``__pycache__``.
 """
 
 from __future__ import annotations
@@ -24,21 +16,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, types
-from numba.extending import intrinsic
+from numba import njit
 
+from hmdp_gym import elementary
 from hmdp_gym.numpy_rules import np_max, np_min
-
-
-@intrinsic
-def fma(typingctx, a, b, c):
-    """``a * b + c`` rounded once (LLVM's ``llvm.fma``), for float64 arguments."""
-    signature = types.float64(types.float64, types.float64, types.float64)
-
-    def codegen(context, builder, sig, args):
-        return builder.fma(*args)
-
-    return signature, codegen
 
 
 @njit(cache=True)
@@ -48,7 +29,7 @@ def steering_bound(speed, max_steering, max_lateral_acceleration, half_length):
     sin_beta = max_lateral_acceleration * half_length / (1e-9 if 1e-9 > speed_squared else speed_squared)
     if sin_beta >= 1.0:
         return max_steering
-    bound = math.atan(2.0 * math.tan(math.asin(sin_beta)))
+    bound = elementary.atan(2.0 * elementary.tan(elementary.asin(sin_beta)))
     return bound if bound < max_steering else max_steering
 
 
@@ -67,11 +48,11 @@ def linearised_rollout(state, inputs, dt, half_length, min_speed, max_speed, sta
     x, lat, heading, speed = state[0], state[1], state[2], state[3]
     for k in range(inputs.shape[0]):
         steering, acceleration = inputs[k, 0], inputs[k, 1]
-        tan_d = math.tan(steering)
-        beta = math.atan(0.5 * tan_d)
+        tan_d = elementary.tan(steering)
+        beta = elementary.atan(0.5 * tan_d)
         dbeta = 0.5 * (1.0 + tan_d * tan_d) / (1.0 + 0.25 * tan_d * tan_d)  # dβ/dδ
-        cos_c, sin_c = math.cos(heading + beta), math.sin(heading + beta)
-        sin_b, cos_b = math.sin(beta), math.cos(beta)
+        cos_c, sin_c = elementary.cos(heading + beta), elementary.sin(heading + beta)
+        sin_b, cos_b = elementary.sin(beta), elementary.cos(beta)
         vdt = speed * dt
         jz, ju = jac_z[k], jac_u[k]
         jz[0, 0] = jz[1, 1] = jz[2, 2] = 1.0
@@ -102,7 +83,7 @@ def condense(jac_z, jac_u, sens):
                 for j in range(sens.shape[2]):
                     acc = 0.0
                     for m in range(4):
-                        acc = fma(jac_z[k, i, m], sens[k - 1, m, j], acc)
+                        acc = acc + jac_z[k, i, m] * sens[k - 1, m, j]
                     sens[k, i, j] = acc
         for i in range(4):
             sens[k, i, 2 * k] = jac_u[k, i, 0]
@@ -171,8 +152,23 @@ def linearise_step(
 
 
 @njit(cache=True)
+def condensed_states(base, sens, inputs, sign, out):
+    """``out = base + sign · (sens @ inputs.ravel())``, each product summed over the inputs in order.
+
+    :param base: ``(N, 4)``; ``sens``: ``(N, 4, 2N)``; ``inputs``: ``(N, 2)``; ``sign``: ±1.0
+    :param out: ``(N, 4)`` (may be ``base``)
+    """
+    for k in range(sens.shape[0]):
+        for i in range(4):
+            acc = 0.0
+            for c in range(sens.shape[2]):
+                acc = acc + sens[k, i, c] * inputs[c // 2, c % 2]
+            out[k, i] = base[k, i] + sign * acc
+
+
+@njit(cache=True)
 def tracking_cost(
-    sens, offset, reference, weights_2, input_hessian, triu_rows, triu_cols, error, weighted, px
+    sens, offset, reference, weights_2, input_hessian, triu_rows, triu_cols, error, weighted, px, gradient
 ):
     """The input block of P and the parts of q of the tracking, input and input-rate costs.
 
@@ -181,9 +177,10 @@ def tracking_cost(
     :param input_hessian: the constant input and input-rate part of P ``(2N, 2N)``
     :param triu_rows, triu_cols: P's upper triangle in CSC order
     :param error: out, (lat, ψ, v) at steps 1..N minus the reference at u = 0 ``(3N,)``
-    :param weighted: out, ``weights_2 * gain`` ``(3N, 2N)``; q = error @ weighted, then
-        :func:`finish_gradient`
+    :param weighted: out, ``weights_2 * gain`` ``(3N, 2N)``
     :param px: out, P's upper triangle over the inputs, ``gainᵀ weighted + input_hessian``
+    :param gradient: out, q over the inputs before :func:`finish_gradient`, ``error @ weighted``
+        summed over the rows in order ``(2N,)``
     """
     n, nu = sens.shape[0], sens.shape[2]
     for k in range(n):
@@ -192,12 +189,17 @@ def tracking_cost(
             error[row] = offset[k, i + 1] - reference[k, i]
             for c in range(nu):
                 weighted[row, c] = weights_2[row] * sens[k, i + 1, c]
+    for c in range(nu):
+        acc = 0.0
+        for row in range(3 * n):
+            acc = acc + error[row] * weighted[row, c]
+        gradient[c] = acc
     for t in range(triu_rows.shape[0]):
         a, b = triu_rows[t], triu_cols[t]
         acc = 0.0
         for k in range(n):
             for i in range(3):
-                acc = fma(sens[k, i + 1, a], weighted[3 * k + i, b], acc)
+                acc = acc + sens[k, i + 1, a] * weighted[3 * k + i, b]
         px[t] = acc + input_hessian[a, b]
 
 
@@ -295,11 +297,11 @@ def ellipse_rows(sens, offset, nominal, obstacles, times, shape, rows_used, ax_i
             dy = nominal[k, 1] - obs_lat
             gx = dx * shape[0]  # half the gradient of the ellipse function
             gy = dy * shape[1]
-            norm = np.hypot(gx, gy)
+            norm = elementary.hypot(gx, gy)
             if norm == 0.0:  # exactly on the obstacle's centre: push backwards
                 dx = -1e-6
                 gx = dx * shape[0]
-                norm = np.hypot(gx, gy)
+                norm = elementary.hypot(gx, gy)
             # Tangent half-plane at the radial projection p_j + d / r: n·(p - p_j) >= r / |∇|.
             nx, ny = gx / norm, gy / norm
             lower = math.sqrt(dx * gx + dy * gy) / norm

@@ -15,56 +15,9 @@ import numpy as np
 
 from hmdp_gym import traffic_kernels as kernels
 from hmdp_gym.constants import VEHICLE_LENGTH
-from hmdp_gym.numpy_rules import maximum, minimum
+from hmdp_gym.idm import BRAKE_LIMIT, idm_acceleration
 from hmdp_gym.replay import Replay
 from hmdp_gym.scenarios.schema import Scenario
-
-# Intelligent Driver Model parameters (highway-env's IDMVehicle, braking bounded; a_max per vehicle).
-IDM_COMFORT_DECEL = 5.0  # comfortable deceleration b [m/s²]
-IDM_BRAKE_MAX = 9.0  # physical braking limit [m/s²]
-IDM_DISTANCE_WANTED = 5.0  # jam distance s0, bumper to bumper [m]
-IDM_TIME_WANTED = 1.5  # desired time headway T [s]
-IDM_DELTA = 4.0  # acceleration exponent []
-
-
-def idm_denominator(acc_max: np.ndarray | float) -> np.ndarray | float:
-    """2·sqrt(a_max·b) of the IDM's desired gap [m/s²], elementwise."""
-    return 2.0 * np.sqrt(acc_max * IDM_COMFORT_DECEL)
-
-
-def idm_acceleration(speed, target, gap, lead_speed, acc_max, denominator, brake_max: float = IDM_BRAKE_MAX):
-    """IDM acceleration [m/s²], elementwise, bounded to [-brake_max, acc_max].
-
-    :param speed: [m/s], >= 0
-    :param target: desired speed [m/s], > 0
-    :param gap: bumper-to-bumper gap to the leader [m] (inf: no leader, the interaction term is 0)
-    :param lead_speed: the leader's speed [m/s]
-    :param denominator: :func:`idm_denominator` of ``acc_max``
-    """
-    acc = acc_max * (1.0 - (speed / target) ** IDM_DELTA)
-    desired = IDM_DISTANCE_WANTED + speed * IDM_TIME_WANTED + speed * (speed - lead_speed) / denominator
-    ratio = desired / np.maximum(gap, 1e-2)
-    acc = acc - acc_max * ratio**2
-    return np.minimum(np.maximum(acc, -brake_max), acc_max)
-
-
-def idm_acceleration_scalar(
-    speed: float,
-    target: float,
-    gap: float,
-    lead_speed: float,
-    acc_max: float,
-    denominator: float,
-    brake_max: float,
-) -> float:
-    """:func:`idm_acceleration` of floats, bit for bit what numpy gives on them (whose scalar
-    ``**`` is the C library's ``pow``, as a float's) [m/s²]."""
-    acc = acc_max * (1.0 - (speed / target) ** IDM_DELTA)
-    desired = IDM_DISTANCE_WANTED + speed * IDM_TIME_WANTED + speed * (speed - lead_speed) / denominator
-    ratio = desired / maximum(gap, 1e-2)
-    acc = acc - acc_max * ratio**2
-    return minimum(maximum(acc, -brake_max), acc_max)
-
 
 EGO_HALF_LENGTH = 0.5 * VEHICLE_LENGTH  # the ego's half length [m]
 EgoOccupancy = tuple[float, float, "tuple[bool, bool] | np.ndarray"]
@@ -120,10 +73,7 @@ class Traffic:
         self._previous_speed = np.empty(self.n)
         self._idm_index = np.flatnonzero([v.behavior == "idm" for v in specs])
         self._idm_acc_max = self.acc_max[self._idm_index]
-        self._idm_denominator = idm_denominator(self._idm_acc_max)
         self._idm_target = np.array([self.profiles[i].speed(0.0) for i in self._idm_index], dtype=float)
-        self._idm_target_floor = np.maximum(self._idm_target, 1e-3)
-        self._free = np.empty(len(self._idm_index))  # the IDM's free-road term of each
         self._idm_params: tuple = (None, None)  # ((dt, apply), the kernel's parameters)
         # IDM vehicles whose desired speed varies: (position in the IDM subset, profile).
         self._idm_dynamic = [
@@ -147,35 +97,28 @@ class Traffic:
             acc[i] = self.profiles[i].acceleration(0.0)
         if len(self._idm_index):
             self._leaders(None)
-            self._free_terms()
             kernels.idm_step(
                 self._idm_arguments(acc, 1.0, apply=False), self._gap, self._lead_speed, self.x, self.speed
             )
         return acc
 
     def _idm_targets(self) -> np.ndarray:
-        """Desired speed of the IDM vehicles now, at least 1 mm/s [m/s], shape ``(n_idm,)``."""
+        """Desired speed of the IDM vehicles now [m/s], shape ``(n_idm,)``."""
         if not self._idm_dynamic:
-            return self._idm_target_floor
+            return self._idm_target
         target = self._idm_target.copy()
         for k, profile in self._idm_dynamic:
             target[k] = profile.speed(self.time)
-        return np.maximum(target, 1e-3)
-
-    def _free_terms(self) -> None:
-        """Fill ``_free``: the IDM's free-road term ``(max(v, 0) / v0)**4`` of each IDM vehicle now."""
-        kernels.free_ratio(self._idm_index, self.speed, self._idm_targets(), self._free)
-        np.power(self._free, IDM_DELTA, out=self._free)  # numpy's power, as idm_acceleration's
+        return target
 
     def _idm_arguments(self, acceleration: np.ndarray, dt: float, apply: bool) -> tuple:
         """:func:`~hmdp_gym.traffic_kernels.idm_step`'s ``idm`` (its parameters cached), the
         accelerations written to ``acceleration``, a step of ``dt`` [s] applied or not."""
         key = (dt, apply)
         if self._idm_params[0] != key:
-            values = [IDM_DISTANCE_WANTED, IDM_TIME_WANTED, IDM_BRAKE_MAX, dt, float(apply), float(apply)]
-            self._idm_params = (key, np.array(values))
-        free = (self._idm_index, self._free, self._idm_acc_max, self._idm_denominator)
-        return (*free, self.crashed, self._idm_params[1], acceleration)
+            self._idm_params = (key, np.array([BRAKE_LIMIT, dt, float(apply), float(apply)]))
+        vehicles = (self._idm_index, self._idm_targets(), self._idm_acc_max)
+        return (*vehicles, self.crashed, self._idm_params[1], acceleration)
 
     def _occupancy(self, ego: EgoOccupancy | None) -> np.ndarray:
         """The ego as the leader search takes it: ``[x, speed, half length, in lane 0, in lane 1]``."""
@@ -200,7 +143,6 @@ class Traffic:
         replay = self.replay
         if replay:
             replay.react(self.x.tolist(), self.lane.tolist(), self.present.tolist(), ego)
-        self._free_terms()
         t1 = self.time + dt
         idm = self._idm_arguments(self.acceleration, dt, apply=True)
         leader = (self._gap, self._lead_speed)
@@ -221,17 +163,16 @@ class Traffic:
 
     def _switched_step(self, dt: float) -> None:
         """Recorded vehicles that left their recording: one IDM (Euler) step towards their recorded speed."""
-        index = self.replay.switched
-        speed = np.maximum(self.speed[index], 0.0)
-        target = np.maximum([self.replay.desired_speed(i, self.time) for i in index], 1e-3)
-        acc_max = self.acc_max[index]
-        gap = self._gap[index]
-        lead_speed = self._lead_speed[index]
-        acc = idm_acceleration(speed, target, gap, lead_speed, acc_max, idm_denominator(acc_max))
-        acc = np.where(self.crashed[index], -speed / dt, acc)
-        self.acceleration[index] = acc
-        self.x[index] = self.x[index] + speed * dt
-        self.speed[index] = np.maximum(speed + acc * dt, 0.0)
+        for i in self.replay.switched:
+            speed = max(float(self.speed[i]), 0.0)
+            target = self.replay.desired_speed(i, self.time)
+            acc = idm_acceleration(
+                speed, target, self._gap[i], self._lead_speed[i], self.acc_max[i], BRAKE_LIMIT
+            )
+            acc = -speed / dt if self.crashed[i] else acc
+            self.acceleration[i] = acc
+            self.x[i] = self.x[i] + speed * dt
+            self.speed[i] = max(speed + acc * dt, 0.0)
 
     def _update_presence(self, t0: float, t1: float) -> None:
         """Who is in a lane at t1 [s] after a step from t0; a vehicle waits at its entry state

@@ -1,20 +1,14 @@
 """Compiled kernels of the traffic's step (numba, cached on disk): the leader search, the IDM and
 the same-lane collision check of :class:`hmdp_gym.traffic.Traffic`.
 
-Each kernel computes, operation for operation, what the numpy and list code it replaced computed
-(``tests/hmdp_gym/test_env_golden.py`` pins whole episodes bit for bit): only IEEE additions,
-multiplications, divisions and comparisons, numpy's ``maximum`` / ``minimum`` rules for ties
-(:func:`hmdp_gym.mpc_kernels.np_max`), and the IDM's free-road power ``(v / v0)**4`` left to
-numpy in the caller (numpy's SIMD ``power`` rounds differently from the C library's ``pow``).
+The kernels use only IEEE additions, multiplications, divisions and comparisons, with numpy's
+``maximum`` / ``minimum`` rules for ties (:func:`hmdp_gym.numpy_rules.np_max`), and the one IDM
+(:func:`hmdp_gym.idm.idm_acceleration`), so a step is the same on every machine
+(``tests/hmdp_gym/test_env_golden.py`` pins whole episodes).
 
 Vehicles are kept in ``order``, a permutation of their indices sorted by (lane, x, index); every
 call re-sorts it by insertion, which costs one pass while the order has not changed (vehicles keep
 their lanes, so it changes only when one passes another).
-
-numba's on-disk cache checks only the file a kernel is defined in: it would keep using an old
-version of a kernel it calls from another module, or of a global it reads from one. So the
-kernels here call only kernels of this file (numpy's min / max rules are restated below, as in
-:mod:`hmdp_gym.mpc_kernels`), and constants from elsewhere come in as arguments.
 """
 
 from __future__ import annotations
@@ -23,7 +17,8 @@ import math
 
 from numba import njit
 
-from hmdp_gym.numpy_rules import np_max, np_min
+from hmdp_gym.idm import idm_acceleration
+from hmdp_gym.numpy_rules import np_max
 
 
 @njit(cache=True)
@@ -85,35 +80,22 @@ def leaders(vehicles, ego, gap, lead_speed) -> None:
 
 
 @njit(cache=True)
-def free_ratio(index, speed, target, out) -> None:
-    """``max(v, 0) / v0`` of the vehicles ``index`` (desired speeds ``target`` [m/s]), out ``(len(index),)``."""
-    for k in range(index.shape[0]):
-        out[k] = np_max(speed[index[k]], 0.0) / target[k]
-
-
-@njit(cache=True)
 def idm_step(idm, gap, lead_speed, x, speed) -> None:
-    """One IDM step of the IDM vehicles, or (``params[5] == 0``) only their accelerations.
+    """One IDM step of the IDM vehicles, or (``params[3] == 0``) only their accelerations.
 
-    :param idm: ``(index, free, acc_max, denominator, crashed, params, acceleration)``: the
-        vehicles, their free-road terms ``(max(v, 0) / v0)**4`` (computed by numpy), a_max
-        [m/s²] and 2·sqrt(a_max·b) [m/s²] of each; every vehicle's crash flag; ``[s0, T,
-        braking limit, dt, crash stop, apply]`` [m, s, m/s², s, -, -] (with ``crash stop`` a
-        crashed vehicle stops within the step; with ``apply`` the Euler step, position first,
-        then speed, is applied to ``x`` and ``speed``); out, every vehicle's acceleration [m/s²]
+    :param idm: ``(index, target, acc_max, crashed, params, acceleration)``: the vehicles, their
+        desired speeds [m/s] and a_max [m/s²]; every vehicle's crash flag; ``[braking limit, dt,
+        crash stop, apply]`` [m/s², s, -, -] (with ``crash stop`` a crashed vehicle stops within
+        the step; with ``apply`` the Euler step, position first, then speed, is applied to ``x``
+        and ``speed``); out, every vehicle's acceleration [m/s²]
     :param gap, lead_speed: every vehicle's leader (:func:`leaders`)
     """
-    index, free, acc_max, denominator, crashed, params, acceleration = idm
-    s0, headway, brake_max, dt = params[0], params[1], params[2], params[3]
-    crash_stop, apply = params[4] != 0.0, params[5] != 0.0
+    index, target, acc_max, crashed, params, acceleration = idm
+    brake_limit, dt = params[0], params[1]
+    crash_stop, apply = params[2] != 0.0, params[3] != 0.0
     for k in range(index.shape[0]):
         i = index[k]
-        v = np_max(speed[i], 0.0)
-        acc = acc_max[k] * (1.0 - free[k])
-        desired = s0 + v * headway + v * (v - lead_speed[i]) / denominator[k]
-        ratio = desired / np_max(gap[i], 1e-2)
-        acc = acc - acc_max[k] * (ratio * ratio)
-        acc = np_min(np_max(acc, -brake_max), acc_max[k])
+        acc = idm_acceleration(speed[i], target[k], gap[i], lead_speed[i], acc_max[k], brake_limit)
         if crash_stop and crashed[i]:
             acc = -speed[i] / dt
         acceleration[i] = acc

@@ -62,7 +62,7 @@ def round9(x):
 def quintic(s):
     """:func:`hmdp_gym.ego.quintic` on one value."""
     s = min(max(s, 0.0), 1.0)
-    return s**3.0 * (10.0 - 15.0 * s + 6.0 * (s * s))
+    return (s * s) * s * (10.0 - 15.0 * s + 6.0 * (s * s))
 
 
 @njit(cache=True)

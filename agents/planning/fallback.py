@@ -23,11 +23,9 @@ import numpy as np
 from agents.planning.abstract_model import ModelParameters
 from hmdp_gym.braking import LEADER_MAX_DECELERATION, STOP_MARGIN
 from hmdp_gym.constants import IDM_MAX_ACCELERATION, MAX_SPEED
-from hmdp_gym.traffic import IDM_DELTA, IDM_DISTANCE_WANTED, IDM_TIME_WANTED, idm_denominator
 
 FALLBACKS = ("stop", "complete")
 AFTER_GOAL = ("idm", "terminate", "agent")
-IDM_DENOMINATOR = idm_denominator(IDM_MAX_ACCELERATION)
 
 
 @dataclass(frozen=True)
@@ -58,9 +56,5 @@ def driver_constants(p: ModelParameters, ending: Ending) -> np.ndarray:
             MAX_SPEED,
             *p.acceleration,
             IDM_MAX_ACCELERATION,
-            IDM_DENOMINATOR,
-            IDM_DISTANCE_WANTED,
-            IDM_TIME_WANTED,
-            IDM_DELTA,
         ]
     )

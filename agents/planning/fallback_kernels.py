@@ -34,13 +34,14 @@ from agents.planning.ego_kernels import (
     settle,
     switch,
 )
+from hmdp_gym.idm import idm_acceleration
 
 # Layout of ``c``: lane width, vehicle width [m], T_l, t_qlc [s], de, the emergency limit [m/s²],
 # emergency braking (0/1), STOP_MARGIN [m], LEADER_MAX_DECELERATION [m/s²], MAX_SPEED [m/s], the
-# modes' accelerations (5) [m/s²], the IDM's a_max, 2·sqrt(a_max·b), s0, T, delta.
+# modes' accelerations (5) [m/s²], the IDM's a_max [m/s²].
 LANE_WIDTH, VEHICLE_WIDTH, DT, T_QLC, DE, EMERGENCY, EMERGENCY_BRAKING, STOP_MARGIN = range(8)
 LEADER_MAX, MAX_SPEED, ACCELERATION0 = 8, 9, 10
-IDM_A, IDM_DENOMINATOR, IDM_S0, IDM_T, IDM_DELTA = range(15, 20)
+IDM_A = 15
 
 
 @njit(cache=True, inline="always")
@@ -74,17 +75,6 @@ def _emergency(acceleration, speed, gap, leader_speed, dt, emergency, stop_margi
 
 
 @njit(cache=True, inline="always")
-def _idm(v, v0, gap, leader_speed, a_max, denominator, brake_max, s0, headway, delta):
-    """hmdp_gym.traffic.idm_acceleration for one vehicle."""
-    speed, target = max(v, 0.0), max(v0, 1e-3)
-    acc = a_max * (1.0 - (speed / target) ** delta)
-    desired = s0 + speed * headway + speed * (speed - leader_speed) / denominator
-    ratio = desired / max(gap, 1e-2)
-    acc = acc - a_max * (ratio * ratio)
-    return min(max(acc, -brake_max), a_max)
-
-
-@njit(cache=True, inline="always")
 def _acceleration(h, k, in_window, v_goal, low, low_speed, lanes, reach, c):
     """WorstCaseDriver's acceleration of hypothesis h at grid index k [m/s²]."""
     emergency, x, v, mode = c[EMERGENCY], h[X], h[V], int(h[MODE])
@@ -97,8 +87,7 @@ def _acceleration(h, k, in_window, v_goal, low, low_speed, lanes, reach, c):
     if in_window:
         right, left = False, True
         gap, speed = _leader(k, x, right, left, low, low_speed, lanes, reach)
-        acc = _idm(v, v_goal, gap, speed, c[IDM_A], c[IDM_DENOMINATOR], -emergency, c[IDM_S0], c[IDM_T],
-                   c[IDM_DELTA])  # fmt: skip
+        acc = idm_acceleration(v, v_goal, gap, speed, c[IDM_A], -emergency)
     if c[EMERGENCY_BRAKING] > 0.5:
         y = lat(h, c[LANE_WIDTH])
         half, line = 0.5 * c[VEHICLE_WIDTH], 0.5 * c[LANE_WIDTH]

@@ -87,7 +87,7 @@ def _double_integrator(x0, v0, a, times, accelerate_for: float) -> tuple[np.ndar
         t_limit = np.where(a < 0.0, v0 / -a, np.where(a > 0.0, (MAX_SPEED - v0) / a, np.inf))
     t_limit = np.maximum(t_limit, 0.0)
     t_move = np.minimum(t1, t_limit)
-    x = x0 + v0 * t_move + 0.5 * a * t_move**2
+    x = x0 + v0 * t_move + 0.5 * a * (t_move * t_move)
     v_end = v0 + a * t_move
     return x + v_end * (times - t_move), np.broadcast_to(v_end, x.shape).copy()
 

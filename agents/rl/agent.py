@@ -4,7 +4,10 @@
 same observation transform as training (:class:`agents.rl.observation.ModelInput`), on the
 features the model was trained on (its config's ``observation`` layout)
 MaskablePPO acts with the HMDP's action mask (the modes the transition function f allows); DQN
-and PPO act without it, and a request f does not allow keeps the mode (the env's rule).
+and PPO act without it, and a request f does not allow keeps the mode (the env's rule). Greedy
+actions of an MLP policy come from :class:`agents.rl.policy_network.PolicyNetwork` (the model's
+weights evaluated in a fixed order, the same on every machine); sampled ones, and those of other
+policies, from the model itself.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from agents.rl.observation import (
     check_observation,
     mask_from_observation,
 )
+from agents.rl.policy_network import fixed_order_network
 from hmdp_gym.hmdp import Mode
 
 
@@ -70,6 +74,7 @@ class RLAgent(Agent):
     def _init_input(self, layout: ObservationLayout) -> None:
         self.model_input = ModelInput(layout)
         self.masked = self.algo == "maskable-ppo"
+        self.network = fixed_order_network(self.model)
 
     def reset(self, seed: int | None = None) -> None:
         """Start an episode. When not deterministic, ``seed`` seeds the sampling.
@@ -109,6 +114,8 @@ class RLAgent(Agent):
     def predict(self, obs: np.ndarray, mask: np.ndarray | None) -> int:
         """The model's mode for a checked raw observation, among ``mask`` if one is given."""
         x = self.model_input(obs)
+        if self.deterministic and self.network is not None:
+            return self.network.action(x, mask)
         if mask is None:
             action, _ = self.model.predict(x, deterministic=self.deterministic)
         else:

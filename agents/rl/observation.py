@@ -9,6 +9,7 @@ trained on, also after the env's observation gained features.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -25,7 +26,7 @@ OLDER_VEHICLE_FEATURES = ("presence", "dx", "dy", "dv", "acceleration")
 
 def vehicles_count_of(space: gym.Space) -> int:
     """K, the number of vehicle rows in an observation space of the env."""
-    size = int(np.prod(space.shape))
+    size = math.prod(space.shape)
     k, rest = divmod(size - observation.N_EGO, observation.N_VEHICLE)
     if rest or k < 0:
         raise ValueError(

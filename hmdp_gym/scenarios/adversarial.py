@@ -161,7 +161,7 @@ def closing_gap_scenario(rng: np.random.Generator) -> dict:
     between = gap_ahead + gap_behind + VEHICLE_LENGTH  # bumper gap between Og and Ob at t = 0 [m]
     # Closure from the two ramps alone (down and back up, up and back down), then a hold of
     # both at their changed speeds that closes the rest at d_og + d_ob m/s.
-    ramps = d_og**2 / r_og + d_ob**2 / r_ob
+    ramps = d_og * d_og / r_og + d_ob * d_ob / r_ob
     if ramps > between - final_gap:  # the ramps alone would close too much: smaller speed changes
         scale = float(np.sqrt((between - final_gap) / ramps))
         d_og, d_ob, ramps = d_og * scale, d_ob * scale, between - final_gap

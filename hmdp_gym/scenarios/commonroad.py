@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hmdp_gym import elementary
 from hmdp_gym.constants import MAX_SPEED
 from hmdp_gym.scenarios.schema import parse_scenario
 
@@ -308,18 +309,22 @@ def _final_step(obstacle) -> int:
 
 
 def _project(centre: np.ndarray, point) -> tuple[float, float]:
-    """(arc length [m], signed lateral offset [m], > 0 to the left) of a point on a centre line."""
-    point = np.asarray(point, dtype=float)
-    segments = np.diff(centre, axis=0)
-    lengths = np.hypot(segments[:, 0], segments[:, 1])
-    rel = point - centre[:-1]
-    s = np.clip(np.einsum("ij,ij->i", rel, segments) / np.maximum(lengths**2, 1e-12), 0.0, 1.0)
-    foot = centre[:-1] + s[:, None] * segments
-    distance = np.hypot(*(point - foot).T)
-    i = int(np.argmin(distance))
-    cross = segments[i, 0] * rel[i, 1] - segments[i, 1] * rel[i, 0]
-    arc = float(np.sum(lengths[:i]) + s[i] * lengths[i])
-    return arc, float(math.copysign(distance[i], cross))
+    """(arc length [m], signed lateral offset [m], > 0 to the left) of a point on a centre line.
+
+    Written out segment by segment, in order, so the result is the same on every machine.
+    """
+    px, py = (float(v) for v in point)
+    nearest, side, arc, travelled = math.inf, 0.0, 0.0, 0.0
+    for (x0, y0), (x1, y1) in zip(centre[:-1].tolist(), centre[1:].tolist(), strict=True):
+        sx, sy = x1 - x0, y1 - y0
+        length = elementary.hypot(sx, sy)
+        rx, ry = px - x0, py - y0
+        s = min(max((rx * sx + ry * sy) / max(length * length, 1e-12), 0.0), 1.0)
+        distance = elementary.hypot(px - (x0 + s * sx), py - (y0 + s * sy))
+        if distance < nearest:  # the first nearest segment
+            nearest, side, arc = distance, sx * ry - sy * rx, travelled + s * length
+        travelled += length
+    return arc, math.copysign(nearest, side)
 
 
 def _speed(velocity: float) -> float:

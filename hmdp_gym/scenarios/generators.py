@@ -167,7 +167,7 @@ def _obstacle_position(drawn: float, ego_speed: float, obstacle_speed: float) ->
     a collision with the obstacle is never unavoidable by construction.
     """
     closing = max(ego_speed - obstacle_speed, 0.0)
-    needed = VEHICLE_LENGTH + closing**2 / (2.0 * BRAKING) + STOP_GAP
+    needed = VEHICLE_LENGTH + (closing * closing) / (2.0 * BRAKING) + STOP_GAP
     return max(drawn, needed)
 
 

@@ -67,8 +67,11 @@ class SpeedProfile:
     def distance(self, t0: float, t1: float) -> float:
         """∫ v dt over [t0, t1] [m], exact for the piecewise-linear profile."""
         knots = [t0, *(t for t in self.times if t0 < t < t1), t1]
-        speeds = np.interp(knots, self.times, self.speeds)
-        return float(np.sum(np.diff(knots) * (speeds[1:] + speeds[:-1]) / 2.0))
+        speeds = np.interp(knots, self.times, self.speeds).tolist()
+        total = 0.0
+        for k in range(len(knots) - 1):  # trapezoids summed in order
+            total += (knots[k + 1] - knots[k]) * (speeds[k + 1] + speeds[k]) / 2.0
+        return total
 
     def acceleration(self, t: float) -> float:
         """Right derivative dv/dt at t [m/s²] (0 outside the breakpoints)."""

@@ -14,9 +14,9 @@ Return, QLC again, Recover) and one that holds random valid modes. For every epi
   JSON, whose floats are written with ``repr`` and so keep every bit).
 
 ``test_episodes_reproduce_the_record`` replays the recorded actions and compares all of it bit
-for bit. The record was made by the numpy formulation of the env, before its speed-up (issue 11),
-at main f64ed0a. A deliberate change of behaviour means re-recording, at a commit whose env is
-trusted: ``python tests/hmdp_gym/test_env_golden.py``.
+for bit; ``tests/test_portability.py`` replays the record with the CPU's run-time choices taken
+away. A deliberate change of behaviour means re-recording, at a commit whose env is trusted:
+``python tests/hmdp_gym/test_env_golden.py``.
 """
 
 from __future__ import annotations
@@ -267,7 +267,13 @@ def test_the_record_goes_through_every_mode_and_ending(golden):
         assert len(reactive) != len(log) or (reactive != log).any()
 
 
-@pytest.mark.parametrize("index", range(len(CASES)), ids=[f"{c[0]}-{c[2]}-{c[3]}" for c in CASES])
+def case_id(label: str, config: dict, seed: int, policy: str) -> str:
+    """A test id: the label (its ``/`` made ``-``), the replay mode of a recorded one, seed, policy."""
+    replay = [config["replay"]] if "replay" in config else []
+    return "-".join([label.replace("/", "-"), *replay, str(seed), policy])
+
+
+@pytest.mark.parametrize("index", range(len(CASES)), ids=[case_id(*c) for c in CASES])
 def test_episodes_reproduce_the_record(golden, index):
     expected = golden["episodes"][index]
     run = run_case(*CASES[index], golden["scenarios"], actions=expected["actions"])

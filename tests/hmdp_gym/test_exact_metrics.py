@@ -1,8 +1,8 @@
-"""The metrics' compiled per-step kernels give the bits of the Python loops they replaced.
+"""The metrics' compiled per-step kernels give the bits of a plain Python version.
 
-``ReferenceMetrics`` is ``EpisodeMetrics.update_low_level`` as it was before the env's speed-up
-(issue 11), lists and Python's ``min`` / ``max``; drawn episodes of steps go through both and
-every summary entry must agree to the last bit (signed zeros included).
+``ReferenceMetrics`` is ``EpisodeMetrics.update_low_level`` written with lists and Python's
+``min`` / ``max``; drawn episodes of steps go through both and every summary entry must agree to
+the last bit (signed zeros included).
 """
 
 from __future__ import annotations

@@ -1,9 +1,9 @@
-"""The env's fast paths give numpy's formulation's bits: each against the code it replaced.
+"""The env's fast paths give their reference formulation's bits: each against a plain version.
 
-The env's speed-up (issue 11) moved per-step arithmetic from numpy calls on scalars and small
-arrays to floats and compiled kernels. The golden episodes (``test_env_golden.py``) pin whole
-trajectories; here every replacement meets the numpy code it replaced (kept below as the
-reference) on drawn inputs, ties and signed zeros included.
+Per-step arithmetic runs on floats and in compiled kernels. The golden episodes
+(``test_env_golden.py``) pin whole trajectories; here every fast path meets a plain numpy or
+Python version of the same arithmetic (kept below as the reference) on drawn inputs, ties and
+signed zeros included: the compiled code computes what its source says, in its order.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from hmdp_gym import elementary
 from hmdp_gym.braking import (
     braking_acceleration,
     braking_acceleration_scalar,
@@ -30,8 +31,8 @@ from hmdp_gym.ego import (
     manoeuvre_time,
     manoeuvre_time_scalar,
 )
+from hmdp_gym.idm import COMFORT_DECELERATION, JAM_DISTANCE, TIME_HEADWAY, idm_acceleration
 from hmdp_gym.observation import encode
-from hmdp_gym.traffic import idm_acceleration, idm_acceleration_scalar, idm_denominator
 
 
 def same_bits(a, b) -> bool:
@@ -41,12 +42,12 @@ def same_bits(a, b) -> bool:
 # ---------------------------------------------------------------- the numpy code replaced
 def quintic_reference(s):
     s = np.clip(s, 0.0, 1.0)
-    return s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
+    return s * s * s * (10.0 - 15.0 * s + 6.0 * (s * s))
 
 
 def quintic_rate_reference(s):
     inside = (np.asarray(s) >= 0.0) & (np.asarray(s) <= 1.0)
-    return np.where(inside, 30.0 * s**2 * (1.0 - s) ** 2, 0.0)
+    return np.where(inside, 30.0 * (s * s) * ((1.0 - s) * (1.0 - s)), 0.0)
 
 
 def lateral_reference(m: LateralManoeuvre, t):
@@ -57,11 +58,11 @@ def lateral_reference(m: LateralManoeuvre, t):
 
 
 def bicycle_reference(state, steering, acceleration, dt):
-    x, lat, heading, speed = state
-    beta = np.arctan(0.5 * np.tan(steering))
-    x = x + speed * np.cos(heading + beta) * dt
-    lat = lat + speed * np.sin(heading + beta) * dt
-    heading = heading + speed * np.sin(beta) / (VEHICLE_LENGTH / 2) * dt
+    x, lat, heading, speed = state.tolist()
+    beta = elementary.atan(0.5 * elementary.tan(steering))
+    x = x + speed * elementary.cos(heading + beta) * dt
+    lat = lat + speed * elementary.sin(heading + beta) * dt
+    heading = heading + speed * elementary.sin(beta) / (VEHICLE_LENGTH / 2) * dt
     speed = min(max(speed + acceleration * dt, MIN_SPEED), MAX_SPEED)
     return np.array([x, lat, heading, speed])
 
@@ -87,11 +88,26 @@ def observed_reference(dx, lat, perception_distance, count):
     return chosen_array[np.argsort(np.abs(dx[chosen_array]), kind="stable")]
 
 
+def idm_reference(speed, target, gap, lead_speed, acc_max, brake):
+    """The IDM as numpy arrays of one element compute it (numpy's maximum / minimum rules)."""
+    v = np.maximum(np.array([speed]), 0.0)
+    ratio = v / np.maximum(target, 1e-3)
+    acc = acc_max * (1.0 - (ratio * ratio) * (ratio * ratio))
+    desired = (
+        JAM_DISTANCE
+        + v * TIME_HEADWAY
+        + v * (v - lead_speed) / (2.0 * np.sqrt(acc_max * COMFORT_DECELERATION))
+    )
+    interaction = desired / np.maximum(gap, 1e-2)
+    acc = acc - acc_max * (interaction * interaction)
+    return float(np.minimum(np.maximum(acc, -brake), acc_max)[0])
+
+
 def first_hit_reference(ego, ego_size, rows):
     """collision.first_hit in Python, as it was (separating axes over corner lists)."""
     ego_x, ego_lat, heading = ego[0], ego[1], ego[2]
     ego_length, ego_width = ego_size
-    c, s = math.cos(heading), math.sin(heading)
+    c, s = elementary.cos(heading), elementary.sin(heading)
     for index, x, lat, length, width in rows:
         dx, dy = x - ego_x, lat - ego_lat
         reach = 0.5 * (ego_length + ego_width + length + width)
@@ -138,10 +154,10 @@ def test_manoeuvre_time_on_floats(t, start):
 )
 def test_the_quintic_reference_on_floats_and_arrays(start_lat, target_lat, start, duration, offsets):
     m = LateralManoeuvre(start_lat, target_lat, start, duration)
-    for offset in offsets:  # a float time: numpy scalars then, the C library's pow
+    for offset in offsets:  # a float time: Python floats
         lat, rate = lateral_reference(m, start + offset)
         assert same_bits(m.lat(start + offset), lat) and same_bits(m.lat_rate(start + offset), rate)
-    t = start + np.array(offsets)  # an array: numpy's SIMD power
+    t = start + np.array(offsets)  # an array: the compiled profile
     lat, rate = lateral_reference(m, t)
     assert same_bits(m.profile(t)[0], lat) and same_bits(m.profile(t)[1], rate)
 
@@ -173,10 +189,9 @@ def test_the_ideal_longitudinal_step_on_floats(x, v, acc):
 @settings(max_examples=300, deadline=None)
 @given(speeds, st.floats(1e-3, 45.0), gaps, speeds, st.sampled_from([3.0, 8.0]), st.sampled_from([8.0, 9.0]))
 def test_idm_on_floats(speed, target, gap, lead_speed, acc_max, brake):
-    denominator = float(idm_denominator(acc_max))
-    expected = idm_acceleration(speed, target, gap, lead_speed, acc_max, denominator, brake)
-    got = idm_acceleration_scalar(speed, target, gap, lead_speed, acc_max, denominator, brake)
-    assert same_bits(got, expected)
+    expected = idm_reference(speed, target, gap, lead_speed, acc_max, brake)
+    assert same_bits(idm_acceleration(speed, target, gap, lead_speed, acc_max, brake), expected)
+    assert same_bits(idm_acceleration.py_func(speed, target, gap, lead_speed, acc_max, brake), expected)
 
 
 @settings(max_examples=300, deadline=None)

@@ -11,8 +11,9 @@ from hypothesis import strategies as st
 
 import hmdp_gym
 from hmdp_gym.hmdp import Mode
+from hmdp_gym.idm import JAM_DISTANCE
 from hmdp_gym.scenarios.schema import parse_scenario
-from hmdp_gym.traffic import IDM_DISTANCE_WANTED, Traffic
+from hmdp_gym.traffic import Traffic
 
 DT = 0.1
 LENGTH = 5.0
@@ -108,7 +109,7 @@ def test_idm_stops_behind_a_stopped_vehicle_without_touching_it():
     gaps = np.array(gaps)
     assert gaps.min() > 0.0 and not traffic.crashed.any()
     assert traffic.speed[1] < 0.05 and traffic.speed[2] < 0.05
-    assert gaps[-1] == pytest.approx([IDM_DISTANCE_WANTED, IDM_DISTANCE_WANTED], abs=1.0)
+    assert gaps[-1] == pytest.approx([JAM_DISTANCE, JAM_DISTANCE], abs=1.0)
     np.testing.assert_array_equal(traffic.lane, [0, 0, 0])
 
 

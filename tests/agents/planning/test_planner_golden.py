@@ -1,9 +1,9 @@
-"""Golden decision logs of the HMDP planners: optimisations meant to be exact reproduce every
-decision and every value bit for bit.
+"""Golden decision logs of the HMDP planners: changes meant to keep behaviour reproduce every
+decision and every value bit for bit, on any machine.
 
-The log (``tests/data/planner_golden.json``) was recorded with the planners as they were before
-their compiled kernels; ``python tests/agents/planning/test_planner_golden.py`` records it again
-(only after a deliberate change of what the planners decide).
+``python tests/agents/planning/test_planner_golden.py`` records the log
+(``tests/data/planner_golden.json``) again, only after a deliberate change of what the planners
+decide.
 """
 
 from __future__ import annotations
@@ -61,9 +61,9 @@ def golden() -> dict:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("planner", PLANNERS)
-def test_the_planners_make_the_recorded_decisions(golden, planner):
-    for label, config, seed in EPISODES:
-        assert decisions(planner, config, seed) == golden[planner][label], (planner, label)
+@pytest.mark.parametrize(("label", "config", "seed"), EPISODES, ids=[e[0] for e in EPISODES])
+def test_the_planners_make_the_recorded_decisions(golden, planner, label, config, seed):
+    assert decisions(planner, config, seed) == golden[planner][label]
 
 
 def test_the_log_covers_feasible_plans_and_fallbacks(golden):
