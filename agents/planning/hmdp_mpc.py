@@ -3,7 +3,8 @@
 At every decision the planner minimises ``Σ_{i<N_h} J(s(i)) + J̄(s(N_h))`` over the mode sequences
 the transition function f allows (at most 5^N_h), on the abstract models of
 :mod:`agents.planning.abstract_model` and :mod:`agents.planning.prediction`, subject to the safety
-constraints at every predicted step (:mod:`agents.planning.constraints`); the first mode of the
+constraints at every predicted step (:func:`agents.planning.search_kernels.violated`,
+:func:`agents.planning.search_kernels.qlc_blocked`); the first mode of the
 best sequence is requested. J̄ is the cost-to-go of the baseline policy π̄ (the rule-based agent,
 :func:`agents.planning.rule_based.rule_mode`) rolled out on the same model until the goal; a
 rollout that breaks a constraint or misses the goal within ``rollout_steps`` gives J̄ = ∞. A
@@ -163,7 +164,7 @@ class HMDPMPCAgent(Agent):
     def _best(self, leaves, sequences, running, goal_step, vehicles) -> Plan | None:
         """The leaf of least value (then the earliest goal, the least running cost, the first).
 
-        :param leaves: the leaves as kernel rows ``(L, 9)`` (:func:`agents.planning.ego_kernels.pack`)
+        :param leaves: the leaves as kernel rows ``(L, 9)`` (:func:`agents.planning.search_kernels.expand`)
         """
         values, goal_at, pruned = kernels.rollouts(
             leaves, running, self.horizon, self.rollout_steps, vehicles, self._scalars, self._acceleration,

@@ -3,11 +3,11 @@
 Under the :class:`SafetyAssumptions`, every observed vehicle's position is bounded on the T_l
 grid: :class:`WorstCase` holds, per vehicle, the lowest and highest position it can reach, and
 for a vehicle behind the ego the highest position given that it reacts to the ego once the ego's
-body is in its lane. :func:`agents.planning.fail_safe_kernels.trajectory_clear` tells which ego
-trajectories keep their distance to every vehicle in every lane they overlap, whatever the
-vehicles do within those bounds.
+body is in its lane. :func:`agents.planning.fail_safe_kernels.clear_at` tells whether an ego
+position keeps its distance to every vehicle in every lane it overlaps, whatever the vehicles do
+within those bounds (:func:`agents.planning.fail_safe_kernels.check_node` for a whole node).
 
-The assumptions (the README's safety section states and discusses them):
+The assumptions (the manual's Agents page, HMDP-MPC-safe, states and discusses them):
 
 * others keep their lanes; their speeds stay in [0, 45] m/s and their accelerations in
   [-``max_deceleration``, ``max_acceleration``];
