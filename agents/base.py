@@ -1,4 +1,4 @@
-"""The interface every decision maker implements (README, The agents).
+"""The interface every decision maker implements (the manual's Agents page).
 
 An agent is built from an env only to read its static config and spaces; it decides from the
 observation (and from ``info`` only what the observation also carries), never from the

@@ -73,7 +73,7 @@ ACTION_LABELS = {
 N_MODES = len(Mode)
 N_ACTIONS = len(Action)
 
-# The transition function f(s, a) (README, The HMDP). Missing pairs are not allowed.
+# The transition function f(s, a) (the manual's table, docs/hmdp.md). Missing pairs are not allowed.
 TRANSITIONS: dict[Mode, dict[Action, Mode]] = {
     Mode.CRUISE: {
         Action.SPEED_UP: Mode.ACCELERATION,

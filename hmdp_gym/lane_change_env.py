@@ -4,8 +4,8 @@ One env step is one high-level decision (T_h = 0.4 s at the default 2.5 Hz polic
 agent requests a mode, the HMDP transition function decides whether the request is allowed (the
 mode is kept otherwise, ``info["invalid_action"]``), and the low-level controller executes the
 mode for 4 simulation steps of T_l = 0.1 s. What follows the goal is ``config["after_goal"]``'s:
-by default a post-goal window inside the goal's step (:mod:`hmdp_gym.after_goal`). The README
-lists every config key.
+by default a post-goal window inside the goal's step (:mod:`hmdp_gym.after_goal`). The manual's
+Environment page lists every config key.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Roles of the surrounding vehicles (README, The HMDP), found from positions at every instant.
+"""Roles of the surrounding vehicles (the manual, docs/hmdp.md), found from positions at every instant.
 
 Or: nearest vehicle ahead in the original (right) lane; Og / Ob: nearest vehicle ahead / behind
 in the target (left) lane. "Ahead" means the vehicle's centre is at or ahead of the ego's. The

@@ -154,7 +154,7 @@ def main(argv: list[str] | None = None) -> None:
     print(
         f"highway-fast-v0: {theirs.rate:.1f} env steps/s ({theirs.steps} steps, {theirs.episodes} episodes)"
     )
-    print(f"ratio: {ours.rate / theirs.rate:.1f}x (goal >= 30x, issue 11)")
+    print(f"ratio: {ours.rate / theirs.rate:.1f}x (goal >= 30x)")
     if args.low_level == "mpc":
         share, per_call = mpc_share(min(args.seconds, 2.0), args.seed)
         print(f"MPCController.control: {share:.0%} of our step time, {per_call * 1e6:.0f} us per call")

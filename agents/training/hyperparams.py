@@ -9,8 +9,8 @@ from typing import Any
 
 from agents.rl.loading import algo_class
 
-# Hyperparameters of the shipped models: the winners of the Optuna search (hmdp-search, README
-# "Hyperparameter search"), rounded to two significant digits; gradient_steps was not searched.
+# Hyperparameters of the shipped models: the winners of the Optuna search (hmdp-search, the manual's
+# RL page, "Hyperparameters and how they were found"), rounded to two significant digits; gradient_steps was not searched.
 DEFAULT_HYPERPARAMS: dict[str, dict[str, Any]] = {
     "dqn": {
         "learning_rate": 8.1e-4,

@@ -3,8 +3,8 @@
 :func:`from_commonroad` reads a file with commonroad-io (the ``commonroad`` extra, imported only
 here and only when called) and returns a lane-change situation for each planning problem whose
 goal lies in a lane next to its initial one and each recorded vehicle that moves into a
-neighbouring lane (that vehicle becomes the ego and leaves the traffic). The mapping (README,
-Real traffic):
+neighbouring lane (that vehicle becomes the ego and leaves the traffic). The mapping (the manual's
+Scenarios page, Real traffic):
 
 * lanes are lanelets chained by their successors; two lanes are neighbours where a lanelet of one
   has a lanelet of the other as its left or right neighbour (same direction);

@@ -1,4 +1,4 @@
-"""The HMDP table of the README: transition function f, Recover guards, costs, goal and mask."""
+"""The HMDP table of the manual (docs/hmdp.md): transition function f, Recover guards, costs, goal and mask."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from hmdp_gym.hmdp import Action, Mode
 C, B, Q, A, R = Mode.CRUISE, Mode.BRAKING, Mode.QLC, Mode.ACCELERATION, Mode.RETURN
 SPEED_UP, WAIT, INITIATE, RECOVER, ABANDON, MAINTAIN = Action
 
-# The README's table, written out independently of hmdp.TRANSITIONS: row = from, columns in Action order.
+# The manual's table, written out independently of hmdp.TRANSITIONS: row = from, columns in Action order.
 README_TABLE = {
     C: (A, B, Q, None, None, C),
     B: (A, B, Q, C, None, B),

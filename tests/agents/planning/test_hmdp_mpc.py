@@ -29,7 +29,7 @@ def play(agent_name: str, config: dict, seed: int = 0, **agent_kwargs):
 
 
 # ----------------------------------------------------------------------------- the paper's case study
-PAPER_TIMELINE = [  # (time [s], s(t), a(t)) in the env's time convention (README, info)
+PAPER_TIMELINE = [  # (time [s], s(t), a(t)) in the env's time convention (docs/environment.md, info)
     (0.4, "QLC", "Initiate"),
     (0.8, "QLC", "Maintain"),
     (1.2, "Return", "Abandon"),
