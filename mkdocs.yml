@@ -85,28 +85,28 @@ plugins:
 nav:
   - Home: index.md
   - User guide:
-      - getting-started.md
-      - hmdp.md
-      - environment.md
-      - scenarios.md
-      - agents.md
-      - rl.md
-      - benchmark.md
-  - Results:
-      - results.md
-      - performance.md
-      - deviations.md
+      - Getting started: getting-started.md
+      - The HMDP: hmdp.md
+      - The environment: environment.md
+      - Scenarios: scenarios.md
+      - Agents: agents.md
+      - RL baselines: rl.md
+      - The benchmark: benchmark.md
+  - Results and the paper:
+      - Results: results.md
+      - Performance: performance.md
+      - Deviations from the paper: deviations.md
   - Internals:
-      - architecture.md
-      - development.md
+      - Architecture: architecture.md
+      - Development: development.md
       - Changelog: ../CHANGELOG.md
   - API reference:
-      - api/index.md
-      - api/env.md
-      - api/world.md
-      - api/scenarios.md
-      - api/agents.md
-      - api/planning.md
-      - api/rl.md
-      - api/training.md
-      - api/evaluation.md
+      - Overview: api/index.md
+      - hmdp_gym: api/env.md
+      - hmdp_gym's world: api/world.md
+      - hmdp_gym.scenarios: api/scenarios.md
+      - agents: api/agents.md
+      - agents.planning: api/planning.md
+      - agents.rl: api/rl.md
+      - agents.training: api/training.md
+      - agents.evaluation: api/evaluation.md

@@ -131,6 +131,8 @@ def test_role_forms():
         roles.split_params(text)
         == ":param a: shape ``(n,)``\n    [m]\n:param b: shape ``(n,)``\n    [m]\n:returns: x"
     )
+    after = "Intro.\n\n:param a: x\n    more\n\nA paragraph\nafter the fields."
+    assert roles.lift_paragraphs(after) == "Intro.\n\nA paragraph\nafter the fields.\n\n:param a: x\n    more"
 
 
 DEMO = '''"""Demo: :func:`present`, :class:`~demo.Thing`, :meth:`Thing.go`, :func:`_hidden`, {extra}."""

@@ -18,7 +18,9 @@ Sphinx forms kept: ``~path`` shows the last name only, ``!path`` is no link, ``t
 shows the title. A literal block's ``::`` becomes ``:`` (its indented block is already Markdown's
 code block). Two more Markdown fixes: ``[t0, t1] [m]`` (an interval, then a unit) would be a
 Markdown reference link, so the second bracket is escaped; and ``:param a, b: text``, which the
-Sphinx parser does not take, becomes one field per name.
+Sphinx parser does not take, becomes one field per name; and a paragraph after the fields (which
+ends the field list in reST, but which the parser would append to the last field) moves above
+them.
 
 Option ``unchecked``: modules whose roles are rendered as code and not checked (a module being
 edited elsewhere whose references are known to be broken; empty it once they are fixed).
@@ -41,6 +43,7 @@ ALONE_LITERAL = re.compile(r"^[ \t]*::[ \t]*\n", re.MULTILINE)
 CODE = re.compile(r"(`+)(?:.+?)\1", re.DOTALL)
 REFERENCE_LIKE = re.compile(r"\](\s?)\[")
 MULTI_PARAM = re.compile(r"^:param (?P<names>[\w]+(?:,\s*[\w]+)+):(?P<text>.*)$")
+FIELD = re.compile(r"^:(param|type|returns?|rtype|raises?|yields?|var|ivar|cvar)\b")
 logger = griffe.get_logger("griffe_roles")
 
 
@@ -87,7 +90,7 @@ class SphinxRoles(griffe.Extension):
         text = ROLE.sub(lambda m: self._role(obj, m, checked), text)
         text = ALONE_LITERAL.sub("", text)
         text = LITERAL.sub(":", text)
-        return split_params(text)
+        return lift_paragraphs(split_params(text))
 
     def _role(self, obj: griffe.Object, match: re.Match[str], checked: bool) -> str:
         path, title, linked = split_target(match["target"])
@@ -179,3 +182,21 @@ def split_params(text: str) -> str:
             out += [f":param {name}:{match['text']}", *lines[i + 1 : end]]
         i = end
     return "\n".join(out)
+
+
+def lift_paragraphs(text: str) -> str:
+    """Paragraphs that follow a docstring's field list, moved above its first field."""
+    lines = text.split("\n")
+    first = next((i for i, line in enumerate(lines) if FIELD.match(line)), None)
+    if first is None:
+        return text
+    fields, after, in_field = [], [], True
+    for i, line in enumerate(lines[first:], start=first):
+        if FIELD.match(line):
+            in_field = True
+        elif line and not line[0].isspace() and lines[i - 1] == "":
+            in_field = False
+        (fields if in_field or not line else after).append(line)
+    if not after:
+        return text
+    return "\n".join([*lines[:first], *after, "", *fields]).rstrip("\n")
