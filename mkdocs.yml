@@ -96,6 +96,7 @@ nav:
       - Results: results.md
       - Performance: performance.md
       - Deviations from the paper: deviations.md
+      - Reproducibility: reproducibility.md
   - Internals:
       - Architecture: architecture.md
       - Development: development.md
