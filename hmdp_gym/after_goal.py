@@ -16,8 +16,8 @@ import math
 import numpy as np
 
 from hmdp_gym.constants import IDM_MAX_ACCELERATION
-from hmdp_gym.ego import longitudinal_step_scalar
 from hmdp_gym.idm import idm_acceleration
+from hmdp_gym.longitudinal import longitudinal_step
 
 
 class EgoFollower:
@@ -57,7 +57,7 @@ class EgoFollower:
         """The ego state ``[x, lat, heading, speed]`` after ``dt`` at ``acceleration`` (exact double
         integrator with a standstill stop), lateral position held, heading along the lane; and the
         acceleration applied [m/s²]."""
-        x1, v1, applied = longitudinal_step_scalar(float(state[0]), float(state[3]), acceleration, dt)
+        x1, v1, applied = longitudinal_step(float(state[0]), float(state[3]), acceleration, dt)
         return np.array([x1, float(state[1]), 0.0, v1]), applied
 
 

@@ -14,14 +14,15 @@ keeps elliptic safety constraints to the vehicles around it. So the low level:
   would leave it unable to stop behind that point of the nearest vehicle ahead in a lane its
   body overlaps (:func:`emergency_acceleration`): an automatic emergency brake, the last resort.
 
-The env's low level and the planners' abstract models call these functions, so both agree.
+The env's low level and the planners' worst-case driver call these compiled functions (numba,
+cached; callable from Python), so both agree.
 """
 
 from __future__ import annotations
 
-import numpy as np
+from numba import njit
 
-from hmdp_gym.numpy_rules import maximum, minimum
+from hmdp_gym.numpy_rules import np_max, np_min
 
 LEADER_MAX_DECELERATION = 10.0
 """Hardest braking of any vehicle [m/s²]: the scenario schema's bound on scripted profiles."""
@@ -29,18 +30,9 @@ STOP_MARGIN = 2.0
 """Bumper gap kept to the worst-case stopping point of the vehicle ahead [m]."""
 
 
-def _room(gap, leader_speed):
-    """Distance to the point the vehicle ahead stops at in the worst case, minus the margin [m]."""
-    leader_speed = np.asarray(leader_speed, dtype=float)
-    return (
-        np.asarray(gap, dtype=float)
-        - STOP_MARGIN
-        + leader_speed * leader_speed / (2.0 * LEADER_MAX_DECELERATION)
-    )
-
-
-def braking_acceleration(speed, gap, leader_speed, de: float, emergency: float):
-    """Acceleration of the Braking mode [m/s²], elementwise on arrays.
+@njit(cache=True)
+def braking_acceleration(speed, gap, leader_speed, de, emergency):
+    """Acceleration of the Braking mode [m/s²].
 
     :param speed: the ego's speed [m/s]
     :param gap: bumper gap to the nearest vehicle ahead in the ego's lane [m] (inf if none)
@@ -48,44 +40,21 @@ def braking_acceleration(speed, gap, leader_speed, de: float, emergency: float):
     :param de: the nominal deceleration (< 0) [m/s²]
     :param emergency: the hardest deceleration (<= de) [m/s²]
     """
-    speed = np.asarray(speed, dtype=float)
-    room = _room(gap, leader_speed)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        needed = np.where(room > 0.0, -(speed * speed) / (2.0 * room), emergency)
-    return np.maximum(emergency, np.minimum(de, needed))
-
-
-def emergency_acceleration(acceleration, speed, gap, leader_speed, dt: float, emergency: float):
-    """The mode's ``acceleration``, or ``emergency`` when the vehicle ahead leaves no later chance.
-
-    Keeping ``acceleration`` for one more step of ``dt`` must leave a stop at ``emergency`` short of
-    the worst-case stopping point of the vehicle ahead (``gap`` [m] bumper to bumper, inf if none,
-    ``leader_speed`` [m/s]); otherwise brake at the limit now. Elementwise on arrays [m/s²].
-    """
-    acceleration = np.asarray(acceleration, dtype=float)
-    speed = np.asarray(speed, dtype=float)
-    after = np.maximum(speed + acceleration * dt, 0.0)
-    room = _room(gap, leader_speed) - 0.5 * (speed + after) * dt
-    with np.errstate(divide="ignore", invalid="ignore"):
-        late = (room <= 0.0) | (after * after > 2.0 * abs(emergency) * room)
-    return np.where(late & (speed > 0.0), np.minimum(acceleration, emergency), acceleration)
-
-
-def braking_acceleration_scalar(
-    speed: float, gap: float, leader_speed: float, de: float, emergency: float
-) -> float:
-    """:func:`braking_acceleration` for floats, the same arithmetic in the same order [m/s²]."""
     room = gap - STOP_MARGIN + leader_speed * leader_speed / (2.0 * LEADER_MAX_DECELERATION)
     needed = -(speed * speed) / (2.0 * room) if room > 0.0 else emergency
-    return maximum(emergency, minimum(de, needed))
+    return np_max(emergency, np_min(de, needed))
 
 
-def emergency_acceleration_scalar(
-    acceleration: float, speed: float, gap: float, leader_speed: float, dt: float, emergency: float
-) -> float:
-    """:func:`emergency_acceleration` for floats, the same arithmetic in the same order [m/s²]."""
-    after = maximum(speed + acceleration * dt, 0.0)
+@njit(cache=True)
+def emergency_acceleration(acceleration, speed, gap, leader_speed, dt, emergency):
+    """The mode's ``acceleration``, or ``emergency`` when the vehicle ahead leaves no later chance.
+
+    Keeping ``acceleration`` for one more step of ``dt`` [s] must leave a stop at ``emergency``
+    short of the worst-case stopping point of the vehicle ahead (``gap`` [m] bumper to bumper, inf
+    if none, ``leader_speed`` [m/s]); otherwise brake at the limit now [m/s²].
+    """
+    after = np_max(speed + acceleration * dt, 0.0)
     room = gap - STOP_MARGIN + leader_speed * leader_speed / (2.0 * LEADER_MAX_DECELERATION)
     room = room - 0.5 * (speed + after) * dt
     late = room <= 0.0 or after * after > 2.0 * abs(emergency) * room
-    return minimum(acceleration, emergency) if late and speed > 0.0 else acceleration
+    return np_min(acceleration, emergency) if late and speed > 0.0 else acceleration

@@ -29,8 +29,9 @@ from hmdp_gym.config import (
     validate_config,
 )
 from hmdp_gym.constants import VEHICLE_LENGTH
-from hmdp_gym.ego import ModeReference, manoeuvre_time_scalar
+from hmdp_gym.ego import ModeReference
 from hmdp_gym.hmdp import Mode
+from hmdp_gym.lateral import manoeuvre_time
 from hmdp_gym.low_level import LowLevel
 from hmdp_gym.metrics import EpisodeMetrics
 from hmdp_gym.mpc import MPCController
@@ -244,7 +245,7 @@ class LaneChangeEnv(LowLevel, AbstractEnv):
         m = self.reference.manoeuvre
         if m is None or self.mode not in (Mode.QLC, Mode.RETURN):
             return (0.0, 0.0, 0.0)
-        return (min(manoeuvre_time_scalar(self.time, m.start_time), m.duration), m.duration, m.start_lat)
+        return (min(manoeuvre_time(self.time, m.start_time), m.duration), m.duration, m.start_lat)
 
     def _observe(self) -> np.ndarray:
         view = self._view()

@@ -19,11 +19,12 @@ import numpy as np
 
 from hmdp_gym import elementary
 from hmdp_gym.after_goal import EgoFollower, window_steps
-from hmdp_gym.braking import braking_acceleration_scalar, emergency_acceleration_scalar
+from hmdp_gym.bicycle import bicycle_step
+from hmdp_gym.braking import braking_acceleration, emergency_acceleration
 from hmdp_gym.collision import at_fault
 from hmdp_gym.constants import MAX_SPEED, VEHICLE_LENGTH
-from hmdp_gym.ego import bicycle_step, longitudinal_step_scalar
 from hmdp_gym.hmdp import Mode
+from hmdp_gym.longitudinal import longitudinal_step
 from hmdp_gym.metrics import collision_phase, lanes_overlapped
 from hmdp_gym.numpy_rules import maximum, minimum
 from hmdp_gym.surroundings import Surroundings
@@ -131,14 +132,14 @@ class LowLevel:
         if self.mode == Mode.BRAKING and self.follower is None:
             lane = self.reference.lane
             gap, leader_speed = near.leader(ego_x, lane == 0, lane == 1)
-            acceleration = braking_acceleration_scalar(speed, gap, leader_speed, cfg["de"], limit)
+            acceleration = braking_acceleration(speed, gap, leader_speed, cfg["de"], limit)
         right, left = lanes_overlapped(ego_lat, cfg["lane_width"], cfg["vehicle_width"])
         gap, leader_speed = near.leader(ego_x, right, left)
-        return emergency_acceleration_scalar(acceleration, speed, gap, leader_speed, self.dt, limit)
+        return emergency_acceleration(acceleration, speed, gap, leader_speed, self.dt, limit)
 
     def _ideal_step(self, t1: float) -> None:
         x, _, _, v = self.ego_state.tolist()
-        x1, v1, acc = longitudinal_step_scalar(x, v, self._commanded_acceleration(), self.dt)
+        x1, v1, acc = longitudinal_step(x, v, self._commanded_acceleration(), self.dt)
         self.ego_acceleration = acc
         lat = self.reference.lat(t1)
         heading = elementary.atan2(float(self.reference.lat_rate(t1)), max(v1, 1e-6))
@@ -156,9 +157,9 @@ class LowLevel:
         steering, acceleration = self.controller.control(
             self.ego_state, ref_lat, ref_lat_rate, ref_speed, self._mpc_obstacles()
         )
-        previous_speed = self.ego_state[3]
-        self.ego_state = bicycle_step(self.ego_state, steering, acceleration, dt)
-        self.ego_acceleration = (self.ego_state[3] - previous_speed) / dt
+        x, lat, heading, speed = self.ego_state.tolist()
+        self.ego_state = np.array(bicycle_step(x, lat, heading, speed, steering, acceleration, dt))
+        self.ego_acceleration = (self.ego_state[3] - speed) / dt
         self.ref_speed = float(ref_speed[0])
 
     def _mpc_obstacles(self) -> np.ndarray:

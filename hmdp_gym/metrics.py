@@ -20,17 +20,9 @@ RSS_BRAKE_MIN = 4.0  # b_min: rear vehicle's guaranteed braking [m/s²]
 RSS_BRAKE_MAX = 8.0  # b_max: front vehicle's hardest braking [m/s²]
 
 
-def rss_safe_distance(v_rear: np.ndarray, v_front: np.ndarray) -> np.ndarray:
-    """RSS minimum safe gap [m] between a rear and a front vehicle in one lane (elementwise)."""
-    rho, a, b_min, b_max = RSS_RESPONSE_TIME, RSS_ACCEL_MAX, RSS_BRAKE_MIN, RSS_BRAKE_MAX
-    w = v_rear + rho * a
-    d = v_rear * rho + 0.5 * a * (rho * rho) + w * w / (2 * b_min) - v_front * v_front / (2 * b_max)
-    return np.maximum(d, 0.0)
-
-
 @njit(cache=True)
-def _rss_safe_distance_scalar(v_rear: float, v_front: float) -> float:
-    """:func:`rss_safe_distance` for two floats, the same arithmetic in the same order [m]."""
+def rss_safe_distance(v_rear: float, v_front: float) -> float:
+    """RSS minimum safe gap [m] between a rear and a front vehicle in one lane, speeds [m/s]."""
     rho, a, b_min, b_max = RSS_RESPONSE_TIME, RSS_ACCEL_MAX, RSS_BRAKE_MIN, RSS_BRAKE_MAX
     w = v_rear + rho * a
     d = v_rear * rho + 0.5 * a * (rho * rho) + w * w / (2 * b_min) - v_front * v_front / (2 * b_max)
@@ -142,7 +134,7 @@ def _update_gaps(ego, others, lanes, lengths, slots, params, after_goal, state) 
             closing, v_rear, v_front = v - ego_speed, v, ego_speed
         if closing > 1e-9:
             step_ttc = _py_min(step_ttc, _py_max(gap, 0.0) / closing)
-        unsafe = unsafe or gap < _rss_safe_distance_scalar(v_rear, v_front)
+        unsafe = unsafe or gap < rss_safe_distance(v_rear, v_front)
     if mine:
         state[_TTC] = _py_min(state[_TTC], step_ttc)
         if unsafe:

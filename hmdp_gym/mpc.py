@@ -7,7 +7,8 @@ horizon of N_l = 3 steps of T_l = 0.1 s.
 Each call of :meth:`MPCController.control` is one real-time iteration:
 
 1. the nominal inputs ū are the previous plan shifted by one step; the nominal states z̄ are
-   ``bicycle_step`` (ego.py, the plant's own Euler model) rolled out from the measured state;
+   :func:`hmdp_gym.bicycle.bicycle_step` (the plant's own Euler model) rolled out from the
+   measured state;
 2. the model is linearised along (z̄, ū) and the states are condensed out,
    ``z = z̄ + S (u - ū)``, so the prediction equals the plant's at u = ū;
 3. one QP over ``w = [δ_0, a_0, ..., δ_{N-1}, a_{N-1}, s_1, ..., s_{N·M}]`` is solved::
@@ -42,7 +43,7 @@ import scipy.sparse as sp
 
 from hmdp_gym import elementary
 from hmdp_gym import mpc_kernels as kernels
-from hmdp_gym.constants import EMERGENCY_DECELERATION, MAX_SPEED, MIN_SPEED, VEHICLE_LENGTH
+from hmdp_gym.constants import EMERGENCY_DECELERATION
 
 MPC_DEFAULTS: dict = {
     "horizon": 3,  # N_l, prediction steps
@@ -70,7 +71,6 @@ MPC_DEFAULTS: dict = {
 }
 
 SAME_LANE_OFFSET = 1.0  # lateral offset below which an obstacle is treated as in line [m]
-HALF_LENGTH = VEHICLE_LENGTH / 2  # distance from the centre of gravity to either axle [m]
 OSQP_INFINITY = osqp.constant("OSQP_INFTY")  # OSQP's bound for "unbounded" [m, rad, m/s²]
 
 ACCEPTED_STATUS = ("solved", "solved inaccurate")
@@ -160,7 +160,7 @@ def input_hessian(input_weights: np.ndarray, rate_weights: np.ndarray) -> np.nda
 def linearised_rollout(
     state: np.ndarray, inputs: np.ndarray, dt: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Roll ``bicycle_step`` out along ``inputs`` and linearise it at every step.
+    """Roll :func:`hmdp_gym.bicycle.bicycle_step` out along ``inputs`` and linearise it at every step.
 
     :param state: ``[x, lat, heading, speed]``
     :param inputs: nominal ``[steering, acceleration]`` per step, shape ``(N, 2)``
@@ -172,7 +172,7 @@ def linearised_rollout(
     n = len(inputs)
     states, jac_z, jac_u = np.empty((n, 4)), np.empty((n, 4, 4)), np.empty((n, 4, 2))
     state = np.asarray(state, dtype=float)
-    kernels.linearised_rollout(state, inputs, dt, HALF_LENGTH, MIN_SPEED, MAX_SPEED, states, jac_z, jac_u)
+    kernels.linearised_rollout(state, inputs, dt, states, jac_z, jac_u)
     return states, jac_z, jac_u
 
 
@@ -198,9 +198,7 @@ def predict_obstacles(obstacles: np.ndarray, times: np.ndarray) -> np.ndarray:
 
 def steering_bound(speed: float, max_steering: float, max_lateral_acceleration: float) -> float:
     """Largest steering angle whose lateral acceleration v² sin β / (L/2) is admissible [rad]."""
-    return kernels.steering_bound(
-        float(speed), float(max_steering), float(max_lateral_acceleration), HALF_LENGTH
-    )
+    return kernels.steering_bound(float(speed), float(max_steering), float(max_lateral_acceleration))
 
 
 class MPCController:
@@ -313,9 +311,7 @@ class MPCController:
     def _build_workspace(self) -> None:
         """Buffers the kernels fill at every call, and their scalar parameters."""
         c, n, nu = self.config, self.horizon, self.n_inputs
-        self._params = np.array(
-            [self.dt, HALF_LENGTH, MIN_SPEED, MAX_SPEED, c["max_steering"], c["max_lateral_acceleration"]]
-        )
+        self._limits = kernels.StepLimits(self.dt, c["max_steering"], c["max_lateral_acceleration"])
         self._ref_accel = np.zeros(n)  # a*_k [m/s²]
         self._nominal_u = np.empty((n, 2))
         self._nominal_z = np.empty((n, 4))
@@ -412,7 +408,7 @@ class MPCController:
             reference,
             self.last_plan if has_plan else nominal_u,
             has_plan,
-            self._params,
+            self._limits,
             self._lower_inputs,
             self._upper_inputs,
             self._ref_accel,

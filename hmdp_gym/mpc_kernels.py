@@ -14,19 +14,32 @@ code from ``__pycache__``.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from hmdp_gym import elementary
+from hmdp_gym.bicycle import HALF_LENGTH, bicycle_jacobians, bicycle_step
 from hmdp_gym.numpy_rules import np_max, np_min
 
 
+class StepLimits(NamedTuple):
+    """The constants of one MPC step."""
+
+    dt: float
+    """T_l [s]."""
+    max_steering: float
+    """Front wheel angle bound [rad]."""
+    max_lateral_acceleration: float
+    """Lateral acceleration bound that tightens the steering bound at speed [m/s²]."""
+
+
 @njit(cache=True)
-def steering_bound(speed, max_steering, max_lateral_acceleration, half_length):
+def steering_bound(speed, max_steering, max_lateral_acceleration):
     """Largest steering angle whose lateral acceleration v² sin β / (L/2) is admissible [rad]."""
     speed_squared = speed * speed
-    sin_beta = max_lateral_acceleration * half_length / (1e-9 if 1e-9 > speed_squared else speed_squared)
+    sin_beta = max_lateral_acceleration * HALF_LENGTH / (1e-9 if 1e-9 > speed_squared else speed_squared)
     if sin_beta >= 1.0:
         return max_steering
     bound = elementary.atan(2.0 * elementary.tan(elementary.asin(sin_beta)))
@@ -34,42 +47,20 @@ def steering_bound(speed, max_steering, max_lateral_acceleration, half_length):
 
 
 @njit(cache=True)
-def linearised_rollout(state, inputs, dt, half_length, min_speed, max_speed, states, jac_z, jac_u):
-    """Roll the plant's Euler bicycle step out along ``inputs`` and linearise it at every step.
+def linearised_rollout(state, inputs, dt, states, jac_z, jac_u):
+    """Roll :func:`hmdp_gym.bicycle.bicycle_step` out along ``inputs`` and linearise it at every step.
 
     :param state: ``[x, lat, heading, speed]``
     :param inputs: nominal ``[steering, acceleration]`` per step, shape ``(N, 2)``
-    :param dt: [s]; ``half_length`` L/2 [m], speed clip ``min_speed``, ``max_speed`` [m/s]
+    :param dt: [s]
     :param states: out, z̄_1..z̄_N ``(N, 4)``; ``jac_z`` out, ∂z_{k+1}/∂z_k ``(N, 4, 4)``;
         ``jac_u`` out, ∂z_{k+1}/∂u_k ``(N, 4, 2)``
     """
-    jac_z[:] = 0.0
-    jac_u[:] = 0.0
     x, lat, heading, speed = state[0], state[1], state[2], state[3]
     for k in range(inputs.shape[0]):
         steering, acceleration = inputs[k, 0], inputs[k, 1]
-        tan_d = elementary.tan(steering)
-        beta = elementary.atan(0.5 * tan_d)
-        dbeta = 0.5 * (1.0 + tan_d * tan_d) / (1.0 + 0.25 * tan_d * tan_d)  # dβ/dδ
-        cos_c, sin_c = elementary.cos(heading + beta), elementary.sin(heading + beta)
-        sin_b, cos_b = elementary.sin(beta), elementary.cos(beta)
-        vdt = speed * dt
-        jz, ju = jac_z[k], jac_u[k]
-        jz[0, 0] = jz[1, 1] = jz[2, 2] = 1.0
-        jz[0, 2], jz[0, 3] = -vdt * sin_c, dt * cos_c
-        jz[1, 2], jz[1, 3] = vdt * cos_c, dt * sin_c
-        jz[2, 3] = dt * sin_b / half_length
-        ju[0, 0] = -vdt * sin_c * dbeta
-        ju[1, 0] = vdt * cos_c * dbeta
-        ju[2, 0] = vdt * cos_b * dbeta / half_length
-        x += vdt * cos_c
-        lat += vdt * sin_c
-        heading += vdt * sin_b / half_length
-        free = speed + acceleration * dt
-        speed = min_speed if min_speed > free else free  # Python's max(free, min_speed)
-        speed = max_speed if max_speed < speed else speed
-        if speed == free:  # the plant's speed clip has zero slope while it is active
-            jz[3, 3], ju[3, 1] = 1.0, dt
+        bicycle_jacobians(heading, speed, steering, acceleration, dt, jac_z[k], jac_u[k])
+        x, lat, heading, speed = bicycle_step(x, lat, heading, speed, steering, acceleration, dt)
         states[k, 0], states[k, 1], states[k, 2], states[k, 3] = x, lat, heading, speed
 
 
@@ -123,7 +114,7 @@ def linearise_step(
     reference,
     last_plan,
     has_plan,
-    params,
+    limits,
     lower,
     upper,
     ref_accel,
@@ -135,19 +126,17 @@ def linearise_step(
 ):
     """One step's steering bound, nominal inputs, linearised rollout and condensed sensitivities.
 
-    :param params: ``[dt, L/2, min_speed, max_speed, max_steering, max_lateral_acceleration]``
-        [s, m, m/s, m/s, rad, m/s²]
+    :param limits: the step's :class:`StepLimits`
     :param lower, upper: input bounds ``(N, 2)``; their steering column is set here
     The other arguments are those of :func:`reference_and_nominal`, :func:`linearised_rollout`
     (``states``) and :func:`condense`.
     """
-    dt, half_length = params[0], params[1]
-    bound = steering_bound(state[3], params[4], params[5], half_length)
+    bound = steering_bound(state[3], limits.max_steering, limits.max_lateral_acceleration)
     for k in range(lower.shape[0]):
         lower[k, 0] = -bound
         upper[k, 0] = bound
-    reference_and_nominal(reference, last_plan, has_plan, dt, lower, upper, ref_accel, nominal)
-    linearised_rollout(state, nominal, dt, half_length, params[2], params[3], states, jac_z, jac_u)
+    reference_and_nominal(reference, last_plan, has_plan, limits.dt, lower, upper, ref_accel, nominal)
+    linearised_rollout(state, nominal, limits.dt, states, jac_z, jac_u)
     condense(jac_z, jac_u, sens)
 
 

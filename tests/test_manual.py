@@ -73,7 +73,7 @@ def test_docstring_roles_are_links_in_the_api_pages(site):
     assert not re.search(r"\]\[(hmdp_gym|agents)\.", html), "a link was left as Markdown"
     links = re.findall(r'class="autorefs autorefs-internal"(?: title="[^"]*")? href="[^"]*#([\w.]+)"', html)
     assert len(links) >= 100, len(links)
-    assert "hmdp_gym.ego.quintic" in links
+    assert "hmdp_gym.lateral.quintic" in links
 
 
 def test_readme_is_at_most_200_lines():

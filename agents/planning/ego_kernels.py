@@ -6,15 +6,10 @@ holds), active (1.0 while a lateral manoeuvre is in progress), start and target 
 manoeuvre's lateral reference [m], its elapsed time and its duration [s].
 
 The abstract ego model of the paper (eqs. exaegomodel, accupdate, yupdate): a longitudinal double
-integrator with the mode's acceleration — the same step as the env's ideal low level
-(:func:`hmdp_gym.ego.longitudinal_step`), bit for bit — and the quintic lateral reference of
-:class:`hmdp_gym.ego.ModeReference`, stepped at the low-level period T_l. The planners' decisions
-are those of the numpy implementation these kernels replaced, to the last bit
-(``tests/agents/planning/test_planner_golden.py``).
-
-numba caches each compiled function by its own file only; importing this module drops every
-cached kernel of the package older than its sources or the env's
-(:func:`hmdp_gym.kernel_cache.drop_stale`), so a kernel never keeps another module's old code.
+integrator with the mode's acceleration — the env's ideal low level,
+:func:`hmdp_gym.models.longitudinal_step` — and the quintic lateral reference of
+:class:`hmdp_gym.ego.ModeReference` (:func:`hmdp_gym.models.lateral_position`), stepped at the
+low-level period T_l.
 """
 
 from __future__ import annotations
@@ -25,11 +20,16 @@ import numpy as np
 from numba import njit
 
 from agents.planning.abstract_model import ModelParameters
-from hmdp_gym.kernel_cache import drop_stale
+from hmdp_gym.models import (
+    drop_stale_caches_of,
+    lateral_position,
+    longitudinal_step,
+    manoeuvre_duration,
+    manoeuvre_time,
+)
 from hmdp_gym.observation import Scene
 
-_PLANNING = Path(__file__).resolve().parent
-drop_stale(_PLANNING / "__pycache__", _PLANNING, _PLANNING.parents[1] / "hmdp_gym")
+drop_stale_caches_of(Path(__file__).resolve().parent)
 
 STATE = ("x", "v", "mode", "lane", "m_active", "m_start", "m_target", "m_elapsed", "m_duration")
 X, V, MODE, LANE, ACTIVE, START, TARGET, ELAPSED, DURATION = range(len(STATE))
@@ -53,26 +53,11 @@ def from_scene(scene: Scene, p: ModelParameters) -> np.ndarray:
 
 
 @njit(cache=True)
-def round9(x):
-    """``np.round(x, 9)``."""
-    return np.rint(x * 1e9) / 1e9
-
-
-@njit(cache=True)
-def quintic(s):
-    """:func:`hmdp_gym.ego.quintic` on one value."""
-    s = min(max(s, 0.0), 1.0)
-    return (s * s) * s * (10.0 - 15.0 * s + 6.0 * (s * s))
-
-
-@njit(cache=True)
 def lat_at(h, elapsed, lane_width):
-    """Reference lateral position [m] of row h at manoeuvre time ``elapsed`` (EgoBatch._lat_at)."""
+    """Reference lateral position [m] of row h at manoeuvre time ``elapsed`` [s]."""
     if h[ACTIVE] < 0.5:
         return h[LANE] * lane_width * 1.0
-    duration = h[DURATION] if h[DURATION] > 0.0 else 1.0
-    s = round9(elapsed) / duration if h[DURATION] > 0.0 else 1.0
-    return h[START] + (h[TARGET] - h[START]) * quintic(s)
+    return lateral_position(h[START], h[TARGET], manoeuvre_time(elapsed, 0.0), h[DURATION])
 
 
 @njit(cache=True)
@@ -125,7 +110,7 @@ def switch(h, new, lane_width, t_qlc):
         now = lat(h, lane_width)
         target = lane_width if new == QLC else 0.0
         h[START], h[TARGET], h[ELAPSED] = now, target, 0.0
-        h[DURATION] = t_qlc * abs(target - now) / lane_width
+        h[DURATION] = manoeuvre_duration(now, target, lane_width, t_qlc)
         h[ACTIVE] = 1.0
     h[MODE] = new
 
@@ -144,18 +129,7 @@ def allowed(h, transitions, recover_guarded, lane_width, out):
 
 
 @njit(cache=True)
-def longitudinal(x, v, acc, dt, max_speed):
-    """:func:`hmdp_gym.ego.longitudinal_step` on one hypothesis: (x, v)."""
-    if acc > 0.0:
-        acc = min(acc, (max_speed - v) / dt)
-    if acc < 0.0 and v + acc * dt < 0.0:
-        t_move = v / -acc
-        return x + v * t_move + 0.5 * acc * (t_move * t_move), 0.0
-    return x + v * dt + 0.5 * acc * (dt * dt), v + acc * dt
-
-
-@njit(cache=True)
-def advance(h, substeps, dt, acceleration, max_speed, lane_width, xs, lats):
+def advance(h, substeps, dt, acceleration, lane_width, xs, lats):
     """One decision period of the current mode (EgoBatch.advance): the x and lat of each sub-step
     into ``xs``, ``lats`` (substeps,); returns the lane held without lateral motion throughout
     (-1 if none)."""
@@ -165,11 +139,11 @@ def advance(h, substeps, dt, acceleration, max_speed, lane_width, xs, lats):
     clock = h[ELAPSED]
     elapsed = clock
     for j in range(substeps):
-        h[X], h[V] = longitudinal(h[X], h[V], acc, dt, max_speed)
+        h[X], h[V], _ = longitudinal_step(h[X], h[V], acc, dt)
         xs[j] = h[X]
         if active:
-            clock = clock + dt  # summed unrounded within the period, as np.cumsum
-            elapsed = round9(clock)
+            clock = clock + dt  # summed unrounded within the period, rounded at each step
+            elapsed = manoeuvre_time(clock, 0.0)
             lats[j] = lat_at(h, elapsed, lane_width)
         else:
             lats[j] = h[LANE] * lane_width * 1.0

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from agents.planning.abstract_model import ModelParameters
-from hmdp_gym.braking import LEADER_MAX_DECELERATION, STOP_MARGIN
 from hmdp_gym.constants import IDM_MAX_ACCELERATION, MAX_SPEED
+from hmdp_gym.models import LEADER_MAX_DECELERATION, STOP_MARGIN
 
 FALLBACKS = ("stop", "complete")
 AFTER_GOAL = ("idm", "terminate", "agent")

@@ -29,12 +29,16 @@ from agents.planning.ego_kernels import (
     complete,
     lat,
     lateral,
-    longitudinal,
-    round9,
     settle,
     switch,
 )
-from hmdp_gym.idm import idm_acceleration
+from hmdp_gym.models import (
+    braking_acceleration,
+    emergency_acceleration,
+    idm_acceleration,
+    longitudinal_step,
+    manoeuvre_time,
+)
 
 # Layout of ``c``: lane width, vehicle width [m], T_l, t_qlc [s], de, the emergency limit [m/s²],
 # emergency braking (0/1), STOP_MARGIN [m], LEADER_MAX_DECELERATION [m/s²], MAX_SPEED [m/s], the
@@ -58,23 +62,6 @@ def _leader(k, x, right, left, low, low_speed, lanes, reach):
 
 
 @njit(cache=True, inline="always")
-def _braking(speed, gap, leader_speed, de, emergency, stop_margin, leader_max):
-    """hmdp_gym.braking.braking_acceleration for one hypothesis."""
-    room = gap - stop_margin + (leader_speed * leader_speed) / (2.0 * leader_max)
-    needed = -(speed * speed) / (2.0 * room) if room > 0.0 else emergency
-    return max(emergency, min(de, needed))
-
-
-@njit(cache=True, inline="always")
-def _emergency(acceleration, speed, gap, leader_speed, dt, emergency, stop_margin, leader_max):
-    """hmdp_gym.braking.emergency_acceleration for one hypothesis."""
-    after = max(speed + acceleration * dt, 0.0)
-    room = gap - stop_margin + (leader_speed * leader_speed) / (2.0 * leader_max) - 0.5 * (speed + after) * dt
-    late = room <= 0.0 or after * after > 2.0 * abs(emergency) * room
-    return min(acceleration, emergency) if late and speed > 0.0 else acceleration
-
-
-@njit(cache=True, inline="always")
 def _acceleration(h, k, in_window, v_goal, low, low_speed, lanes, reach, c):
     """WorstCaseDriver's acceleration of hypothesis h at grid index k [m/s²]."""
     emergency, x, v, mode = c[EMERGENCY], h[X], h[V], int(h[MODE])
@@ -83,7 +70,7 @@ def _acceleration(h, k, in_window, v_goal, low, low_speed, lanes, reach, c):
     if mode == BRAKING and not in_window:
         right, left = h[LANE] == 0.0, h[LANE] == 1.0
         gap, speed = _leader(k, x, right, left, low, low_speed, lanes, reach)
-        acc = _braking(v, gap, speed, c[DE], emergency, c[STOP_MARGIN], c[LEADER_MAX])
+        acc = braking_acceleration(v, gap, speed, c[DE], emergency)
     if in_window:
         right, left = False, True
         gap, speed = _leader(k, x, right, left, low, low_speed, lanes, reach)
@@ -94,7 +81,7 @@ def _acceleration(h, k, in_window, v_goal, low, low_speed, lanes, reach, c):
         in_right, in_left = y - half < line, y + half > line
         if in_right != right or in_left != left:  # else the same leader
             gap, speed = _leader(k, x, in_right, in_left, low, low_speed, lanes, reach)
-        acc = _emergency(acc, v, gap, speed, c[DT], emergency, c[STOP_MARGIN], c[LEADER_MAX])
+        acc = emergency_acceleration(acc, v, gap, speed, c[DT], emergency)
     return acc
 
 
@@ -102,9 +89,9 @@ def _acceleration(h, k, in_window, v_goal, low, low_speed, lanes, reach, c):
 def _step(h, k, in_window, v_goal, low, low_speed, lanes, reach, c):
     """One T_l step of hypothesis h (moving)."""
     acc = _acceleration(h, k, in_window, v_goal, low, low_speed, lanes, reach, c)
-    h[X], h[V] = longitudinal(h[X], h[V], acc, c[DT], c[MAX_SPEED])
+    h[X], h[V], _ = longitudinal_step(h[X], h[V], acc, c[DT])
     if h[ACTIVE] > 0.5:
-        h[ELAPSED] = round9(h[ELAPSED] + c[DT])
+        h[ELAPSED] = manoeuvre_time(h[ELAPSED] + c[DT], 0.0)
 
 
 @njit(cache=True, inline="always")

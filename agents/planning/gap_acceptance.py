@@ -42,8 +42,8 @@ from agents.planning.fallback import Ending
 from agents.planning.prediction import nearest, within
 from agents.planning.rule_based import _Q, _S
 from agents.planning.safety import SafetyAssumptions
-from hmdp_gym.braking import STOP_MARGIN
 from hmdp_gym.constants import MAX_SPEED
+from hmdp_gym.models import STOP_MARGIN
 
 # Layout of the gap acceptance's ``g``: the SafetyAssumptions' surprise, max_deceleration,
 # max_acceleration, reaction delay of a follower from the QLC's start (entry + reaction) [s],

@@ -40,7 +40,7 @@ from agents.planning.gap_acceptance import GapAcceptance
 from agents.planning.hmdp_mpc import HMDPMPCAgent, Plan, _fallback_plan
 from agents.planning.prediction import OthersPrediction
 from agents.planning.safety import SafetyAssumptions
-from hmdp_gym.braking import STOP_MARGIN
+from hmdp_gym.models import STOP_MARGIN
 from hmdp_gym.observation import Scene
 
 NOMINAL_D_SAFE = STOP_MARGIN  # distance the nominal constraints keep [m]: where Braking stops

@@ -38,12 +38,12 @@ from agents.planning.ego_kernels import (
     settle,
 )
 from agents.planning.prediction import OthersPrediction, nearest, within
-from hmdp_gym.ego import quintic
 from hmdp_gym.hmdp import Mode
+from hmdp_gym.models import quintic
 from hmdp_gym.observation import decode
 
 _S = np.linspace(0.0, 1.0, 2001)
-_Q = quintic(_S)  # the quintic sampled, for its inverse by interpolation (crossing_time)
+_Q = np.array([quintic(s) for s in _S.tolist()])  # the quintic sampled, inverted by interpolation
 
 
 @njit(cache=True)

@@ -16,7 +16,6 @@ from agents.planning.ego_kernels import (
     CRUISE,
     DT,
     LANE_WIDTH,
-    MAX_SPEED,
     MODE,
     QLC,
     SUBSTEPS,
@@ -82,7 +81,7 @@ def expand_safe(root, horizon, handover, vehicles, c, acc, cost, transitions, gu
                 h[:] = level[parent]
                 starting = mode == QLC and int(h[MODE]) != QLC
                 switch(h, mode, lw, c[T_QLC])
-                settled = advance(h, n, c[DT], acc, c[MAX_SPEED], lw, xs, lats)
+                settled = advance(h, n, c[DT], acc, lw, xs, lats)
                 if violated(k, xs, lats, settled, vehicles, c):
                     continue
                 e = child_executed[count]

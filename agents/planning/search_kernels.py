@@ -28,7 +28,6 @@ from agents.planning.ego_kernels import (
     LANE,
     LANE_WIDTH,
     MARGIN,
-    MAX_SPEED,
     MODE,
     PERIOD,
     QLC,
@@ -150,7 +149,7 @@ def expand(root, horizon, prune, vehicles, c, acc, cost, transitions, guarded):
                 h = children[count]
                 h[:] = level[parent]
                 switch(h, mode, lw, c[T_QLC])
-                settled = advance(h, n, c[DT], acc, c[MAX_SPEED], lw, xs, lats)
+                settled = advance(h, n, c[DT], acc, lw, xs, lats)
                 if prune:
                     if violated(k, xs, lats, settled, vehicles, c):
                         continue
@@ -224,7 +223,7 @@ def rollouts(leaves, running, horizon, steps, vehicles, c, acc, cost, transition
                 mode = gap_mode(h, k, vehicles, c, transitions, policy)
             unsafe = mode == QLC and qlc_blocked(k, h[X], vehicles, c[D_SAFE])
             switch(h, mode, lw, c[T_QLC])
-            settled = advance(h, n, c[DT], acc, c[MAX_SPEED], lw, xs, lats)
+            settled = advance(h, n, c[DT], acc, lw, xs, lats)
             if unsafe or violated(k, xs, lats, settled, vehicles, c):
                 break
             if at_goal(h):
@@ -249,7 +248,7 @@ def safe_stops(leaves, horizon, steps, vehicles, c, acc):
                 safe[leaf] = True
                 break
             switch(h, stop_mode(h), lw, c[T_QLC])
-            settled = advance(h, n, c[DT], acc, c[MAX_SPEED], lw, xs, lats)
+            settled = advance(h, n, c[DT], acc, lw, xs, lats)
             if violated(k, xs, lats, settled, vehicles, c):
                 break
             k += n

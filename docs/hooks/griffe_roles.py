@@ -1,13 +1,13 @@
 """Griffe extension: the docstrings' Sphinx roles become cross-references the build checks.
 
-The package's docstrings are Sphinx style: ``:func:`hmdp_gym.ego.quintic```, ``:class:`~x.Y```,
+The package's docstrings are Sphinx style: ``:func:`hmdp_gym.lateral.quintic```, ``:class:`~x.Y```,
 ``:meth:`step``` and so on. mkdocstrings renders Markdown, where a role would show as text. Once
 a package is loaded, this extension goes through every docstring (private objects' too) and
 resolves each role's target as Python would from where the docstring stands: the object's
 members, then its parents' (module names and imports included), or a dotted path from a top-level
 package. It then rewrites the role:
 
-- a public target becomes an mkdocs-autorefs link, ``[`quintic`][hmdp_gym.ego.quintic]``: autorefs
+- a public target becomes an mkdocs-autorefs link, ``[`quintic`][hmdp_gym.lateral.quintic]``: autorefs
   warns when no API page shows that object, which fails ``mkdocs build --strict``;
 - a private target (a name with a leading underscore, which the API pages leave out) becomes
   code, ``` ``_view`` ```;

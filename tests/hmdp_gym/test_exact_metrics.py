@@ -15,7 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hmdp_gym.constants import VEHICLE_LENGTH
-from hmdp_gym.metrics import EpisodeMetrics, _rss_safe_distance_scalar
+from hmdp_gym.metrics import EpisodeMetrics, rss_safe_distance
 from hmdp_gym.roles import ROLE_LANES, ROLES, role_gaps
 
 LANE_WIDTH, WIDTH, DT = 3.8, 2.5, 0.1
@@ -78,7 +78,7 @@ class ReferenceMetrics:
                 )
                 if closing > 1e-9:
                     step_ttc = min(step_ttc, max(gap, 0.0) / closing)
-                unsafe = unsafe or gap < _rss_safe_distance_scalar(v_rear, v_front)
+                unsafe = unsafe or gap < rss_safe_distance(v_rear, v_front)
             self.min_ttc = min(self.min_ttc, step_ttc)
             if unsafe:
                 self.rss_seconds += DT

@@ -1,9 +1,10 @@
-"""The env's fast paths give their reference formulation's bits: each against a plain version.
+"""The world's compiled models give the bits of their plain formulation: each against a reference.
 
-Per-step arithmetic runs on floats and in compiled kernels. The golden episodes
-(``test_env_golden.py``) pin whole trajectories; here every fast path meets a plain numpy or
-Python version of the same arithmetic (kept below as the reference) on drawn inputs, ties and
-signed zeros included: the compiled code computes what its source says, in its order.
+Each model (the IDM, braking, the longitudinal step, the bicycle step, the lateral path and its
+timing, the observed vehicles, collisions) is one compiled function that the env, the traffic
+and the planners call. The golden episodes (``test_env_golden.py``) pin whole trajectories; here
+every model meets a plain numpy or Python version of its arithmetic (kept below, the only place
+such references live) on drawn inputs, ties and signed zeros included.
 """
 
 from __future__ import annotations
@@ -15,23 +16,19 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hmdp_gym import elementary
+from hmdp_gym.bicycle import bicycle_step
 from hmdp_gym.braking import (
+    LEADER_MAX_DECELERATION,
+    STOP_MARGIN,
     braking_acceleration,
-    braking_acceleration_scalar,
     emergency_acceleration,
-    emergency_acceleration_scalar,
 )
 from hmdp_gym.collision import first_hit
-from hmdp_gym.constants import MAX_SPEED, MIN_SPEED, VEHICLE_LENGTH
-from hmdp_gym.ego import (
-    LateralManoeuvre,
-    bicycle_step,
-    longitudinal_step,
-    longitudinal_step_scalar,
-    manoeuvre_time,
-    manoeuvre_time_scalar,
-)
+from hmdp_gym.constants import ELAPSED_DECIMALS, MAX_SPEED, MIN_SPEED, VEHICLE_LENGTH
+from hmdp_gym.ego import LateralManoeuvre
 from hmdp_gym.idm import COMFORT_DECELERATION, JAM_DISTANCE, TIME_HEADWAY, idm_acceleration
+from hmdp_gym.lateral import manoeuvre_time
+from hmdp_gym.longitudinal import longitudinal_step
 from hmdp_gym.observation import encode
 
 
@@ -39,7 +36,11 @@ def same_bits(a, b) -> bool:
     return np.asarray(a, dtype=float).tobytes() == np.asarray(b, dtype=float).tobytes()
 
 
-# ---------------------------------------------------------------- the numpy code replaced
+# ---------------------------------------------------------------- the reference formulations
+def manoeuvre_time_reference(t, start):
+    return np.round(np.asarray(t, dtype=float) - start, ELAPSED_DECIMALS)
+
+
 def quintic_reference(s):
     s = np.clip(s, 0.0, 1.0)
     return s * s * s * (10.0 - 15.0 * s + 6.0 * (s * s))
@@ -51,8 +52,8 @@ def quintic_rate_reference(s):
 
 
 def lateral_reference(m: LateralManoeuvre, t):
-    """LateralManoeuvre.lat and lat_rate as numpy computed them (a float t gives numpy scalars)."""
-    s = manoeuvre_time(t, m.start_time) / m.duration
+    """LateralManoeuvre.lat and lat_rate in numpy (a float t gives numpy scalars)."""
+    s = manoeuvre_time_reference(t, m.start_time) / m.duration
     lat = m.start_lat + (m.target_lat - m.start_lat) * quintic_reference(s)
     return lat, (m.target_lat - m.start_lat) * quintic_rate_reference(s) / m.duration
 
@@ -65,6 +66,57 @@ def bicycle_reference(state, steering, acceleration, dt):
     heading = heading + speed * elementary.sin(beta) / (VEHICLE_LENGTH / 2) * dt
     speed = min(max(speed + acceleration * dt, MIN_SPEED), MAX_SPEED)
     return np.array([x, lat, heading, speed])
+
+
+def longitudinal_reference(x, v, a, dt):
+    """The ideal longitudinal step in numpy arrays: exact double integrator, standstill stop."""
+    x, v, a = (np.asarray(value, dtype=float) for value in (x, v, a))
+    a = np.where(a > 0.0, np.minimum(a, (MAX_SPEED - v) / dt), a)
+    stops = (a < 0.0) & (v + a * dt < 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_move = np.where(stops, v / -a, dt)
+    x_next = x + v * t_move + 0.5 * a * (t_move * t_move)
+    v_next = np.where(stops, 0.0, v + a * dt)
+    return x_next, v_next, (v_next - v) / dt
+
+
+def room_reference(gap, leader_speed):
+    return (
+        np.asarray(gap, dtype=float)
+        - STOP_MARGIN
+        + leader_speed * leader_speed / (2.0 * LEADER_MAX_DECELERATION)
+    )
+
+
+def braking_reference(speed, gap, leader_speed, de, emergency):
+    speed, room = np.asarray(speed, dtype=float), room_reference(gap, leader_speed)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        needed = np.where(room > 0.0, -(speed * speed) / (2.0 * room), emergency)
+    return np.maximum(emergency, np.minimum(de, needed))
+
+
+def emergency_reference(acceleration, speed, gap, leader_speed, dt, emergency):
+    acceleration, speed = np.asarray(acceleration, dtype=float), np.asarray(speed, dtype=float)
+    after = np.maximum(speed + acceleration * dt, 0.0)
+    room = room_reference(gap, leader_speed) - 0.5 * (speed + after) * dt
+    with np.errstate(divide="ignore", invalid="ignore"):
+        late = (room <= 0.0) | (after * after > 2.0 * abs(emergency) * room)
+    return np.where(late & (speed > 0.0), np.minimum(acceleration, emergency), acceleration)
+
+
+def idm_reference(speed, target, gap, lead_speed, acc_max, brake):
+    """The IDM as numpy arrays of one element compute it (numpy's maximum / minimum rules)."""
+    v = np.maximum(np.array([speed]), 0.0)
+    ratio = v / np.maximum(target, 1e-3)
+    acc = acc_max * (1.0 - (ratio * ratio) * (ratio * ratio))
+    desired = (
+        JAM_DISTANCE
+        + v * TIME_HEADWAY
+        + v * (v - lead_speed) / (2.0 * np.sqrt(acc_max * COMFORT_DECELERATION))
+    )
+    interaction = desired / np.maximum(gap, 1e-2)
+    acc = acc - acc_max * (interaction * interaction)
+    return float(np.minimum(np.maximum(acc, -brake), acc_max)[0])
 
 
 def observed_reference(dx, lat, perception_distance, count):
@@ -86,21 +138,6 @@ def observed_reference(dx, lat, perception_distance, count):
             chosen.append(int(index))
     chosen_array = np.array(chosen, dtype=np.int64)
     return chosen_array[np.argsort(np.abs(dx[chosen_array]), kind="stable")]
-
-
-def idm_reference(speed, target, gap, lead_speed, acc_max, brake):
-    """The IDM as numpy arrays of one element compute it (numpy's maximum / minimum rules)."""
-    v = np.maximum(np.array([speed]), 0.0)
-    ratio = v / np.maximum(target, 1e-3)
-    acc = acc_max * (1.0 - (ratio * ratio) * (ratio * ratio))
-    desired = (
-        JAM_DISTANCE
-        + v * TIME_HEADWAY
-        + v * (v - lead_speed) / (2.0 * np.sqrt(acc_max * COMFORT_DECELERATION))
-    )
-    interaction = desired / np.maximum(gap, 1e-2)
-    acc = acc - acc_max * (interaction * interaction)
-    return float(np.minimum(np.maximum(acc, -brake), acc_max)[0])
 
 
 def first_hit_reference(ego, ego_size, rows):
@@ -139,7 +176,7 @@ gaps = st.one_of(st.floats(-3.0, 200.0), st.just(math.inf), st.sampled_from([0.0
 @settings(max_examples=300, deadline=None)
 @given(st.one_of(times, decis), st.one_of(times, decis))
 def test_manoeuvre_time_on_floats(t, start):
-    assert same_bits(manoeuvre_time_scalar(t, start), manoeuvre_time(t, start))
+    assert same_bits(manoeuvre_time(t, start), manoeuvre_time_reference(t, start))
 
 
 @settings(max_examples=300, deadline=None)
@@ -165,25 +202,22 @@ def test_the_quintic_reference_on_floats_and_arrays(start_lat, target_lat, start
 @settings(max_examples=300, deadline=None)
 @given(speeds, gaps, speeds, st.sampled_from([-4.0, -3.0]), st.sampled_from([-8.0, -6.0]))
 def test_braking_on_floats(speed, gap, leader_speed, de, emergency):
-    expected = braking_acceleration(speed, gap, leader_speed, de, emergency)
-    assert same_bits(braking_acceleration_scalar(speed, gap, leader_speed, de, emergency), expected)
+    expected = braking_reference(speed, gap, leader_speed, de, emergency)
+    assert same_bits(braking_acceleration(speed, gap, leader_speed, de, emergency), expected)
 
 
 @settings(max_examples=300, deadline=None)
 @given(st.sampled_from([-4.0, 0.0, 4.0, -8.0]), speeds, gaps, speeds, st.sampled_from([-8.0, -6.0]))
 def test_emergency_braking_on_floats(acceleration, speed, gap, leader_speed, emergency):
-    expected = emergency_acceleration(acceleration, speed, gap, leader_speed, 0.1, emergency)
-    got = emergency_acceleration_scalar(acceleration, speed, gap, leader_speed, 0.1, emergency)
-    assert same_bits(got, expected)
+    expected = emergency_reference(acceleration, speed, gap, leader_speed, 0.1, emergency)
+    assert same_bits(emergency_acceleration(acceleration, speed, gap, leader_speed, 0.1, emergency), expected)
 
 
 @settings(max_examples=300, deadline=None)
 @given(st.floats(-1e3, 1e3), speeds, st.one_of(st.floats(-10.0, 10.0), st.sampled_from([-4.0, 0.0, 4.0])))
 def test_the_ideal_longitudinal_step_on_floats(x, v, acc):
-    expected = longitudinal_step(x, v, acc, 0.1)
-    assert all(
-        same_bits(a, b) for a, b in zip(longitudinal_step_scalar(x, v, acc, 0.1), expected, strict=True)
-    )
+    expected = longitudinal_reference(x, v, acc, 0.1)
+    assert all(same_bits(a, b) for a, b in zip(longitudinal_step(x, v, acc, 0.1), expected, strict=True))
 
 
 @settings(max_examples=300, deadline=None)
@@ -203,7 +237,7 @@ def test_idm_on_floats(speed, target, gap, lead_speed, acc_max, brake):
 def test_the_bicycle_step_on_floats(state, steering, acceleration):
     state = np.array(state)
     assert same_bits(
-        bicycle_step(state, steering, acceleration, 0.1),
+        bicycle_step(*state, steering, acceleration, 0.1),
         bicycle_reference(state, steering, acceleration, 0.1),
     )
 

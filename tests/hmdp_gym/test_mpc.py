@@ -1,4 +1,4 @@
-"""The low-level MPC closed around the plant's own bicycle model (ego.bicycle_step) at 0.1 s."""
+"""The low-level MPC closed around the plant's own bicycle model (bicycle.bicycle_step) at 0.1 s."""
 
 from __future__ import annotations
 
@@ -7,12 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from hmdp_gym.ego import (
-    LateralManoeuvre,
-    advance_longitudinal,
-    bicycle_step,
-    manoeuvre_duration,
-)
+from hmdp_gym import bicycle
+from hmdp_gym.ego import LateralManoeuvre
+from hmdp_gym.lateral import manoeuvre_duration
 from hmdp_gym.mpc import (
     MPC_DEFAULTS,
     MPCController,
@@ -27,6 +24,21 @@ T_QLC = 2.4  # [s]
 SPEED = 25.0  # [m/s]
 DT = MPC_DEFAULTS["dt"]
 NO_OBSTACLES = np.zeros((0, 4))
+
+
+def bicycle_step(state, steering, acceleration, dt) -> np.ndarray:
+    """The plant's step on a state vector ``[x, lat, heading, speed]``."""
+    return np.array(
+        bicycle.bicycle_step(*np.asarray(state, dtype=float).tolist(), steering, acceleration, dt)
+    )
+
+
+def advance_longitudinal(x, v, a, dt):
+    """Double integrators that stop at standstill, elementwise: (x, v) after ``dt`` [s]."""
+    stops = (a < 0.0) & (v + a * dt < 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_move = np.where(stops, v / -a, dt)
+    return x + v * t_move + 0.5 * a * (t_move * t_move), np.where(stops, 0.0, v + a * dt)
 
 
 def closed_loop(

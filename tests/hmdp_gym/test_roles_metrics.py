@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hmdp_gym.constants import VEHICLE_LENGTH
-from hmdp_gym.metrics import EpisodeMetrics, _rss_safe_distance_scalar, rss_safe_distance
+from hmdp_gym.metrics import EpisodeMetrics, rss_safe_distance
 from hmdp_gym.roles import role_gaps, role_indices
 
 
@@ -40,21 +40,10 @@ def test_roles_match_their_definition(cars):
     assert role_indices(dx.tolist(), lanes.tolist()) == found  # lists work too
 
 
-@settings(max_examples=200, deadline=None)
-@given(st.floats(0.0, 45.0), st.floats(0.0, 45.0))
-def test_rss_scalar_is_the_vector_formula(v_rear, v_front):
-    assert (
-        _rss_safe_distance_scalar(v_rear, v_front)
-        == rss_safe_distance(np.array([v_rear]), np.array([v_front]))[0]
-    )
-
-
 def test_rss_safe_distance_closed_form():
     # d = v_r ρ + ½ a ρ² + (v_r + ρ a)² / (2 b_min) - v_f² / (2 b_max), ρ 0.5, a 3, b_min 4, b_max 8
-    assert rss_safe_distance(np.array([25.0]), np.array([20.0]))[0] == pytest.approx(
-        12.5 + 0.375 + 26.5**2 / 8 - 400 / 16
-    )
-    assert rss_safe_distance(np.array([0.0]), np.array([40.0]))[0] == 0.0  # never negative
+    assert rss_safe_distance(25.0, 20.0) == pytest.approx(12.5 + 0.375 + 26.5**2 / 8 - 400 / 16)
+    assert rss_safe_distance(0.0, 40.0) == 0.0  # never negative
 
 
 def _metrics() -> EpisodeMetrics:

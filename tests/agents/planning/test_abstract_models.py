@@ -27,8 +27,10 @@ from agents.planning.abstract_model import (
 from agents.planning.prediction import OthersPrediction
 from agents.planning.rule_based import crossing_time, mss, rule_mode, rule_policy
 from hmdp_gym.constants import MAX_SPEED, VEHICLE_LENGTH
-from hmdp_gym.ego import ModeReference, longitudinal_step, quintic
+from hmdp_gym.ego import ModeReference
 from hmdp_gym.hmdp import Mode, allowed_modes
+from hmdp_gym.lateral import quintic
+from hmdp_gym.longitudinal import longitudinal_step
 from hmdp_gym.observation import Scene
 
 CONFIG = gym.make("hmdp-lane-change-v0").unwrapped.config
@@ -103,11 +105,12 @@ def test_ego_kernels_step_as_the_envs_ideal_low_level():
             mode = int(rng.choice(expected))
             ref.start(Mode(mode), t)
             ego.switch(rows[i], mode, W, P.t_qlc)
-            ego.advance(rows[i], P.substeps, P.dt, ACC, MAX_SPEED, W, xs[:, i], lats[:, i])
+            ego.advance(rows[i], P.substeps, P.dt, ACC, W, xs[:, i], lats[:, i])
         for k in range(P.substeps):
             t_next = t + (k + 1) * P.dt
             acc = np.array([ref.acceleration for ref in refs])
-            x, v, _ = longitudinal_step(x, v, acc, P.dt)
+            stepped = [longitudinal_step(x[i], v[i], acc[i], P.dt) for i in range(b)]
+            x, v = np.array([s[0] for s in stepped]), np.array([s[1] for s in stepped])
             assert np.array_equal(xs[k], x), "x is bit-identical to stepping"
             lat = np.array([float(ref.lat(t_next)) for ref in refs])
             np.testing.assert_allclose(lats[k], lat, atol=1e-9)
@@ -319,7 +322,7 @@ def exhaustive_plan(agent, scene: Scene):
             mode = rule_mode(e, k, tables, c, ALLOWED, True, rule_policy())
             unsafe = mode == Mode.QLC and kernels.qlc_blocked(k, e[ego.X], tables, p.d_safe)
             ego.switch(e, mode, p.lane_width, p.t_qlc)
-            settled = ego.advance(e, p.substeps, p.dt, ACC, MAX_SPEED, p.lane_width, xs, lats)
+            settled = ego.advance(e, p.substeps, p.dt, ACC, p.lane_width, xs, lats)
             if unsafe or kernels.violated(k, xs, lats, settled, tables, c):
                 total = math.inf
                 break
