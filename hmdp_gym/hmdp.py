@@ -118,6 +118,18 @@ AC = 4.0  # acceleration of Acceleration [m/s²]
 DEFAULT_COSTS = {"c0": 1.0, "c1": 0.0, "c2": 3.0, "c3": 2.0, "c4": 10.0, "c5": 5.0}
 
 
+def as_mode(action: object) -> Mode:
+    """An env action (an integer of ``Discrete(5)``, a numpy integer or a one-element array) as
+    its mode; ValueError naming the value outside it (a float, a string, a bool, 7, -1)."""
+    if isinstance(action, np.ndarray) and action.shape in ((), (1,)):
+        action = action.reshape(()).item()
+    if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)):
+        raise ValueError(f"action: expected an integer mode in 0..{N_MODES - 1}, got {action!r}")
+    if not 0 <= int(action) < N_MODES:
+        raise ValueError(f"action: expected an integer mode in 0..{N_MODES - 1}, got {action!r}")
+    return Mode(int(action))
+
+
 def transition(mode: Mode, action: Action) -> Mode | None:
     """f(s, a): the next mode, or None where f does not allow the action (no guard applied)."""
     return TRANSITIONS[Mode(mode)].get(Action(action))

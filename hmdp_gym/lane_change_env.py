@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -183,7 +182,7 @@ class LaneChangeEnv(LowLevel, AbstractEnv):
             raise RuntimeError(
                 f"step: the episode ended at t = {self.time:.1f} s ({self.ended}); call reset() before stepping again"
             )
-        requested = _as_mode(action)
+        requested = hmdp.as_mode(action)
         mask = self.action_masks()
         invalid = not mask[requested]
         previous = self.mode
@@ -332,13 +331,3 @@ class LaneChangeEnv(LowLevel, AbstractEnv):
             self._renderer = None
         super().close()
 
-
-def _as_mode(action: Any) -> Mode:
-    """Check an action against ``Discrete(5)``; raise ValueError outside it."""
-    if isinstance(action, np.ndarray) and action.shape in ((), (1,)):
-        action = action.reshape(()).item()
-    if isinstance(action, (bool, np.bool_)) or not isinstance(action, (int, np.integer)):
-        raise ValueError(f"action: expected an integer mode in 0..{hmdp.N_MODES - 1}, got {action!r}")
-    if not 0 <= int(action) < hmdp.N_MODES:
-        raise ValueError(f"action: expected an integer mode in 0..{hmdp.N_MODES - 1}, got {action!r}")
-    return Mode(int(action))

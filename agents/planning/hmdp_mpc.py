@@ -122,7 +122,7 @@ class HMDPMPCAgent(Agent):
     # ------------------------------------------------------------------ policy
     def act(self, obs: np.ndarray, info: dict | None = None) -> int:
         start = time.perf_counter()
-        scene = decode(obs)
+        scene = decode(self.checked(obs))
         plan = self.plan(scene)
         elapsed = time.perf_counter() - start
         self.diagnostics = {

@@ -141,7 +141,7 @@ class RuleBasedAgent(Agent):
 
     def act(self, obs: np.ndarray, info: dict | None = None) -> int:
         start = time.perf_counter()
-        scene = decode(obs)
+        scene = decode(self.checked(obs))
         ego = from_scene(scene, self.params)
         others = OthersPrediction(scene, self.params, steps=0).tables()
         mode = rule_mode(ego, 0, others, self._scalars, ALLOWED, False, self._policy)

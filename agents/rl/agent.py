@@ -22,7 +22,6 @@ from agents.rl.observation import (
     ModelInput,
     ObservationLayout,
     check_env_space,
-    check_observation,
     mask_from_observation,
 )
 from hmdp_gym.hmdp import Mode
@@ -87,7 +86,7 @@ class RLAgent(Agent):
         :raises ValueError: ``obs`` is not of the env's shape or holds a NaN or infinity (named)
         """
         start = time.perf_counter()
-        obs = check_observation(obs, self.observation_space)
+        obs = self.checked(obs)
         mask = self.env_mask(obs, info) if self.masked else None
         action = self.predict(obs, mask)
         self.diagnostics = {

@@ -34,31 +34,6 @@ def vehicles_count_of(space: gym.Space) -> int:
     return k
 
 
-def feature_name(index: int) -> str:
-    """The name of entry ``index`` of an observation, e.g. ``"speed"`` or ``"vehicle 0 dx"``."""
-    if index < observation.N_EGO:
-        return observation.EGO_FEATURES[index]
-    row, column = divmod(index - observation.N_EGO, observation.N_VEHICLE)
-    return f"vehicle {row} {observation.VEHICLE_FEATURES[column]}"
-
-
-def check_observation(obs: object, space: gym.Space) -> np.ndarray:
-    """``obs`` as a float64 array if it has the shape of ``space`` and only finite entries.
-
-    :raises ValueError: naming the shape, or the first entry that is NaN or infinite
-    """
-    array = np.asarray(obs, dtype=np.float64)
-    if array.shape != space.shape:
-        raise ValueError(f"obs: expected shape {space.shape}, got {array.shape}")
-    bad = np.flatnonzero(~np.isfinite(array))
-    if len(bad):
-        index = int(bad[0])
-        raise ValueError(
-            f"obs[{index}] ({feature_name(index)}): expected a finite number, got {float(array[index])!r}"
-        )
-    return array
-
-
 @dataclass(frozen=True)
 class ObservationLayout:
     """The features a model takes from the env's observation: ego features, then K vehicle rows."""

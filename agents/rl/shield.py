@@ -23,16 +23,31 @@ from dataclasses import dataclass, field
 import gymnasium as gym
 import numpy as np
 
-from agents.base import static_config
+from agents.base import check_observation, static_config
 from agents.planning.fail_safe import FailSafeCheck
-from hmdp_gym.hmdp import N_MODES
+from hmdp_gym.hmdp import N_MODES, as_mode
 
 
 def shielded_mask(check: FailSafeCheck, obs: np.ndarray, env_mask: np.ndarray):
     """The env's mask AND the modes ``check`` finds safe from ``obs``, ``(5,)`` bool; and per mode
     the verified fallback's modes for the coming periods (empty where there is none)."""
     safe, fallbacks = check.safe_modes(obs)
-    return np.asarray(env_mask, dtype=bool) & safe, fallbacks
+    return check_mask(env_mask) & safe, fallbacks
+
+
+def check_mask(mask: object) -> np.ndarray:
+    """An action mask as a ``(5,)`` bool array: one entry per mode, each True/False or 1/0.
+
+    :raises ValueError: naming the shape or the entries
+    """
+    array = np.asarray(mask)
+    if array.shape != (N_MODES,):
+        raise ValueError(
+            f"env_mask: expected one entry per mode, shape ({N_MODES},), got shape {array.shape}"
+        )
+    if not (array.dtype == bool or np.isin(array, (0, 1)).all()):
+        raise ValueError(f"env_mask: expected booleans (or 0 / 1), got {array.tolist()}")
+    return array.astype(bool)
 
 
 @dataclass
@@ -97,7 +112,13 @@ class Shield:
         self._stored, self.decision = [], None
 
     def decide(self, obs: np.ndarray, env_mask: np.ndarray) -> ShieldDecision:
-        """The shield's mask for the decision on ``obs`` and, if it is empty, the fallback mode."""
+        """The shield's mask for the decision on ``obs`` and, if it is empty, the fallback mode.
+
+        :raises ValueError: ``obs`` that does not fit the env (:func:`agents.base.check_observation`)
+            or an ``env_mask`` that is not one boolean per mode
+        """
+        obs = check_observation(obs, self.env.observation_space)
+        env_mask = check_mask(env_mask)
         mask, fallbacks = shielded_mask(self.check, obs, env_mask)
         decision = ShieldDecision(mask, fallbacks)
         if decision.empty:
@@ -110,16 +131,22 @@ class Shield:
 
     def apply(self, requested: int | None) -> int:
         """The mode to execute for a request on the last :meth:`decide`: the request if the shield
-        allows it, else the lowest-numbered mode it allows, or the fallback when it allows none."""
+        allows it, else the lowest-numbered mode it allows, or the fallback when it allows none.
+
+        :param requested: a mode 0..4, or None for no request
+        :raises ValueError: a request that is not a mode (7, -1, 2.5, "x")
+        """
         decision = self.decision
         if decision is None:
             raise RuntimeError("apply: call decide(obs, env_mask) first")
+        if requested is not None:
+            requested = int(as_mode(requested))
         if decision.empty:
             mode = decision.fallback
             self._stored = self._stored[1:] if decision.source == "stored" else []
         else:
-            allowed = requested is not None and 0 <= requested < N_MODES and decision.mask[requested]
-            mode = int(requested) if allowed else int(np.flatnonzero(decision.mask)[0])
+            allowed = requested is not None and decision.mask[requested]
+            mode = requested if allowed else int(np.flatnonzero(decision.mask)[0])
             self._stored = list(decision.fallbacks[mode])
         decision.requested, decision.mode = requested, int(mode)
         return int(mode)
@@ -150,8 +177,10 @@ class ShieldedEnv(gym.Wrapper):
         return obs, info
 
     def step(self, action):
+        """Step the env with the shield's mode for ``action`` (a mode 0..4; ValueError otherwise,
+        as the env itself raises)."""
         decision = self.shield.decision
-        mode = self.shield.apply(int(action))
+        mode = self.shield.apply(as_mode(action))
         obs, reward, terminated, truncated, info = self.env.step(mode)
         info["shield"] = decision.to_dict()
         if not (terminated or truncated):

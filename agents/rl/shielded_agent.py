@@ -18,7 +18,6 @@ import numpy as np
 
 from agents.rl.agent import RLAgent
 from agents.rl.loading import SHIELDED, default_model_path
-from agents.rl.observation import check_observation
 from agents.rl.shield import Shield
 from hmdp_gym.hmdp import Mode
 
@@ -59,7 +58,7 @@ class ShieldedRLAgent(RLAgent):
         :raises ValueError: ``obs`` is not of the env's shape or holds a NaN or infinity (named)
         """
         start = time.perf_counter()
-        obs = check_observation(obs, self.observation_space)
+        obs = self.checked(obs)
         decision = self.shield.decide(obs, self.env_mask(obs, info))
         requested = None if decision.empty else self.predict(obs, decision.mask)
         mode = self.shield.apply(requested)
