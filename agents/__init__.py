@@ -54,6 +54,10 @@ REGISTRY: dict[str, AgentSpec] = {
         "agents.planning.rule_based:RuleBasedAgent",
         "the paper's comparison: Zhang's rule with Jula's minimum safety spacing",
     ),
+    "idm-mobil": AgentSpec(
+        "agents.planning.idm_mobil:IDMMobilAgent",
+        "the field's standard peer: highway-env's IDM and MOBIL lane-change decision mapped onto the modes",
+    ),
     "dqn": AgentSpec(
         "agents.rl.agent:RLAgent", "stable-baselines3 DQN, MLP policy", {"algo": "dqn"}, needs_model=True
     ),

@@ -9,7 +9,7 @@ import pytest
 from agents import MODEL_AGENTS, make_agent
 from agents.rl.shield import Shield, ShieldedEnv
 
-PLANNERS = ("hmdp-mpc", "hmdp-mpc-safe", "rule-based")
+PLANNERS = ("hmdp-mpc", "hmdp-mpc-safe", "rule-based", "idm-mobil")
 K = 8  # vehicles_count of the default env: observations of 12 + 6 K = 60 values
 
 
