@@ -1,13 +1,15 @@
 """Decision makers over the five modes of ``hmdp-lane-change-v0``.
 
-``make_agent(name, env, **kwargs)`` builds one by name. :data:`REGISTRY` is the one list of agent
-names: each maps to its class (imported only when built, so ``import agents`` loads no torch), the
-keyword arguments the name fixes, whether it runs a trained model, and a one-line description.
+``make_agent(name, env, **kwargs)`` builds one by name. :data:`REGISTRY` is the one list of the
+shipped agents: each maps to its class (imported only when built, so ``import agents`` loads no
+torch), the keyword arguments the name fixes, whether it runs a trained model, and a one-line
+description. Agents from outside the package (:mod:`agents.outside`) are known too: the names that
+installed packages declare in the entry-point group ``hmdp_gym.agents``, and any ``module:Class``
+(:func:`agent_spec`).
 """
 
 from __future__ import annotations
 
-import importlib
 import inspect
 from dataclasses import dataclass, field
 from typing import Any
@@ -15,6 +17,7 @@ from typing import Any
 import gymnasium as gym
 
 from agents.base import Agent
+from agents.outside import ENTRY_POINT_GROUP, AgentClassError, installed_agents, load_agent_class
 
 
 @dataclass(frozen=True)
@@ -31,9 +34,10 @@ class AgentSpec:
     kwargs: dict = field(default_factory=dict)
     needs_model: bool = False
 
-    def agent_class(self) -> type[Agent]:
-        module, _, name = self.target.partition(":")
-        return getattr(importlib.import_module(module), name)
+    def agent_class(self, name: str | None = None) -> type[Agent]:
+        """The class, imported now; :class:`~agents.outside.AgentClassError` names what is wrong
+        (``name`` is the agent's name in the message, default the target)."""
+        return load_agent_class(self.target, name)
 
 
 REGISTRY: dict[str, AgentSpec] = {
@@ -77,7 +81,41 @@ REGISTRY: dict[str, AgentSpec] = {
     ),
 }
 AGENT_NAMES = tuple(REGISTRY)
+"""The shipped agents."""
 MODEL_AGENTS = tuple(name for name, spec in REGISTRY.items() if spec.needs_model)
+
+
+def installed_specs() -> dict[str, AgentSpec]:
+    """The agents installed packages add (entry-point group ``hmdp_gym.agents``), by name; a
+    shipped agent's name is not taken over."""
+    return {
+        name: AgentSpec(target, f"from the installed package {distribution} ({target})")
+        for name, (target, distribution) in installed_agents().items()
+        if name not in REGISTRY
+    }
+
+
+def agent_names() -> tuple[str, ...]:
+    """The shipped agents, then the installed ones."""
+    return (*AGENT_NAMES, *installed_specs())
+
+
+def agent_spec(name: str) -> AgentSpec:
+    """How to build the agent ``name``: a shipped agent, an installed one, or ``module:Class``.
+
+    :raises ValueError: an unknown name, listing the known ones
+    """
+    spec = REGISTRY.get(name)
+    if spec is not None:
+        return spec
+    installed = installed_specs()
+    if name in installed:
+        return installed[name]
+    if ":" in name:
+        return AgentSpec(name, f"the class {name}")
+    raise ValueError(
+        f"name: unknown agent {name!r}, expected one of {[*AGENT_NAMES, *installed]} or package.module:Class"
+    )
 
 
 class AgentKeywordError(ValueError, TypeError):
@@ -95,15 +133,14 @@ def keywords(agent_class: type[Agent]) -> tuple[list[str], str | None]:
 
 
 def make_agent(name: str, env: gym.Env, **kwargs: Any) -> Agent:
-    """Build the agent called ``name`` for ``env``; ``kwargs`` go to its constructor.
+    """Build the agent called ``name`` (:func:`agent_spec`) for ``env``; ``kwargs`` go to its constructor.
 
+    :raises AgentClassError: a ``module:Class`` that cannot be imported or is not an agent
     :raises AgentKeywordError: a keyword the agent does not take; the message names it and lists
         every keyword the agent accepts (read from its constructor's signature)
     """
-    spec = REGISTRY.get(name)
-    if spec is None:
-        raise ValueError(f"name: unknown agent {name!r}, expected one of {list(AGENT_NAMES)}")
-    agent_class = spec.agent_class()
+    spec = agent_spec(name)
+    agent_class = spec.agent_class(name)
     named, rest = keywords(agent_class)
     unknown = [key for key in kwargs if key not in named]
     accepted = f"agent {name!r} accepts {', '.join(named) or 'no keywords'}"
@@ -124,11 +161,16 @@ def make_agent(name: str, env: gym.Env, **kwargs: Any) -> Agent:
 
 __all__ = [
     "AGENT_NAMES",
+    "ENTRY_POINT_GROUP",
     "MODEL_AGENTS",
     "REGISTRY",
     "Agent",
+    "AgentClassError",
     "AgentKeywordError",
     "AgentSpec",
+    "agent_names",
+    "agent_spec",
+    "installed_specs",
     "keywords",
     "make_agent",
 ]

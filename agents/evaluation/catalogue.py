@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from agents import MODEL_AGENTS, REGISTRY
+from agents import MODEL_AGENTS, REGISTRY, installed_specs
 from agents.evaluation.tasks import SUITE_DESCRIPTIONS
 from hmdp_gym import scenarios
 from hmdp_gym.config import SCENARIO_KINDS
@@ -24,8 +24,13 @@ def _settings() -> list[tuple[str, dict[str, str]]]:
 
 def benchmark_catalogue() -> str:
     """Agents, suites, and the settings of the random and adversarial suites (``--settings``)."""
+    installed = {name: spec.description for name, spec in installed_specs().items()}
     sections = [
-        ("agents (--agents)", {name: spec.description for name, spec in REGISTRY.items()}),
+        (
+            "agents (--agents; or your own as package.module:Class)",
+            {name: spec.description for name, spec in REGISTRY.items()},
+        ),
+        *([("installed agents (entry-point group hmdp_gym.agents)", installed)] if installed else []),
         ("suites (--suite; or scenario JSON or CommonRoad XML files)", dict(SUITE_DESCRIPTIONS)),
         *((f"{title} (--settings)", entries) for title, entries in _settings()),
     ]

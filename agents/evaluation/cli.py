@@ -26,7 +26,7 @@ from functools import partial
 from pathlib import Path
 
 import hmdp_gym
-from agents import AGENT_NAMES
+from agents import agent_names
 from agents.evaluation import arguments, provenance
 from agents.evaluation.catalogue import benchmark_catalogue
 from agents.evaluation.plots import episode_id, make_plots
@@ -68,7 +68,14 @@ def _what_to_run(parser: argparse.ArgumentParser) -> None:
         nargs="+",
         default=None,
         metavar="NAME",
-        help=f"agents, any of {', '.join(AGENT_NAMES)} (default: all; RL agents whose model is missing are then skipped with a note)",
+        help=f"agents, any of {', '.join(agent_names())}, or your own as package.module:Class "
+        "(default: all; RL agents whose model is missing are then skipped with a note)",
+    )
+    group.add_argument(
+        "--agent-kwargs",
+        action="append",
+        metavar="NAME=JSON",
+        help="keyword arguments of an agent's constructor as a JSON object, e.g. hmdp-mpc='{\"horizon\": 3}' (repeatable)",
     )
     group.add_argument(
         "--suite",
@@ -198,8 +205,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 # --------------------------------------------------------------------------- the run
-def _execute(args, tasks, remaining, done, episodes_file: Path, workers: int, pool: Workers | None) -> int:
-    """Run the remaining tasks, each record appended as it finishes; 0, or the exit status."""
+def _execute(args, setup: Setup, tasks, remaining, done, workers: int, pool: Workers | None) -> int:
+    """Run the remaining tasks, each record appended to ``episodes.jsonl`` as it finishes; 0, or
+    the exit status."""
     from tqdm import tqdm
 
     planned = {task.key for task in tasks}
@@ -211,6 +219,7 @@ def _execute(args, tasks, remaining, done, episodes_file: Path, workers: int, po
         dynamic_ncols=True,
         file=sys.stderr,
     )
+    episodes_file = setup.out / EPISODES_FILE
     with open(episodes_file, "a") as handle:
         writer = EpisodeWriter(handle, done)
 
@@ -220,7 +229,7 @@ def _execute(args, tasks, remaining, done, episodes_file: Path, workers: int, po
 
         try:
             if args.backend == "ray":
-                run_ray(remaining, workers, args.address, on_result)
+                run_ray(remaining, workers, args.address, on_result, setup.outside_targets())
             else:
                 pool.run(remaining, on_result)
         except KeyboardInterrupt:
@@ -258,7 +267,11 @@ def _report(args, setup: Setup, run: dict, pool: Workers | None) -> tuple[list[d
     write_markdown(out / "summary.md", rows, setting_rows, run, records)
     plots = [] if args.no_plots else make_plots(out, records, rows, setting_rows, args.timeline_episode, pool)
     task_of = partial(
-        task_of_record, files=run["scenario_files"], after_goal=args.after_goal, models=setup.models
+        task_of_record,
+        files=run["scenario_files"],
+        after_goal=args.after_goal,
+        models=setup.models,
+        agents=setup.options,
     )
     videos = write_videos(out, records, args.video, task_of, pool) if args.video else []
     write_report(out, rows, setting_rows, records, run, plots, videos, provenance.versions())
@@ -277,6 +290,7 @@ def _plan(parser, args, setup: Setup):
         setup.files,
         args.after_goal,
         setup.models,
+        setup.options,
     )
     episodes_file = setup.out / EPISODES_FILE
     if args.overwrite:
@@ -302,7 +316,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     setup = check_arguments(parser, args)
     # The worker processes start now and boot while the agents are probed.
-    pool = Workers(setup.workers, setup.agents, not args.no_plots) if args.backend == "process" else None
+    built = [setup.built_as(name) for name in setup.agents]
+    pool = Workers(setup.workers, built, not args.no_plots) if args.backend == "process" else None
     try:
         status = _run(parser, args, argv, setup, pool)
     except BaseException:
@@ -332,7 +347,7 @@ def _run(parser, args, argv, setup: Setup, pool: Workers | None) -> int:
         file=sys.stderr,
     )
     start = time.perf_counter()
-    status = _execute(args, tasks, remaining, done, setup.out / EPISODES_FILE, workers, pool)
+    status = _execute(args, setup, tasks, remaining, done, workers, pool)
     wall = time.perf_counter() - start
     ran = len(done & {task.key for task in remaining})
     facts = {"episodes_run": ran, "wall_time_s": round(wall, 3), "workers": workers, "backend": args.backend}

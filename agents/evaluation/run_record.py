@@ -2,7 +2,7 @@
 
 **The resume rule.** Every episode in ``episodes.jsonl`` was run with the same resume-invariant
 arguments (:data:`RESUME_KEYS`: ``--seed``, ``--low-level``, ``--after-goal``, ``--model``,
-and the file behind each scenario-file name); ``--resume`` with a different one is refused. Any
+``--agent-kwargs`` and the file behind each scenario-file name); ``--resume`` with a different one is refused. Any
 other argument may change on resume: other ``--agents``, ``--suite``, ``--settings`` or more
 ``--episodes`` add their missing episodes to the file, and the summary covers every episode in
 the file. ``run.json`` records each invocation (command, commit, what it planned and ran).
@@ -22,14 +22,17 @@ from agents.evaluation import provenance
 from agents.evaluation.store import RUN_FILE
 from agents.evaluation.tasks import EPISODE_SEED_RULE
 
-RESUME_KEYS = ("seed", "low_level", "after_goal", "model")
+RESUME_KEYS = ("seed", "low_level", "after_goal", "model", "agent_kwargs")
 """Arguments every episode of an output shares: a resumed run must repeat them."""
+REPEATED_KEYS = ("model", "agent_kwargs")
+"""Resume-invariant arguments given as repeated items: compared as sorted lists."""
 
 
 def invariant_arguments(args: argparse.Namespace) -> dict:
-    """The resume-invariant arguments of a command line (``--model`` items sorted)."""
+    """The resume-invariant arguments of a command line (repeated items sorted)."""
     values = {key: getattr(args, key) for key in RESUME_KEYS}
-    values["model"] = sorted(values["model"]) if values["model"] else None
+    for key in REPEATED_KEYS:
+        values[key] = sorted(values[key]) if values[key] else None
     return values
 
 
@@ -49,7 +52,7 @@ def check_resume(
     now = invariant_arguments(args)
     for key in RESUME_KEYS:
         before = previous["arguments"].get(key)
-        before = sorted(before) if key == "model" and before else before
+        before = sorted(before) if key in REPEATED_KEYS and before else before
         if before != now[key]:
             option = "--" + key.replace("_", "-")
             parser.error(f"--resume: the run in {str(args.out)!r} used {option} {before!r}, not {now[key]!r}")

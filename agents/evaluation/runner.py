@@ -8,6 +8,7 @@ number of workers, since every episode's seed comes from its task.
 from __future__ import annotations
 
 import itertools
+import json
 import sys
 import warnings
 from collections.abc import Callable, Sequence
@@ -16,11 +17,11 @@ from typing import Any
 import gymnasium as gym
 
 import hmdp_gym
-from agents import REGISTRY, make_agent
+from agents import agent_spec, make_agent
 from agents.evaluation.rollout import Episode, run_episode
 from agents.evaluation.tasks import EpisodeTask, env_config
 
-_AGENT_CACHE: dict[tuple[str, str | None], Any] = {}
+_AGENT_CACHE: dict[tuple[str, str | None, str | None], Any] = {}
 
 
 def _set_single_thread() -> None:
@@ -30,13 +31,20 @@ def _set_single_thread() -> None:
 
 
 def agent_for(task: EpisodeTask, env: gym.Env):
-    """A fresh agent for the episode; model agents (a model load each) are built once per process."""
-    if not REGISTRY[task.agent].needs_model:
-        return make_agent(task.agent, env)
-    cache_key = (task.agent, task.model_path)
+    """A fresh agent for the episode; model agents (a model load each) are built once per process.
+
+    An agent from outside the package is built from its ``module:Class`` (``task.agent_target``),
+    with the task's keyword arguments.
+    """
+    name = task.agent_target or task.agent
+    kwargs = json.loads(task.agent_kwargs) if task.agent_kwargs else {}
+    if not agent_spec(name).needs_model:
+        return make_agent(name, env, **kwargs)
+    cache_key = (task.agent, task.model_path, task.agent_kwargs)
     if cache_key not in _AGENT_CACHE:
-        kwargs = {} if task.model_path is None else {"model_path": task.model_path}
-        _AGENT_CACHE[cache_key] = make_agent(task.agent, env, **kwargs)
+        if task.model_path is not None:
+            kwargs["model_path"] = task.model_path
+        _AGENT_CACHE[cache_key] = make_agent(name, env, **kwargs)
         _set_single_thread()
     return _AGENT_CACHE[cache_key]
 
@@ -102,12 +110,25 @@ THREAD_VARIABLES = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NU
 
 
 def run_ray(
-    tasks: Sequence[EpisodeTask], workers: int, address: str | None, on_result: Callable[[dict], None]
+    tasks: Sequence[EpisodeTask],
+    workers: int,
+    address: str | None,
+    on_result: Callable[[dict], None],
+    outside: Sequence[str] = (),
 ) -> None:
-    """Run the tasks as Ray tasks: on a local Ray with ``workers`` CPUs, or on the cluster at ``address``."""
+    """Run the tasks as Ray tasks: on a local Ray with ``workers`` CPUs, or on the cluster at ``address``.
+
+    :param outside: the ``module:Class`` of the agents from outside the package; those not
+        installed are shipped to Ray's workers (``runtime_env["py_modules"]``)
+    """
     import ray
 
-    runtime_env = {"env_vars": dict(THREAD_VARIABLES)}
+    from agents.outside import local_module
+
+    runtime_env: dict[str, Any] = {"env_vars": dict(THREAD_VARIABLES)}
+    modules = {id(m): m for m in (local_module(target) for target in outside) if m is not None}
+    if modules:
+        runtime_env["py_modules"] = list(modules.values())
     if address is None:
         ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, runtime_env=runtime_env)
     else:

@@ -61,6 +61,9 @@ class EpisodeTask:
     :param after_goal: the env's ``after_goal``: ``"idm"`` (a post-goal window, the env's default),
         ``"terminate"`` or ``"agent"``
     :param model_path: an RL agent's model file (None: the shipped one)
+    :param agent_kwargs: the agent's keyword arguments as JSON (``--agent-kwargs``), None for none
+    :param agent_target: ``module:Class`` of an agent from outside the package (an installed or a
+        ``module:Class`` one), so that a helper process builds it without looking the name up again
     """
 
     agent: str
@@ -72,6 +75,8 @@ class EpisodeTask:
     scenario_file: str | None = None
     after_goal: str = AFTER_GOAL_DEFAULT
     model_path: str | None = None
+    agent_kwargs: str | None = None
+    agent_target: str | None = None
 
     @property
     def key(self) -> str:
@@ -82,6 +87,15 @@ class EpisodeTask:
     def episode_id(self) -> str:
         """``suite/setting/index``: the same episode for every agent."""
         return f"{self.suite}/{self.setting}/{self.index}"
+
+
+@dataclass(frozen=True)
+class AgentOptions:
+    """How a task builds its agent beyond the name: keyword arguments as JSON (sorted keys) and
+    the ``module:Class`` of an agent from outside the package (None for a shipped one)."""
+
+    kwargs: str | None = None
+    target: str | None = None
 
 
 def episode_key(agent: str, suite: str, setting: str, index: int) -> str:
@@ -115,12 +129,18 @@ def env_config(task: EpisodeTask) -> dict:
 
 
 def task_of_record(
-    record: dict, files: dict[str, str], after_goal: str, models: dict[str, str]
+    record: dict,
+    files: dict[str, str],
+    after_goal: str,
+    models: dict[str, str],
+    agents: dict[str, AgentOptions] | None = None,
 ) -> EpisodeTask:
     """The task that ran an ``episodes.jsonl`` record (to replay it, say for a video).
 
     :param files: scenario file stem -> path; :param models: RL agent -> model file (run.json's)
+    :param agents: agent -> its keyword arguments and outside target (:class:`AgentOptions`)
     """
+    options = (agents or {}).get(record["agent"], AgentOptions())
     return EpisodeTask(
         agent=record["agent"],
         suite=record["suite"],
@@ -131,6 +151,8 @@ def task_of_record(
         scenario_file=files.get(record["setting"]) if record["suite"] == "file" else None,
         after_goal=after_goal,
         model_path=models.get(record["agent"]),
+        agent_kwargs=options.kwargs,
+        agent_target=options.target,
     )
 
 
@@ -143,11 +165,13 @@ def plan_tasks(
     files: dict[str, str] | None = None,
     after_goal: str = AFTER_GOAL_DEFAULT,
     models: dict[str, str] | None = None,
+    agents_options: dict[str, AgentOptions] | None = None,
 ) -> list[EpisodeTask]:
     """Every (agent, suite, setting, index) to run, ordered so that all agents advance together.
 
     :param suites: suite -> its settings (``"file"`` -> file stems, paths in ``files``)
     :param models: RL agent -> model file, for agents not using their shipped model
+    :param agents_options: agent -> its keyword arguments and outside target
     """
     tasks = []
     for suite, settings in suites.items():
@@ -156,6 +180,7 @@ def plan_tasks(
             for index in range(count):
                 seed_i = episode_seed(seed, suite, setting, index)
                 for agent in agents:
+                    options = (agents_options or {}).get(agent, AgentOptions())
                     tasks.append(
                         EpisodeTask(
                             agent=agent,
@@ -167,6 +192,8 @@ def plan_tasks(
                             scenario_file=(files or {}).get(setting) if suite == "file" else None,
                             after_goal=after_goal,
                             model_path=(models or {}).get(agent),
+                            agent_kwargs=options.kwargs,
+                            agent_target=options.target,
                         )
                     )
     return tasks

@@ -7,16 +7,26 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
-from dataclasses import dataclass
+import json
+import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import gymnasium as gym
 
 import hmdp_gym
-from agents import AGENT_NAMES, MODEL_AGENTS, make_agent
+from agents import MODEL_AGENTS, REGISTRY, AgentClassError, agent_names, agent_spec, make_agent
 from agents.evaluation import arguments
+from agents.evaluation.ray_address import ray_address_problem
 from agents.evaluation.store import EPISODES_FILE
-from agents.evaluation.tasks import SETTING_SUITES, SUITES, commonroad_settings, suite_settings
+from agents.evaluation.tasks import (
+    FIXED_SUITES,
+    SETTING_SUITES,
+    SUITES,
+    AgentOptions,
+    commonroad_settings,
+    suite_settings,
+)
 from hmdp_gym.scenarios.schema import load_scenario_file
 
 
@@ -31,16 +41,67 @@ class Setup:
     workers: int
     skipped: list[tuple[str, str]]
     models: dict[str, str]
+    options: dict[str, AgentOptions] = field(default_factory=dict)
+    """Agent -> its ``--agent-kwargs`` and, for an agent from outside the package, its ``module:Class``."""
+
+    def outside_targets(self) -> list[str]:
+        """The ``module:Class`` of every agent from outside the package."""
+        return [options.target for options in self.options.values() if options.target]
+
+    def built_as(self, name: str) -> str:
+        """What builds agent ``name`` in another process: its ``module:Class`` if it is from
+        outside the package, else its name."""
+        options = self.options.get(name)
+        return options.target if options is not None and options.target else name
+
+    def kwargs(self, name: str) -> dict:
+        """The keyword arguments ``--agent-kwargs`` gives agent ``name``."""
+        options = self.options.get(name)
+        return json.loads(options.kwargs) if options is not None and options.kwargs else {}
 
 
-def _check_agents(parser: argparse.ArgumentParser, args: argparse.Namespace) -> list[str]:
+def _check_agents(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[list[str], dict]:
+    """The agents, and the ``module:Class`` of those from outside the package, each imported and
+    checked to be an agent (an error names what is wrong)."""
     if args.agents is None:
-        return list(AGENT_NAMES)
-    agents = arguments.check_names(parser, "--agents", args.agents)
+        agents = list(agent_names())
+    else:
+        agents = arguments.check_names(parser, "--agents", args.agents)
+    targets = {}
     for name in agents:
-        if name not in AGENT_NAMES:
-            parser.error(f"--agents: unknown agent {name!r}; expected any of {list(AGENT_NAMES)}")
-    return agents
+        try:
+            spec = agent_spec(name)
+        except ValueError:
+            parser.error(
+                f"--agents: unknown agent {name!r}; expected any of {list(agent_names())} or package.module:Class"
+            )
+        if name in REGISTRY:
+            continue
+        try:
+            spec.agent_class(name)
+        except AgentClassError as error:
+            parser.error(f"--agents: {error}")
+        targets[name] = spec.target
+    return agents, targets
+
+
+def _check_agent_kwargs(parser: argparse.ArgumentParser, args: argparse.Namespace, agents: list[str]) -> dict:
+    """``--agent-kwargs NAME=JSON`` items: NAME one of the run's agents, JSON an object."""
+    given: dict[str, dict] = {}
+    for item in args.agent_kwargs or []:
+        name, equals, text = item.partition("=")
+        if not equals or not name:
+            parser.error(f"--agent-kwargs: expected NAME='{{json}}', got {item!r}")
+        if name not in agents:
+            parser.error(f"--agent-kwargs: {name!r} is not among the run's agents {agents}")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError as error:
+            parser.error(f"--agent-kwargs: {name}: not valid JSON ({error})")
+        if not isinstance(value, dict):
+            parser.error(f"--agent-kwargs: {name}: expected a JSON object of keyword arguments, got {text!r}")
+        given[name] = value
+    return given
 
 
 def _check_suites(parser: argparse.ArgumentParser, args: argparse.Namespace) -> tuple[dict, dict]:
@@ -105,6 +166,10 @@ def _check_execution(parser: argparse.ArgumentParser, args: argparse.Namespace) 
         parser.error("--address: only with --backend ray")
     if args.backend == "ray" and importlib.util.find_spec("ray") is None:
         parser.error("--backend: ray is not installed; pip install 'hmdp-gym[distributed]'")
+    if args.backend == "ray" and args.address is not None:
+        problem = ray_address_problem(args.address)
+        if problem is not None:
+            parser.error(problem)
     if args.timeline_episode is not None and args.timeline_episode.count("/") < 2:  # a setting may hold "/"
         parser.error(f"--timeline-episode: expected SUITE/SETTING/INDEX, got {args.timeline_episode!r}")
 
@@ -136,20 +201,56 @@ def _check_models(parser: argparse.ArgumentParser, args: argparse.Namespace, age
     return models
 
 
-def _probe_agents(parser, args, agents: list[str], models: dict) -> list[tuple[str, str]]:
+def _episodes_planned(args: argparse.Namespace, agents: list[str], suites: dict[str, list[str]]) -> int:
+    """How many episodes the arguments ask for (fixed scenarios run once per agent)."""
+    per_agent = sum(
+        len(settings) * (1 if suite in FIXED_SUITES else args.episodes) for suite, settings in suites.items()
+    )
+    return per_agent * len(agents)
+
+
+def _check_workers(parser: argparse.ArgumentParser, args: argparse.Namespace, planned: int) -> int:
+    """The processes (or local Ray CPUs) to run: ``--workers`` (default: every core), capped at the
+    cores this process may use and at the episodes asked for, with a note when capped; a Ray
+    cluster (``--address``) brings its own CPUs."""
+    cores = arguments.default_workers()
+    if args.address is not None:
+        return cores if args.workers is None else args.workers
+    requested = cores if args.workers is None else args.workers
+    workers = min(requested, cores, max(planned, 1))
+    if args.workers is not None and workers < args.workers:
+        limit = (
+            f"the {cores} cores this process may use"
+            if workers == cores
+            else f"the {planned} episodes asked for"
+        )
+        print(f"note: --workers {args.workers}: capped at {workers}, {limit}", file=sys.stderr)
+    return workers
+
+
+def _probe_agents(parser, args, setup: Setup) -> list[tuple[str, str]]:
     """Build every agent once; one that cannot be built fails the run if it was asked for by name,
     and is skipped with a note otherwise. Returns the skipped ones with the reason."""
     skipped = []
+    agents, models = setup.agents, setup.models
     probe = gym.make(hmdp_gym.ENV_ID, config={"low_level": args.low_level})
     for name in list(agents):
+        kwargs = {**setup.kwargs(name), **({"model_path": models[name]} if name in models else {})}
         try:
-            make_agent(name, probe, **({"model_path": models[name]} if name in models else {}))
-        except (ValueError, ImportError, OSError) as error:
-            if args.agents is not None or name in models:
-                option = "--model" if name in models else "--agents"
-                parser.error(f"{option}: {name}: {error}")
+            make_agent(name, probe, **kwargs)
+        except Exception as error:  # an outside agent's constructor may raise anything
+            reason = (
+                str(error)
+                if isinstance(error, (ValueError, ImportError, OSError))
+                else f"{type(error).__name__}: {error}"
+            )
+            if args.agents is not None or name in models or setup.kwargs(name):
+                option = (
+                    "--model" if name in models else "--agent-kwargs" if setup.kwargs(name) else "--agents"
+                )
+                parser.error(f"{option}: {name}: {reason}")
             agents.remove(name)
-            skipped.append((name, str(error)))
+            skipped.append((name, reason))
     probe.close()
     if not agents:
         parser.error("--agents: no agent could be built: " + "; ".join(f"{n}: {e}" for n, e in skipped))
@@ -159,21 +260,36 @@ def _probe_agents(parser, args, agents: list[str], models: dict) -> list[tuple[s
 def check_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Setup:
     """Check every argument but whether the agents can be built (:func:`probe_agents`), quickly;
     ``parser.error`` (exit 2) names the bad one."""
-    agents = _check_agents(parser, args)
+    agents, targets = _check_agents(parser, args)
     suites, files = _check_suites(parser, args)
     _check_execution(parser, args)
     out = _check_out(parser, args)
     models = _check_models(parser, args, agents)
-    workers = args.workers if args.workers is not None else arguments.default_workers()
+    kwargs = _check_agent_kwargs(parser, args, agents)
+    options = {
+        name: AgentOptions(
+            json.dumps(kwargs[name], sort_keys=True) if name in kwargs else None, targets.get(name)
+        )
+        for name in agents
+        if name in kwargs or name in targets
+    }
+    workers = _check_workers(parser, args, _episodes_planned(args, agents, suites))
     return Setup(
-        agents=agents, suites=suites, files=files, out=out, workers=workers, skipped=[], models=models
+        agents=agents,
+        suites=suites,
+        files=files,
+        out=out,
+        workers=workers,
+        skipped=[],
+        models=models,
+        options=options,
     )
 
 
 def probe_agents(parser: argparse.ArgumentParser, args: argparse.Namespace, setup: Setup) -> None:
     """Build every agent of ``setup`` once (the seconds of the env's imports); one that cannot be
     built fails the run if asked for by name, and is dropped into ``setup.skipped`` otherwise."""
-    setup.skipped = _probe_agents(parser, args, setup.agents, setup.models)
+    setup.skipped = _probe_agents(parser, args, setup)
 
 
 def check_timeline_episode(parser: argparse.ArgumentParser, episode: str | None, known: set[str]) -> None:

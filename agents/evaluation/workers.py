@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import functools
 import os
+import sys
 import threading
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -46,14 +47,17 @@ def _context(multiprocessing):
     return multiprocessing.get_context("spawn")  # pragma: no cover - not Linux
 
 
-def _helper_init() -> None:
-    """Set up a helper: quiet warnings, and exit once the benchmark process is gone.
+def _helper_init(path: Sequence[str] = ()) -> None:
+    """Set up a helper: the benchmark process's module path (where agents from outside the
+    package are imported from), quiet warnings, and exit once the benchmark process is gone.
 
     The benchmark process is ``multiprocessing.parent_process()`` (also under forkserver, where
-    the OS parent is the fork server, which lives on while its children do).
+    the OS parent is the fork server, which lives on while its children do, with the path it
+    started with).
     """
     import multiprocessing.connection
 
+    sys.path[:0] = [entry for entry in path if entry not in sys.path]
     warnings.filterwarnings("ignore")
     parent = multiprocessing.parent_process()
     if parent is None:  # pragma: no cover - not started by multiprocessing
@@ -68,20 +72,24 @@ def _helper_init() -> None:
 
 def warm_up(agents: Sequence[str] = (), plots: bool = False) -> None:
     """What a helper's first episodes and plots would load: the env's and the MPC's compiled
-    kernels, the planners among ``agents`` (their kernels), matplotlib if it is to draw ``plots``;
-    a short episode that is thrown away."""
+    kernels, the planners among ``agents`` (their kernels; names or ``module:Class``), matplotlib
+    if it is to draw ``plots``; a short episode that is thrown away."""
     import gymnasium as gym
 
     import hmdp_gym
-    from agents import REGISTRY, make_agent
+    from agents import agent_spec, make_agent
 
     env = gym.make(hmdp_gym.ENV_ID)
     obs, info = env.reset(seed=0)
     for name in agents:
-        if not REGISTRY[name].needs_model:
+        if agent_spec(name).needs_model:
+            continue
+        try:
             agent = make_agent(name, env)
             agent.reset(seed=0)
             agent.act(obs, info)
+        except Exception:  # e.g. an outside agent that needs --agent-kwargs: its episodes will say so
+            continue
     env.step(0)
     env.close()
     if plots:
@@ -97,7 +105,8 @@ class Workers:
     seconds this process spends probing the agents instead).
 
     :param processes: N; with 1 everything runs in this process
-    :param agents, plots: what the helpers will run, for their warm-up (:func:`warm_up`)
+    :param agents, plots: what the helpers will run, for their warm-up (:func:`warm_up`): the
+        names of shipped agents, the ``module:Class`` of others
     """
 
     def __init__(self, processes: int, agents: Sequence[str] = (), plots: bool = False) -> None:
@@ -119,7 +128,9 @@ class Workers:
         from concurrent.futures import ProcessPoolExecutor
 
         context = _context(multiprocessing)
-        executor = ProcessPoolExecutor(self.processes - 1, mp_context=context, initializer=_helper_init)
+        executor = ProcessPoolExecutor(
+            self.processes - 1, mp_context=context, initializer=_helper_init, initargs=(list(sys.path),)
+        )
         warm = [executor.submit(self._warm_up) for _ in range(self.processes - 1)]
         with self._lock:
             if not self._stopped:

@@ -51,7 +51,7 @@ class _Toy(Agent):
 
 
 class _ToySpec(AgentSpec):
-    def agent_class(self) -> type[Agent]:
+    def agent_class(self, name: str | None = None) -> type[Agent]:
         return _Toy
 
 
