@@ -293,6 +293,18 @@ def _env_overrides(run: dict, parser: argparse.ArgumentParser) -> dict:
     return overrides
 
 
+def _check_export(parser: argparse.ArgumentParser, export: Path) -> None:
+    """``--export``: a ``.zip`` path whose folder is, or can be made, a writable directory."""
+    if export.suffix != ".zip":
+        parser.error(f"--export: expected a path ending in .zip, got {export}")
+    folder = export.resolve().parent
+    existing = next(p for p in (folder, *folder.parents) if p.exists())
+    if not existing.is_dir():
+        parser.error(f"--export: {existing} is a file, so {export} cannot be written")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        parser.error(f"--export: cannot write into {existing}")
+
+
 def resolve_run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> dict:
     """Check every argument and return the run's settings; nothing is trained or written yet.
 
@@ -318,8 +330,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--out: required (the run directory)")
     if args.threads < 1:
         parser.error(f"--threads: expected an integer >= 1, got {args.threads}")
-    if args.export is not None and args.export.suffix != ".zip":
-        parser.error(f"--export: expected a path ending in .zip, got {args.export}")
+    if args.export is not None:
+        _check_export(parser, args.export)
     run = resolve_run(args, parser)
     from agents.training.trainer import export_run, train
 

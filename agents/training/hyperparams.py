@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import inspect
 import json
+import math
 from typing import Any
 
 from agents.rl.loading import algo_class
@@ -83,10 +84,82 @@ NOT_HYPERPARAMETERS = (
 """Constructor arguments of the algorithms that the trainer sets itself."""
 
 
+RANGES: dict[str, tuple[type, float | None, float | None, bool]] = {
+    # name: (type, lowest, highest, lowest excluded); None: no bound
+    "learning_rate": (float, 0.0, None, True),
+    "gamma": (float, 0.0, 1.0, False),
+    "gae_lambda": (float, 0.0, 1.0, False),
+    "clip_range": (float, 0.0, None, True),
+    "clip_range_vf": (float, 0.0, None, True),
+    "ent_coef": (float, 0.0, None, False),
+    "vf_coef": (float, 0.0, None, False),
+    "max_grad_norm": (float, 0.0, None, True),
+    "target_kl": (float, 0.0, None, True),
+    "tau": (float, 0.0, 1.0, True),
+    "exploration_fraction": (float, 0.0, 1.0, False),
+    "exploration_initial_eps": (float, 0.0, 1.0, False),
+    "exploration_final_eps": (float, 0.0, 1.0, False),
+    "n_steps": (int, 1, None, False),
+    "batch_size": (int, 2, None, False),
+    "n_epochs": (int, 1, None, False),
+    "buffer_size": (int, 1, None, False),
+    "learning_starts": (int, 0, None, False),
+    "train_freq": (int, 1, None, False),
+    "gradient_steps": (int, -1, None, False),
+    "target_update_interval": (int, 1, None, False),
+    "stats_window_size": (int, 1, None, False),
+    "sde_sample_freq": (int, -1, None, False),
+    "normalize_advantage": (bool, None, None, False),
+    "use_sde": (bool, None, None, False),
+    "optimize_memory_usage": (bool, None, None, False),
+    "policy_kwargs": (dict, None, None, False),
+}
+"""The type and range of every hyperparameter ``--hp`` may set (stable-baselines3's meaning:
+rates and coefficients > 0 or >= 0, discounts and fractions in [0, 1], sizes and counts integers
+>= 1, ``batch_size`` >= 2 as PPO normalises advantages over a batch; ``gradient_steps`` -1 means
+as many as env steps). ``clip_range_vf`` and ``target_kl`` may
+also be null (off)."""
+NULLABLE = ("clip_range_vf", "target_kl")
+
+
+def check_hyperparameter(key: str, value: Any) -> Any:
+    """``value`` if it has the type and lies in the range of hyperparameter ``key`` (:data:`RANGES`).
+
+    :raises ValueError: naming the key, what it expects and what it got
+    """
+    if key not in RANGES:
+        raise ValueError(f"{key}: cannot be set with --hp (a class or object, not a JSON value)")
+    kind, low, high, open_low = RANGES[key]
+    if value is None and key in NULLABLE:
+        return value
+    if kind in (bool, dict):
+        if not isinstance(value, kind):
+            raise ValueError(
+                f"{key}: expected {'true or false' if kind is bool else 'a JSON object'}, got {value!r}"
+            )
+        return value
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float))
+        or (kind is int and not isinstance(value, int))
+    ):
+        expected = "an integer" if kind is int else "a number"
+        raise ValueError(f"{key}: expected {expected}, got {value!r}")
+    if not math.isfinite(value):
+        raise ValueError(f"{key}: expected a finite number, got {value!r}")
+    if low is not None and (value <= low if open_low else value < low) or high is not None and value > high:
+        bounds = f"{'(' if open_low else '['}{low:g}, {'∞)' if high is None else f'{high:g}]'}"
+        raise ValueError(
+            f"{key}: expected {'an integer' if kind is int else 'a number'} in {bounds}, got {value!r}"
+        )
+    return kind(value)
+
+
 def hyperparams(algo: str, overrides: list[str]) -> dict:
     """The defaults of ``algo`` with ``KEY=VALUE`` overrides (VALUE is JSON, else a string).
 
-    :raises ValueError: a malformed item or an unknown key, naming it
+    :raises ValueError: a malformed item, an unknown key, or a value of the wrong type or outside
+        its range (:func:`check_hyperparameter`), naming it
     """
     hp = copy.deepcopy(DEFAULT_HYPERPARAMS[algo])
     parameters = inspect.signature(algo_class(algo).__init__).parameters
@@ -108,11 +181,7 @@ def hyperparams(algo: str, overrides: list[str]) -> dict:
             raise ValueError(f"{key!r} is not a {algo} hyperparameter; expected one of {sorted(allowed)}")
         else:
             default = hp.get(key, parameters[key].default)
-            if _is_number(default) and isinstance(value, str):  # not JSON: a word where a number goes
+            if isinstance(default, (int, float)) and not isinstance(default, bool) and isinstance(value, str):
                 raise ValueError(f"{key}: expected a number like its default {default!r}, got {text!r}")
-            hp[key] = value
+            hp[key] = check_hyperparameter(key, value)
     return hp
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)

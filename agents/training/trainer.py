@@ -305,8 +305,8 @@ def export_run(out: Path, dst: Path, algo: str) -> None:
     if (out / "evaluations.json").is_file():  # the learning curve, to plot the shipped models together
         config["evaluations"] = json.loads((out / "evaluations.json").read_text())["evaluations"]
     write_json(dst.with_suffix(".json"), config)
-    if (out / "learning_curve.png").is_file():
+    written = [dst.with_suffix(".json").name]
+    if (out / "learning_curve.png").is_file():  # none without validations (--eval-freq 0)
         shutil.copyfile(out / "learning_curve.png", dst.with_suffix(".png"))
-    print(
-        f"Exported {dst} ({dst.stat().st_size / 1024:.0f} kB), {dst.with_suffix('.json').name}, {dst.with_suffix('.png').name}"
-    )
+        written.append(dst.with_suffix(".png").name)
+    print(f"Exported {dst} ({dst.stat().st_size / 1024:.0f} kB), {', '.join(written)}")
