@@ -144,6 +144,7 @@ class _Recording:
             raise ValueError(
                 f"{path}: not a CommonRoad scenario file ({type(error).__name__}: {error})"
             ) from None
+        _check_finite(path, scenario, problems)
         return cls(path, scenario, problems)
 
     def problems(self) -> list:
@@ -173,7 +174,7 @@ class _Recording:
         lane = self.lane_at(state.position)
         goal = problem.goal.state_list[0]
         center = getattr(getattr(goal, "position", None), "center", None)
-        target = None if center is None else self.lane_at(np.array([center.x, center.y]))
+        target = None if center is None else self.lane_at(_point(center))
         if lane is None or target is None or target == lane:
             return None
         self._check_neighbours(lane, target, who)
@@ -294,6 +295,32 @@ class _Recording:
         return stays
 
 
+def _check_finite(path: Path, scenario, problems) -> None:
+    """Every lanelet vertex, recorded position and speed must be a finite number (shapely's
+    queries fail on a NaN with an empty message): a ValueError naming the file and what holds it."""
+    for lanelet in scenario.lanelet_network.lanelets:
+        for side in ("left_vertices", "right_vertices", "center_vertices"):
+            if not np.isfinite(getattr(lanelet, side)).all():
+                raise ValueError(
+                    f"{path}: lanelet {lanelet.lanelet_id}: a {side.split('_')[0]} bound vertex is not a finite number"
+                )
+    owners = [(f"vehicle {o.obstacle_id}", _states(o)) for o in scenario.dynamic_obstacles]
+    owners += [
+        (f"planning problem {p.planning_problem_id}", [p.initial_state])
+        for p in problems.planning_problem_dict.values()
+    ]
+    for who, states in owners:
+        for state in states:
+            values = np.append(
+                np.asarray(state.position, dtype=float).ravel(), float(getattr(state, "velocity", 0.0))
+            )
+            if not np.isfinite(values).all():
+                raise ValueError(
+                    f"{path}: {who}: its state at time step {state.time_step} is not finite "
+                    f"(position {np.asarray(state.position).tolist()}, velocity {getattr(state, 'velocity', None)})"
+                )
+
+
 def _states(obstacle) -> list:
     """An obstacle's recorded states, the initial one first."""
     prediction = obstacle.prediction
@@ -320,6 +347,11 @@ def _project(centre: np.ndarray, point) -> tuple[float, float]:
     cross = segments[i, 0] * rel[i, 1] - segments[i, 1] * rel[i, 0]
     arc = float(np.sum(lengths[:i]) + s[i] * lengths[i])
     return arc, float(math.copysign(distance[i], cross))
+
+
+def _point(centre) -> np.ndarray:
+    """A shape's centre as ``[x, y]``: commonroad-io 2025+ gives a point object, 2024 an array."""
+    return np.array([centre.x, centre.y]) if hasattr(centre, "x") else np.asarray(centre, dtype=float)
 
 
 def _speed(velocity: float) -> float:

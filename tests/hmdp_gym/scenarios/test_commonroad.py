@@ -163,3 +163,16 @@ def test_lanes_that_are_not_neighbours_are_named_with_the_vehicle(tmp_path):
     with pytest.raises(ValueError, match=rf"{re.escape(str(path))}: vehicle 394 moves from lanelets \[35, 26\] "
                        r"to lanelets \[33, 27\], which are not neighbouring lanes"):  # fmt: skip
         from_commonroad(path)
+
+
+def test_a_file_with_a_nan_coordinate_names_the_file_and_the_vehicle(tmp_path):
+    text = FILES["USA_US101-3_1_T-1"].read_text()
+    start = text.index("<x>", text.index("<trajectory>", text.index('<obstacle id="302">')))
+    start = text.index("<x>", start + 1)
+    path = tmp_path / "nan.xml"
+    path.write_text(text[: start + 3] + "nan" + text[text.index("</x>", start) :])
+    with pytest.raises(
+        ValueError,
+        match=rf"^{re.escape(str(path))}: vehicle 302: its state at time step 2 is not finite \(position \[nan, ",
+    ):
+        from_commonroad(path)
