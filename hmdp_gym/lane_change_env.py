@@ -330,4 +330,3 @@ class LaneChangeEnv(LowLevel, AbstractEnv):
             self._renderer.close()
             self._renderer = None
         super().close()
-

@@ -129,6 +129,12 @@ def _episodes(parser: argparse.ArgumentParser) -> None:
         default=AFTER_GOAL_DEFAULT,
         help=f"at the goal: idm (post-goal window, ego on IDM), terminate or agent (default: {AFTER_GOAL_DEFAULT})",
     )
+    group.add_argument(
+        "--crime",
+        action="store_true",
+        help="also compute commonroad-crime's criticality measures (time headway, required deceleration, "
+        "PET, TET/TIT, TTC) on each episode exported to CommonRoad (pip install 'hmdp-gym[crime]')",
+    )
 
 
 def _output(parser: argparse.ArgumentParser) -> None:
@@ -155,6 +161,12 @@ def _output(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="SUITE/SETTING/INDEX",
         help="episode shown in plots/timeline.png (default: the most critical one)",
+    )
+    group.add_argument(
+        "--export-commonroad",
+        default=None,
+        metavar="DIR",
+        help="write every episode run as a CommonRoad scenario file into DIR (needs commonroad-io)",
     )
     group.add_argument("--no-plots", action="store_true", help="skip plots/*.png")
     group.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -291,6 +303,8 @@ def _plan(parser, args, setup: Setup):
         args.after_goal,
         setup.models,
         setup.options,
+        args.crime,
+        None if setup.export_dir is None else str(setup.export_dir),
     )
     episodes_file = setup.out / EPISODES_FILE
     if args.overwrite:

@@ -145,6 +145,54 @@ DECISION_TIME = Column(
     ("decision_time_mean_ms", "decision_time_p99_ms"),
     "wall-clock time the agent took per decision on this machine: mean and 99th percentile",
 )
+SCORE = Column(
+    "score (nuPlan-style)",
+    lambda r: number(r["score_mean"], 3),
+    ("score_mean",),
+    "closed-loop score in nuPlan's style, mean over episodes, each in [0, 1]: "
+    "(no at-fault collision) x (progress >= 0.2) x (5 progress + 5 TTC-within-bound + 2 comfortable) / 12, "
+    "where progress = 2.8 s (the quickest lane change) / time to goal, capped at 1, 0 without the goal; "
+    "TTC within bound = the episode's smallest TTC is at least 0.95 s (or never defined); comfortable = "
+    "max |longitudinal jerk| <= 4.13 m/s³ and max |lateral acceleration| <= 4.89 m/s² (nuPlan's thresholds; "
+    "nuPlan's drivable-area, direction and speed-limit terms do not apply on this road; agents/evaluation/score.py)",
+)
+CRIME_TTC = Column(
+    "TTC, CriMe [s] median / worst",
+    lambda r: f"{number(r['crime_ttc_min_median'])} / {number(r['crime_ttc_min_worst'])}",
+    ("crime_ttc_min_median", "crime_ttc_min_worst"),
+    "commonroad-crime's time-to-collision (constant accelerations, every vehicle, every 0.1 s) on the episode "
+    "exported to CommonRoad: each episode's smallest, median over episodes (∞: never closing) and the smallest of all",
+)
+CRIME_THW = Column(
+    "time headway, CriMe [s] median / worst",
+    lambda r: f"{number(r['crime_thw_min_median'])} / {number(r['crime_thw_min_worst'])}",
+    ("crime_thw_min_median", "crime_thw_min_worst"),
+    "commonroad-crime's time headway to the vehicle ahead in the ego's lanelet, at every decision: each episode's "
+    "smallest, median over episodes (∞: nothing ahead) and the smallest of all",
+)
+CRIME_DECELERATION = Column(
+    "required deceleration, CriMe [m/s²] mean / worst",
+    lambda r: (
+        f"{number(r['crime_required_deceleration_max_mean'])} / {number(r['crime_required_deceleration_max_worst'])}"
+    ),
+    ("crime_required_deceleration_max_mean", "crime_required_deceleration_max_worst"),
+    "commonroad-crime's required longitudinal deceleration to avoid a crash (a_long_req), at every decision: each "
+    "episode's largest, mean over episodes and the largest of all",
+)
+CRIME_EXPOSURE = Column(
+    "TET [s] / TIT [s²], CriMe, mean",
+    lambda r: f"{number(r['crime_tet_mean'])} / {number(r['crime_tit_mean'])}",
+    ("crime_tet_mean", "crime_tit_mean"),
+    "commonroad-crime's time exposed to a TTC at or below τ = 2 s (TET) and the TTC shortfall below τ integrated "
+    "over time (TIT), for the worst vehicle of each episode, mean over episodes",
+)
+CRIME_PET = Column(
+    "PET, CriMe [s] worst",
+    lambda r: number(r["crime_pet_min_worst"]),
+    ("crime_episodes", "crime_pet_min_worst"),
+    "commonroad-crime's post-encroachment time, smallest of all; crime defines it at intersections only, so on "
+    "this road it is ∞ (–)",
+)
 WORST_TTC = Column(
     "min TTC [s] worst",
     lambda r: number(r["min_ttc_worst"]),
@@ -167,9 +215,25 @@ SUMMARY_COLUMNS = [
     ABORTS,
     JERK,
     COST,
+    SCORE,
+    CRIME_TTC,
+    CRIME_THW,
+    CRIME_DECELERATION,
+    CRIME_EXPOSURE,
+    CRIME_PET,
     DECISION_TIME,
 ]
-SETTING_COLUMNS = [AGENT, SETTING, EPISODES, COLLISIONS, COLLISION_RATE, SUCCESS, TIME_TO_GOAL, WORST_TTC]
+SETTING_COLUMNS = [
+    AGENT,
+    SETTING,
+    EPISODES,
+    COLLISIONS,
+    COLLISION_RATE,
+    SUCCESS,
+    TIME_TO_GOAL,
+    WORST_TTC,
+    SCORE,
+]
 
 
 def _percent(row: dict, key: str) -> str:
@@ -230,6 +294,18 @@ EPISODE_METRICS = {
     "min_gap_Ob": "smallest bumper gap [m] to Ob, the nearest vehicle behind in the target lane, while the ego overlaps that lane",
 }
 """Every metric of an episode (``info["metrics"]``), in plain words with its unit."""
+
+CRIME_MEASURES = {
+    "crime_ttc_min": "commonroad-crime's smallest time-to-collision [s] of the episode exported to CommonRoad",
+    "crime_thw_min": "commonroad-crime's smallest time headway [s], at the decisions",
+    "crime_required_deceleration_max": "commonroad-crime's largest required longitudinal deceleration [m/s²], at the decisions",
+    "crime_pet_min": "commonroad-crime's post-encroachment time [s]; none: crime defines it at intersections only",
+    "crime_tet": "commonroad-crime's time exposed to a TTC <= 2 s [s], worst vehicle",
+    "crime_tit": "commonroad-crime's time-integrated TTC shortfall below 2 s [s²], worst vehicle",
+    "crime_undefined": "evaluations commonroad-crime could not make (the ego on no lanelet, say): undefined",
+}
+"""commonroad-crime's measures of an episode (``record["crime"]`` with ``hmdp-benchmark --crime``:
+:mod:`agents.evaluation.criticality`), in plain words with their units."""
 
 
 def glossary() -> dict[str, str]:

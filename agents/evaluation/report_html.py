@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from agents.evaluation.columns import (
+    CRIME_MEASURES,
     EPISODE_METRICS,
     SETTING_COLUMNS,
     SUMMARY_COLUMNS,
@@ -219,6 +220,8 @@ def write_report(
             "Glossary",
             "<h3>Columns</h3>" + _definitions(glossary(), "glossary-columns")
             + "<h3>Metrics of an episode (episodes.jsonl)</h3>" + _definitions(EPISODE_METRICS, "glossary-metrics")
+            + ("<h3>commonroad-crime's measures of an episode (episodes.jsonl, crime; --crime)</h3>"
+               + _definitions(CRIME_MEASURES, "glossary-crime") if any("crime" in r for r in records) else "")
             + "<h3>Vehicles and modes</h3>" + _definitions(ROLES_AND_MODES, "glossary-words"),
         ),
         ("provenance", "Provenance", _provenance(run, versions)),

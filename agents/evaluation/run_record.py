@@ -2,7 +2,7 @@
 
 **The resume rule.** Every episode in ``episodes.jsonl`` was run with the same resume-invariant
 arguments (:data:`RESUME_KEYS`: ``--seed``, ``--low-level``, ``--after-goal``, ``--model``,
-``--agent-kwargs`` and the file behind each scenario-file name); ``--resume`` with a different one is refused. Any
+``--agent-kwargs``, ``--crime`` and the file behind each scenario-file name); ``--resume`` with a different one is refused. Any
 other argument may change on resume: other ``--agents``, ``--suite``, ``--settings`` or more
 ``--episodes`` add their missing episodes to the file, and the summary covers every episode in
 the file. ``run.json`` records each invocation (command, commit, what it planned and ran).
@@ -22,17 +22,19 @@ from agents.evaluation import provenance
 from agents.evaluation.store import RUN_FILE
 from agents.evaluation.tasks import EPISODE_SEED_RULE
 
-RESUME_KEYS = ("seed", "low_level", "after_goal", "model", "agent_kwargs")
+RESUME_KEYS = ("seed", "low_level", "after_goal", "model", "agent_kwargs", "crime")
 """Arguments every episode of an output shares: a resumed run must repeat them."""
 REPEATED_KEYS = ("model", "agent_kwargs")
 """Resume-invariant arguments given as repeated items: compared as sorted lists."""
 
 
 def invariant_arguments(args: argparse.Namespace) -> dict:
-    """The resume-invariant arguments of a command line (repeated items sorted)."""
+    """The resume-invariant arguments of a command line (repeated items sorted; a flag not given
+    is None, as in a record written before it existed)."""
     values = {key: getattr(args, key) for key in RESUME_KEYS}
     for key in REPEATED_KEYS:
         values[key] = sorted(values[key]) if values[key] else None
+    values["crime"] = values["crime"] or None
     return values
 
 

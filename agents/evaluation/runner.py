@@ -18,8 +18,10 @@ import gymnasium as gym
 
 import hmdp_gym
 from agents import agent_spec, make_agent
+from agents.evaluation.commonroad_out import task_outputs
 from agents.evaluation.rollout import Episode, run_episode
 from agents.evaluation.tasks import EpisodeTask, env_config
+from hmdp_gym.recording import RecordTrajectories
 
 _AGENT_CACHE: dict[tuple[str, str | None, str | None], Any] = {}
 
@@ -62,6 +64,8 @@ def play(
     """
     config = env_config(task)
     env = gym.make(hmdp_gym.ENV_ID, config=config, render_mode=render_mode)
+    if task.crime or task.export_dir:
+        env = RecordTrajectories(env)
     if on_env is not None:
         on_env(env)
     agent = agent_for(task, env)
@@ -86,6 +90,8 @@ def play(
     ):  # what a scenario says of itself (recorded traffic: its reference)
         if isinstance(config["scenario"], dict) and key in config["scenario"]:
             record[key] = config["scenario"][key]
+    if isinstance(env, RecordTrajectories):
+        record.update(task_outputs(task, env.recording))
     return record, episode, env
 
 

@@ -13,6 +13,7 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 
 from agents import AGENT_NAMES
+from agents.evaluation.score import episode_score
 from agents.evaluation.tasks import SUITES
 from hmdp_gym import scenarios
 from hmdp_gym.metrics import COLLISION_PHASES
@@ -108,6 +109,7 @@ def summarise(records: Sequence[dict], by: Sequence[str] = ("agent", "suite")) -
             max_lateral_acceleration_mean=_mean(m["max_lateral_acceleration"] for m in metrics),
             mean_speed=_mean(m["mean_speed"] for m in metrics),
             cost_mean=_mean(m["cost"] for m in metrics),
+            score_mean=_mean(episode_score(m) for m in metrics),
             decision_time_mean_ms=1e3 * float(np.mean(times)) if times else None,
             decision_time_p99_ms=1e3 * float(np.percentile(times, 99)) if times else None,
         )
@@ -123,8 +125,31 @@ def summarise(records: Sequence[dict], by: Sequence[str] = ("agent", "suite")) -
         }
         for key, values in spread.items():
             row[f"{key}_std"] = _std(values)
+        row.update(_crime_statistics([r["crime"] for r in members if "crime" in r]))
         rows.append(row)
     return rows
+
+
+def _crime_statistics(measures: Sequence[dict]) -> dict:
+    """commonroad-crime's measures over the episodes that have them (``--crime``); none without."""
+    if not measures:
+        return {}
+    column = {key: [m[key] for m in measures] for key in measures[0]}
+    return {
+        "crime_episodes": len(measures),
+        "crime_ttc_min_median": _median_with_inf(column["crime_ttc_min"]),
+        "crime_ttc_min_worst": _min(column["crime_ttc_min"]),
+        "crime_thw_min_median": _median_with_inf(column["crime_thw_min"]),
+        "crime_thw_min_worst": _min(column["crime_thw_min"]),
+        "crime_required_deceleration_max_mean": _mean(column["crime_required_deceleration_max"]),
+        "crime_required_deceleration_max_worst": max(
+            _finite(column["crime_required_deceleration_max"]), default=None
+        ),
+        "crime_pet_min_worst": _min(column["crime_pet_min"]),
+        "crime_tet_mean": _mean(column["crime_tet"]),
+        "crime_tit_mean": _mean(column["crime_tit"]),
+        "crime_undefined_total": sum(column["crime_undefined"]),
+    }
 
 
 def phase_column(phase: str) -> str:

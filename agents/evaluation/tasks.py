@@ -64,6 +64,8 @@ class EpisodeTask:
     :param agent_kwargs: the agent's keyword arguments as JSON (``--agent-kwargs``), None for none
     :param agent_target: ``module:Class`` of an agent from outside the package (an installed or a
         ``module:Class`` one), so that a helper process builds it without looking the name up again
+    :param crime: compute commonroad-crime's measures on the episode's CommonRoad export
+    :param export_dir: write the episode as a CommonRoad file into this folder
     """
 
     agent: str
@@ -77,6 +79,8 @@ class EpisodeTask:
     model_path: str | None = None
     agent_kwargs: str | None = None
     agent_target: str | None = None
+    crime: bool = False
+    export_dir: str | None = None
 
     @property
     def key(self) -> str:
@@ -166,12 +170,15 @@ def plan_tasks(
     after_goal: str = AFTER_GOAL_DEFAULT,
     models: dict[str, str] | None = None,
     agents_options: dict[str, AgentOptions] | None = None,
+    crime: bool = False,
+    export_dir: str | None = None,
 ) -> list[EpisodeTask]:
     """Every (agent, suite, setting, index) to run, ordered so that all agents advance together.
 
     :param suites: suite -> its settings (``"file"`` -> file stems, paths in ``files``)
     :param models: RL agent -> model file, for agents not using their shipped model
     :param agents_options: agent -> its keyword arguments and outside target
+    :param crime, export_dir: commonroad-crime's measures, CommonRoad files of the episodes (:class:`EpisodeTask`)
     """
     tasks = []
     for suite, settings in suites.items():
@@ -194,6 +201,8 @@ def plan_tasks(
                             model_path=(models or {}).get(agent),
                             agent_kwargs=options.kwargs,
                             agent_target=options.target,
+                            crime=crime,
+                            export_dir=export_dir,
                         )
                     )
     return tasks

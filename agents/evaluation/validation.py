@@ -42,6 +42,7 @@ class Setup:
     skipped: list[tuple[str, str]]
     models: dict[str, str]
     options: dict[str, AgentOptions] = field(default_factory=dict)
+    export_dir: Path | None = None
     """Agent -> its ``--agent-kwargs`` and, for an agent from outside the package, its ``module:Class``."""
 
     def outside_targets(self) -> list[str]:
@@ -174,6 +175,19 @@ def _check_execution(parser: argparse.ArgumentParser, args: argparse.Namespace) 
         parser.error(f"--timeline-episode: expected SUITE/SETTING/INDEX, got {args.timeline_episode!r}")
 
 
+def _check_commonroad_out(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Path | None:
+    """``--export-commonroad DIR`` (a writable folder) and ``--crime`` need commonroad-io, and
+    ``--crime`` commonroad-crime: installed, or an error saying how to install it."""
+    if (args.export_commonroad or args.crime) and importlib.util.find_spec("commonroad") is None:
+        option = "--export-commonroad" if args.export_commonroad else "--crime"
+        parser.error(f"{option}: needs commonroad-io: pip install 'hmdp-gym[commonroad]'")
+    if args.crime and importlib.util.find_spec("commonroad_crime") is None:
+        parser.error("--crime: commonroad-crime is not installed: pip install 'hmdp-gym[crime]'")
+    if args.export_commonroad is None:
+        return None
+    return arguments.writable_directory(parser, "--export-commonroad", Path(args.export_commonroad)).resolve()
+
+
 def _check_out(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Path:
     out = arguments.writable_directory(parser, "--out", Path(args.out))
     episodes_file = out / EPISODES_FILE
@@ -274,6 +288,7 @@ def check_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -
         if name in kwargs or name in targets
     }
     workers = _check_workers(parser, args, _episodes_planned(args, agents, suites))
+    export_dir = _check_commonroad_out(parser, args)
     return Setup(
         agents=agents,
         suites=suites,
@@ -283,6 +298,7 @@ def check_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -
         skipped=[],
         models=models,
         options=options,
+        export_dir=export_dir,
     )
 
 

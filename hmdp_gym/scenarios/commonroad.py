@@ -86,6 +86,44 @@ def from_commonroad(path: str | Path) -> list[dict]:
 
 
 @dataclass
+class RecordedRoad:
+    """Where a situation of :func:`from_commonroad` lies in its file: the file's scenario and
+    planning problems, the centre lines of the ego's lane and of the target lane ``(points, 2)`` [m],
+    the target lane's lanelets, and the recording step at which the situation starts."""
+
+    scenario: object
+    problems: object
+    lane_centre: np.ndarray
+    target_centre: np.ndarray
+    target_lanelets: list[int]
+    start_step: int
+
+
+def recorded_road(path: str | Path, name: str) -> RecordedRoad:
+    """The road of situation ``name`` (``<file stem>/<id>``) of the CommonRoad file ``path``.
+
+    :raises ValueError: the file has no such situation
+    """
+    recording = _Recording.read(Path(path))
+    for problem in recording.problems():
+        recording.problem_situation(problem)
+    for obstacle in recording.scenario.dynamic_obstacles:
+        recording.vehicle_situation(obstacle)
+    if name not in recording.placed:
+        raise ValueError(f"{path}: no situation {name!r}, expected one of {sorted(recording.placed)}")
+    lane, target, start = recording.placed[name]
+    lanes = recording.lanes
+    return RecordedRoad(
+        recording.scenario,
+        recording._problems,
+        lanes.centres[lane],
+        lanes.centres[target],
+        lanes.ids[target],
+        start,
+    )
+
+
+@dataclass
 class _Lanes:
     """Lanelets chained by successors: ``of[lanelet id]`` is its lane, ``ids[lane]`` its lanelets."""
 
@@ -128,6 +166,7 @@ class _Recording:
         self._problems = problems
         self.lanes = _Lanes.build(scenario.lanelet_network)
         self.dt = float(scenario.dt)
+        self.placed: dict[str, tuple[int, int, int]] = {}  # situation name -> (lane, target, start step)
         self.end_step = (
             max(_final_step(o) for o in scenario.dynamic_obstacles) if scenario.dynamic_obstacles else 0
         )
@@ -157,7 +196,7 @@ class _Recording:
         lanes = sorted({self.lanes.of[i] for i in found if i in self.lanes.of})
         if len(lanes) <= 1:
             return lanes[0] if lanes else None
-        return min(lanes, key=lambda lane: abs(_project(self.lanes.centres[lane], position)[1]))
+        return min(lanes, key=lambda lane: abs(project_on(self.lanes.centres[lane], position)[1]))
 
     def _check_neighbours(self, a: int, b: int, who: str) -> None:
         if (a, b) not in self.lanes.neighbours:
@@ -187,7 +226,7 @@ class _Recording:
                 round((steps.end - start) * self.dt, 10),
             ],
         }
-        ego = {"x": _project(self.lanes.centres[lane], state.position)[0], "speed": _speed(state.velocity)}
+        ego = {"x": project_on(self.lanes.centres[lane], state.position)[0], "speed": _speed(state.velocity)}
         return self._situation(
             str(problem.planning_problem_id), who, ego, lane, target, start, None, reference
         )
@@ -219,7 +258,7 @@ class _Recording:
             for key, k in zip(("start", "crossing", "end"), (change[0], crossing, change[1]), strict=True)
         }
         reference["recording_start"] = round(start * self.dt, 10)
-        ego = {"x": _project(self.lanes.centres[lane], state.position)[0], "speed": _speed(state.velocity)}
+        ego = {"x": project_on(self.lanes.centres[lane], state.position)[0], "speed": _speed(state.velocity)}
         return self._situation(
             str(obstacle.obstacle_id), who, ego, lane, target, start, obstacle.obstacle_id, reference
         )
@@ -228,10 +267,10 @@ class _Recording:
         """(start, end) sample indices of the lane change (end None if after the recording), or None
         if it began before the recording."""
         centre = self.lanes.centres[lane]
-        offsets = np.array([_project(centre, s.position)[1] for s in states])
+        offsets = np.array([project_on(centre, s.position)[1] for s in states])
         toward = math.copysign(1.0, offsets[crossing])  # the side the target lane lies on
         d = offsets * toward
-        width = d[crossing] + abs(_project(self.lanes.centres[target], states[crossing].position)[1])
+        width = d[crossing] + abs(project_on(self.lanes.centres[target], states[crossing].position)[1])
         if d[0] > BAND * width:
             return None
         before = [k for k in range(crossing) if d[k] <= BAND * width]
@@ -240,6 +279,7 @@ class _Recording:
 
     def _situation(self, ident, who, ego, lane, target, start, skip, reference) -> dict:
         """The scenario dict of a situation from recording step ``start`` to the recording's end."""
+        self.placed[f"{self.path.stem}/{ident}"] = (lane, target, start)
         vehicles = []
         for obstacle in self.scenario.dynamic_obstacles:
             if obstacle.obstacle_id != skip:
@@ -261,7 +301,7 @@ class _Recording:
     def _side(self, lane: int, target: int) -> float:
         """> 0 if ``target`` lies to the left of ``lane``."""
         centre = self.lanes.centres[lane]
-        return _project(centre, self.lanes.centres[target][len(self.lanes.centres[target]) // 2])[1]
+        return project_on(centre, self.lanes.centres[target][len(self.lanes.centres[target]) // 2])[1]
 
     def _replayed(self, obstacle, lane: int, target: int, start: int) -> list[dict]:
         """The obstacle's stays in the two lanes from step ``start`` on, as replay vehicles."""
@@ -272,7 +312,7 @@ class _Recording:
         samples = [
             [
                 round((int(s.time_step) - start) * self.dt, 10),
-                _project(centre, s.position)[0],
+                project_on(centre, s.position)[0],
                 _speed(s.velocity),
             ]
             for s in states
@@ -334,7 +374,7 @@ def _final_step(obstacle) -> int:
     return int(prediction.final_time_step if prediction is not None else obstacle.initial_state.time_step)
 
 
-def _project(centre: np.ndarray, point) -> tuple[float, float]:
+def project_on(centre: np.ndarray, point) -> tuple[float, float]:
     """(arc length [m], signed lateral offset [m], > 0 to the left) of a point on a centre line."""
     point = np.asarray(point, dtype=float)
     segments = np.diff(centre, axis=0)

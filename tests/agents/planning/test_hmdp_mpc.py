@@ -185,9 +185,11 @@ def test_nan_observation_raises_a_clear_error():
     obs, info = env.reset(seed=0)
     obs = obs.copy()
     obs[14] = np.nan
-    for name in ("hmdp-mpc", "rule-based"):
+    for name in ("hmdp-mpc", "rule-based"):  # the one input check of every agent
         agent = make_agent(name, env)
-        with pytest.raises(ValueError, match=r"observation\[14\]"):
+        with pytest.raises(
+            ValueError, match=r"^obs\[14\] \(vehicle 0 dy\): expected a finite number, got nan$"
+        ):
             agent.act(obs, info)
 
 

@@ -1,0 +1,181 @@
+"""Episodes out as CommonRoad files: commonroad-io reads them back and draws them; recorded
+situations keep their file's road, ids and time steps."""
+
+from __future__ import annotations
+
+import json
+
+import gymnasium as gym
+import matplotlib
+import numpy as np
+import pytest
+
+pytest.importorskip("commonroad")
+matplotlib.use("Agg")
+
+from commonroad.common.file_reader import CommonRoadFileReader  # noqa: E402
+from commonroad.visualization.mp_renderer import MPRenderer  # noqa: E402
+
+import hmdp_gym  # noqa: E402
+from agents import make_agent  # noqa: E402
+from agents.evaluation.cli import main  # noqa: E402
+from agents.evaluation.commonroad_out import export_episode  # noqa: E402
+from hmdp_gym.recording import RecordTrajectories  # noqa: E402
+from hmdp_gym.scenarios import real_situations  # noqa: E402
+from hmdp_gym.scenarios.commonroad import DATA_DIR  # noqa: E402
+from hmdp_gym.scenarios.commonroad_export import to_commonroad  # noqa: E402
+
+PRECISION = 1e-3  # [m]: the writer keeps 4 decimals
+
+
+def _read(path):
+    return CommonRoadFileReader(str(path)).open()
+
+
+def test_an_episode_is_read_back_with_every_trajectory_and_drawn(tmp_path):
+    env = RecordTrajectories(
+        gym.make(hmdp_gym.ENV_ID, config={"scenario": "random", "traffic_settings": ["medium-calm-stopped"]})
+    )
+    path = tmp_path / "episode.xml"
+    episode, ids = export_episode(env, make_agent("rule-based", env), 4, path)
+    recording = env.recording
+    scenario, problems = _read(path)
+    assert {o.obstacle_id for o in scenario.dynamic_obstacles} == set(ids.values())
+    ego = scenario.obstacle_by_id(ids["ego"])
+    assert (
+        ego.prediction.final_time_step
+        == recording.steps - 1
+        == round(episode.metrics["duration"] / recording.dt)
+    )
+    for k in (0, recording.steps // 2, recording.steps - 1):
+        x, lat, heading, speed = recording.ego[k]
+        state = ego.state_at_time(k)
+        assert np.allclose(state.position, [x, lat], atol=PRECISION) and state.velocity == pytest.approx(
+            speed, abs=1e-3
+        )
+    for name, steps in recording.vehicles.items():
+        obstacle = scenario.obstacle_by_id(ids[name])
+        k = max(steps)
+        assert np.allclose(
+            obstacle.state_at_time(k).position,
+            [steps[k][0], steps[k][1] * recording.lane_width],
+            atol=PRECISION,
+        )
+        assert (obstacle.obstacle_shape.length, obstacle.obstacle_shape.width) == pytest.approx(
+            recording.sizes[name]
+        )
+    (problem,) = problems.planning_problem_dict.values()
+    assert problem.initial_state.time_step == 0 and np.allclose(
+        problem.initial_state.position, recording.ego[0][:2], atol=PRECISION
+    )
+    assert problem.goal.lanelets_of_goal_position == {0: [2]}  # the target (left) lane
+    assert {lanelet.lanelet_id for lanelet in scenario.lanelet_network.lanelets} == {1, 2}
+    renderer = MPRenderer(figsize=(12, 3))
+    renderer.draw_params.time_begin = recording.steps // 2
+    scenario.draw(renderer)
+    problems.draw(renderer)
+    png = tmp_path / "episode.png"
+    renderer.render(filename=str(png))
+    image = matplotlib.pyplot.imread(png)
+    assert (
+        image.shape[1] > 300 and len(np.unique(image.reshape(-1, image.shape[-1]), axis=0)) > 10
+    )  # drawn, not blank
+
+
+@pytest.mark.parametrize("name", ["USA_US101-3_1_T-1/394", "USA_US101-3_1_T-1/396"])
+def test_a_recorded_situation_keeps_its_road_ids_and_time_steps(name, tmp_path):
+    situation = next(s for s in real_situations() if s["name"] == name)
+    source = DATA_DIR / f"{name.partition('/')[0]}.xml"
+    original, original_problems = _read(source)
+    env = RecordTrajectories(gym.make(hmdp_gym.ENV_ID, config={"scenario": situation}))
+    _, ids = export_episode(
+        env, make_agent("rule-based", env), 0, tmp_path / "situation.xml", recorded_from=source
+    )
+    scenario, problems = _read(tmp_path / "situation.xml")
+    assert {x.lanelet_id for x in scenario.lanelet_network.lanelets} == {
+        x.lanelet_id for x in original.lanelet_network.lanelets
+    }
+    assert str(scenario.scenario_id) == str(original.scenario_id)
+    start = round(situation["reference"]["recording_start"] / original.dt)
+    recorded = {str(o.obstacle_id): o for o in original.dynamic_obstacles}
+    for vehicle, obstacle_id in ids.items():
+        if vehicle == "ego" or "#" in vehicle:
+            continue
+        assert obstacle_id == int(vehicle) and vehicle in recorded  # the recording's own ids
+        exported = scenario.obstacle_by_id(obstacle_id)
+        k = exported.initial_state.time_step
+        assert k >= start  # the recording's time steps
+        # on its lane's centre line, so within a lane of where it was recorded
+        assert (
+            np.linalg.norm(exported.initial_state.position - recorded[vehicle].state_at_time(k).position)
+            < 2.5
+        )
+    ego = scenario.obstacle_by_id(ids["ego"])
+    assert ego.initial_state.time_step == start
+    if name.endswith("/394"):  # a recorded vehicle's change: the ego keeps its id
+        assert ids["ego"] == 394 and 394 not in {
+            o.obstacle_id for o in scenario.dynamic_obstacles if o is not ego
+        }
+        assert (
+            np.linalg.norm(
+                ego.initial_state.position - original.obstacle_by_id(394).state_at_time(start).position
+            )
+            < 2.5
+        )
+    else:  # a planning problem: it is the file's own
+        assert list(problems.planning_problem_dict) == [396]
+        assert (
+            problems.planning_problem_dict[396].goal.state_list[0].time_step
+            == original_problems.planning_problem_dict[396].goal.state_list[0].time_step
+        )
+
+
+def test_a_vehicle_that_leaves_and_comes_back_is_one_obstacle_per_stay(tmp_path):
+    from hmdp_gym.recording import Recording
+
+    recording = Recording(
+        dt=0.1, lane_width=3.8, ego_width=2.5, ego_length=5.0, scenario={"name": "custom", "reference": None}
+    )
+    recording.ego = [(k * 2.0, 0.0, 0.0, 20.0) for k in range(6)]
+    recording.vehicles = {
+        "A": {0: (30.0, 1, 20.0), 1: (32.0, 1, 20.0), 4: (38.0, 1, 20.0), 5: (40.0, 1, 20.0)}
+    }
+    recording.sizes = {"A": (5.0, 2.5)}
+    ids = to_commonroad(recording, tmp_path / "stays.xml")
+    scenario, _ = _read(tmp_path / "stays.xml")
+    assert set(ids) == {"ego", "A", "A#1"}
+    assert scenario.obstacle_by_id(ids["A"]).prediction.final_time_step == 1
+    assert scenario.obstacle_by_id(ids["A#1"]).initial_state.time_step == 4
+
+
+def test_the_benchmark_exports_every_episode(tmp_path):
+    out, xml = tmp_path / "out", tmp_path / "xml"
+    assert main(["--agents", "rule-based", "idm-mobil", "--suite", "paper", "--low-level", "ideal", "--workers", "1",
+                 "--no-plots", "--no-progress", "--out", str(out), "--export-commonroad", str(xml)]) == 0  # fmt: skip
+    records = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+    assert sorted(p.name for p in xml.iterdir()) == [
+        "idm-mobil__paper__paper__0.xml",
+        "rule-based__paper__paper__0.xml",
+    ]
+    for record in records:
+        scenario, _ = _read(record["commonroad_file"])
+        assert len(scenario.dynamic_obstacles) == 4  # the ego, Or, Og and Ob
+
+
+def test_export_into_a_file_is_refused_before_any_episode(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    with pytest.raises(SystemExit) as error:
+        main(
+            [
+                "--agents",
+                "rule-based",
+                "--suite",
+                "paper",
+                "--out",
+                str(tmp_path / "out"),
+                "--export-commonroad",
+                str(blocker),
+            ]
+        )
+    assert error.value.code == 2 and "--export-commonroad: cannot write to" in capsys.readouterr().err
