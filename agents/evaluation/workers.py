@@ -57,7 +57,7 @@ def _helper_init(path: Sequence[str] = ()) -> None:
     """
     import multiprocessing.connection
 
-    sys.path[:0] = [entry for entry in path if entry not in sys.path]
+    sys.path.extend(entry for entry in path if entry not in sys.path)  # after the helper's own entries
     warnings.filterwarnings("ignore")
     parent = multiprocessing.parent_process()
     if parent is None:  # pragma: no cover - not started by multiprocessing
