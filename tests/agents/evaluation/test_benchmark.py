@@ -139,7 +139,8 @@ def test_outputs(reference, small_run):
     assert "| rule-based | adversarial | 2 | 2 (" in md and "collision rate [95% CI]" in md
     assert (
         meta["version"] in md
-        and meta["arguments"] == {"seed": 7, "low_level": "ideal", "after_goal": "idm", "model": None}
+        and meta["arguments"]
+        == {"seed": 7, "low_level": "ideal", "after_goal": "idm", "model": None, "agent_kwargs": None, "crime": None}
         and meta["env_config"]["low_level"] == "ideal"
     )
     (invocation,) = meta["invocations"]
