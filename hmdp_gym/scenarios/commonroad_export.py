@@ -45,6 +45,10 @@ class _Placement:
 
     def __init__(self, lane_width: float, road=None) -> None:
         self.lane_width, self.road = lane_width, road
+        self.side = 1.0  # +1 if the target lane is to the left of the ego's; -1: the env's road is mirrored
+        if road is not None:
+            middle = road.target_centre[len(road.target_centre) // 2]
+            self.side = math.copysign(1.0, project_on(road.lane_centre, middle)[1])
 
     def point(self, x: float, lat: float) -> tuple[np.ndarray, float]:
         """Position ``[x, y]`` [m] and the road's direction there [rad]."""
@@ -59,13 +63,7 @@ class _Placement:
         if self.road is None:
             return heading
         _, angle = _along(self.road.lane_centre, x)
-        return angle + self._side * heading
-
-    @property
-    def _side(self) -> float:
-        """+1 if the target lane is to the left of the ego's lane (else the env's road is mirrored)."""
-        middle = self.road.target_centre[len(self.road.target_centre) // 2]
-        return math.copysign(1.0, project_on(self.road.lane_centre, middle)[1])
+        return angle + self.side * heading
 
 
 def _along(centre: np.ndarray, s: float) -> tuple[np.ndarray, float]:
