@@ -140,7 +140,14 @@ def test_outputs(reference, small_run):
     assert (
         meta["version"] in md
         and meta["arguments"]
-        == {"seed": 7, "low_level": "ideal", "after_goal": "idm", "model": None, "agent_kwargs": None, "crime": None}
+        == {
+            "seed": 7,
+            "low_level": "ideal",
+            "after_goal": "idm",
+            "model": None,
+            "agent_kwargs": None,
+            "crime": None,
+        }
         and meta["env_config"]["low_level"] == "ideal"
     )
     (invocation,) = meta["invocations"]
