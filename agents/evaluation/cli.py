@@ -57,6 +57,8 @@ EPILOG = """examples:
   hmdp-benchmark --suite paper my_scenario.json --low-level ideal
   hmdp-benchmark --agents hmdp-mpc rule-based --suite real recording.xml   recorded traffic (CommonRoad)
   hmdp-benchmark --backend ray --address auto --episodes 500      on a running Ray cluster
+  hmdp-benchmark --agents my_agents.gap_keeper:GapKeeper idm-mobil   your own agent beside the standard peer
+  hmdp-benchmark --agents rule-based --suite real --crime --export-commonroad runs/xml   CommonRoad out, crime's measures
 """
 
 

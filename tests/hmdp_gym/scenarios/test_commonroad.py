@@ -176,3 +176,20 @@ def test_a_file_with_a_nan_coordinate_names_the_file_and_the_vehicle(tmp_path):
         match=rf"^{re.escape(str(path))}: vehicle 302: its state at time step 2 is not finite \(position \[nan, ",
     ):
         from_commonroad(path)
+
+
+def test_the_benchmark_names_the_nan_file_and_vehicle_before_any_episode(tmp_path, capsys):
+    from agents.evaluation.cli import main
+
+    text = FILES["USA_US101-3_1_T-1"].read_text()
+    start = text.index("<y>", text.index("<trajectory>", text.index('<obstacle id="302">')))
+    path = tmp_path / "nan.xml"
+    path.write_text(text[: start + 3] + "nan" + text[text.index("</y>", start) :])
+    with pytest.raises(SystemExit) as error:
+        main(
+            ["--agents", "rule-based", "--suite", str(path), "--out", str(tmp_path / "out"), "--no-progress"]
+        )
+    assert error.value.code == 2
+    err = capsys.readouterr().err
+    assert f"--suite: {path}: {path.resolve()}: vehicle 302: its state at time step 1 is not finite" in err
+    assert "GEOSException" not in err and not (tmp_path / "out" / "episodes.jsonl").exists()
