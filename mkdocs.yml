@@ -90,8 +90,11 @@ nav:
       - The environment: environment.md
       - Scenarios: scenarios.md
       - Agents: agents.md
+      - The idm-mobil peer: agents-idm-mobil.md
       - RL baselines: rl.md
       - The benchmark: benchmark.md
+      - Benchmark your own agent: benchmark-your-own-agent.md
+      - CommonRoad out, criticality and the score: commonroad-export-and-metrics.md
   - Results and the paper:
       - Results: results.md
       - Performance: performance.md

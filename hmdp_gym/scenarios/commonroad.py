@@ -87,6 +87,44 @@ def from_commonroad(path: str | Path) -> list[dict]:
 
 
 @dataclass
+class RecordedRoad:
+    """Where a situation of :func:`from_commonroad` lies in its file: the file's scenario and
+    planning problems, the centre lines of the ego's lane and of the target lane ``(points, 2)`` [m],
+    the target lane's lanelets, and the recording step at which the situation starts."""
+
+    scenario: object
+    problems: object
+    lane_centre: np.ndarray
+    target_centre: np.ndarray
+    target_lanelets: list[int]
+    start_step: int
+
+
+def recorded_road(path: str | Path, name: str) -> RecordedRoad:
+    """The road of situation ``name`` (``<file stem>/<id>``) of the CommonRoad file ``path``.
+
+    :raises ValueError: the file has no such situation
+    """
+    recording = _Recording.read(Path(path))
+    for problem in recording.problems():
+        recording.problem_situation(problem)
+    for obstacle in recording.scenario.dynamic_obstacles:
+        recording.vehicle_situation(obstacle)
+    if name not in recording.placed:
+        raise ValueError(f"{path}: no situation {name!r}, expected one of {sorted(recording.placed)}")
+    lane, target, start = recording.placed[name]
+    lanes = recording.lanes
+    return RecordedRoad(
+        recording.scenario,
+        recording._problems,
+        lanes.centres[lane],
+        lanes.centres[target],
+        lanes.ids[target],
+        start,
+    )
+
+
+@dataclass
 class _Lanes:
     """Lanelets chained by successors: ``of[lanelet id]`` is its lane, ``ids[lane]`` its lanelets."""
 
@@ -129,6 +167,7 @@ class _Recording:
         self._problems = problems
         self.lanes = _Lanes.build(scenario.lanelet_network)
         self.dt = float(scenario.dt)
+        self.placed: dict[str, tuple[int, int, int]] = {}  # situation name -> (lane, target, start step)
         self.end_step = (
             max(_final_step(o) for o in scenario.dynamic_obstacles) if scenario.dynamic_obstacles else 0
         )
@@ -145,6 +184,7 @@ class _Recording:
             raise ValueError(
                 f"{path}: not a CommonRoad scenario file ({type(error).__name__}: {error})"
             ) from None
+        _check_finite(path, scenario, problems)
         return cls(path, scenario, problems)
 
     def problems(self) -> list:
@@ -157,7 +197,7 @@ class _Recording:
         lanes = sorted({self.lanes.of[i] for i in found if i in self.lanes.of})
         if len(lanes) <= 1:
             return lanes[0] if lanes else None
-        return min(lanes, key=lambda lane: abs(_project(self.lanes.centres[lane], position)[1]))
+        return min(lanes, key=lambda lane: abs(project_on(self.lanes.centres[lane], position)[1]))
 
     def _check_neighbours(self, a: int, b: int, who: str) -> None:
         if (a, b) not in self.lanes.neighbours:
@@ -174,7 +214,7 @@ class _Recording:
         lane = self.lane_at(state.position)
         goal = problem.goal.state_list[0]
         center = getattr(getattr(goal, "position", None), "center", None)
-        target = None if center is None else self.lane_at(np.array([center.x, center.y]))
+        target = None if center is None else self.lane_at(_point(center))
         if lane is None or target is None or target == lane:
             return None
         self._check_neighbours(lane, target, who)
@@ -187,7 +227,7 @@ class _Recording:
                 round((steps.end - start) * self.dt, 10),
             ],
         }
-        ego = {"x": _project(self.lanes.centres[lane], state.position)[0], "speed": _speed(state.velocity)}
+        ego = {"x": project_on(self.lanes.centres[lane], state.position)[0], "speed": _speed(state.velocity)}
         return self._situation(
             str(problem.planning_problem_id), who, ego, lane, target, start, None, reference
         )
@@ -219,7 +259,7 @@ class _Recording:
             for key, k in zip(("start", "crossing", "end"), (change[0], crossing, change[1]), strict=True)
         }
         reference["recording_start"] = round(start * self.dt, 10)
-        ego = {"x": _project(self.lanes.centres[lane], state.position)[0], "speed": _speed(state.velocity)}
+        ego = {"x": project_on(self.lanes.centres[lane], state.position)[0], "speed": _speed(state.velocity)}
         return self._situation(
             str(obstacle.obstacle_id), who, ego, lane, target, start, obstacle.obstacle_id, reference
         )
@@ -228,10 +268,10 @@ class _Recording:
         """(start, end) sample indices of the lane change (end None if after the recording), or None
         if it began before the recording."""
         centre = self.lanes.centres[lane]
-        offsets = np.array([_project(centre, s.position)[1] for s in states])
+        offsets = np.array([project_on(centre, s.position)[1] for s in states])
         toward = math.copysign(1.0, offsets[crossing])  # the side the target lane lies on
         d = offsets * toward
-        width = d[crossing] + abs(_project(self.lanes.centres[target], states[crossing].position)[1])
+        width = d[crossing] + abs(project_on(self.lanes.centres[target], states[crossing].position)[1])
         if d[0] > BAND * width:
             return None
         before = [k for k in range(crossing) if d[k] <= BAND * width]
@@ -240,6 +280,7 @@ class _Recording:
 
     def _situation(self, ident, who, ego, lane, target, start, skip, reference) -> dict:
         """The scenario dict of a situation from recording step ``start`` to the recording's end."""
+        self.placed[f"{self.path.stem}/{ident}"] = (lane, target, start)
         vehicles = []
         for obstacle in self.scenario.dynamic_obstacles:
             if obstacle.obstacle_id != skip:
@@ -261,7 +302,7 @@ class _Recording:
     def _side(self, lane: int, target: int) -> float:
         """> 0 if ``target`` lies to the left of ``lane``."""
         centre = self.lanes.centres[lane]
-        return _project(centre, self.lanes.centres[target][len(self.lanes.centres[target]) // 2])[1]
+        return project_on(centre, self.lanes.centres[target][len(self.lanes.centres[target]) // 2])[1]
 
     def _replayed(self, obstacle, lane: int, target: int, start: int) -> list[dict]:
         """The obstacle's stays in the two lanes from step ``start`` on, as replay vehicles."""
@@ -272,7 +313,7 @@ class _Recording:
         samples = [
             [
                 round((int(s.time_step) - start) * self.dt, 10),
-                _project(centre, s.position)[0],
+                project_on(centre, s.position)[0],
                 _speed(s.velocity),
             ]
             for s in states
@@ -295,6 +336,32 @@ class _Recording:
         return stays
 
 
+def _check_finite(path: Path, scenario, problems) -> None:
+    """Every lanelet vertex, recorded position and speed must be a finite number (shapely's
+    queries fail on a NaN with an empty message): a ValueError naming the file and what holds it."""
+    for lanelet in scenario.lanelet_network.lanelets:
+        for side in ("left_vertices", "right_vertices", "center_vertices"):
+            if not np.isfinite(getattr(lanelet, side)).all():
+                raise ValueError(
+                    f"{path}: lanelet {lanelet.lanelet_id}: a {side.split('_')[0]} bound vertex is not a finite number"
+                )
+    owners = [(f"vehicle {o.obstacle_id}", _states(o)) for o in scenario.dynamic_obstacles]
+    owners += [
+        (f"planning problem {p.planning_problem_id}", [p.initial_state])
+        for p in problems.planning_problem_dict.values()
+    ]
+    for who, states in owners:
+        for state in states:
+            values = np.append(
+                np.asarray(state.position, dtype=float).ravel(), float(getattr(state, "velocity", 0.0))
+            )
+            if not np.isfinite(values).all():
+                raise ValueError(
+                    f"{path}: {who}: its state at time step {state.time_step} is not finite "
+                    f"(position {np.asarray(state.position).tolist()}, velocity {getattr(state, 'velocity', None)})"
+                )
+
+
 def _states(obstacle) -> list:
     """An obstacle's recorded states, the initial one first."""
     prediction = obstacle.prediction
@@ -308,7 +375,7 @@ def _final_step(obstacle) -> int:
     return int(prediction.final_time_step if prediction is not None else obstacle.initial_state.time_step)
 
 
-def _project(centre: np.ndarray, point) -> tuple[float, float]:
+def project_on(centre: np.ndarray, point) -> tuple[float, float]:
     """(arc length [m], signed lateral offset [m], > 0 to the left) of a point on a centre line.
 
     Written out segment by segment, in order, so the result is the same on every machine.
@@ -325,6 +392,11 @@ def _project(centre: np.ndarray, point) -> tuple[float, float]:
             nearest, side, arc = distance, sx * ry - sy * rx, travelled + s * length
         travelled += length
     return arc, math.copysign(nearest, side)
+
+
+def _point(centre) -> np.ndarray:
+    """A shape's centre as ``[x, y]``: commonroad-io 2025+ gives a point object, 2024 an array."""
+    return np.array([centre.x, centre.y]) if hasattr(centre, "x") else np.asarray(centre, dtype=float)
 
 
 def _speed(velocity: float) -> float:
