@@ -35,7 +35,8 @@ from hmdp_gym.low_level import LowLevel
 from hmdp_gym.metrics import EpisodeMetrics
 from hmdp_gym.mpc import MPCController
 from hmdp_gym.rendering import Renderer, Snapshot
-from hmdp_gym.scenarios.schema import LANES, Scenario, parse_scenario
+from hmdp_gym.scenarios.schema import Scenario, parse_scenario
+from hmdp_gym.scenarios.vehicle_schema import LANE_NAMES
 from hmdp_gym.surroundings import Surroundings
 from hmdp_gym.traffic import Traffic
 
@@ -275,7 +276,7 @@ class LaneChangeEnv(LowLevel, AbstractEnv):
                 "x": float(self.ego_state[0]),
                 "y": float(self.ego_state[1]),
                 "speed": float(self.ego_state[3]),
-                "lane": LANES[int(self.ego_state[1] > 0.5 * lane_w)],
+                "lane": LANE_NAMES[int(self.ego_state[1] > 0.5 * lane_w)],
             },
             "gaps": gaps,
             "scenario": self.scenario.name,

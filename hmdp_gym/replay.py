@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hmdp_gym.scenarios.schema import VehicleSpec
+from hmdp_gym.scenarios.vehicle_schema import VehicleSpec
 
 REPLAY_MODES = ("reactive", "log")
 

@@ -18,7 +18,7 @@ from numba import njit
 from hmdp_gym.collision import first_hit
 from hmdp_gym.constants import VEHICLE_LENGTH
 from hmdp_gym.roles import ROLES, role_slots
-from hmdp_gym.scenarios.schema import LANES
+from hmdp_gym.scenarios.vehicle_schema import LANE_NAMES
 from hmdp_gym.traffic import Traffic
 
 
@@ -112,6 +112,6 @@ class Surroundings:
     def record(self) -> dict:
         """Each vehicle's x [m], speed [m/s] and lane, by name (a low-level record)."""
         return {
-            name: {"x": float(row[0]), "speed": float(row[2]), "lane": LANES[int(lane)]}
+            name: {"x": float(row[0]), "speed": float(row[2]), "lane": LANE_NAMES[int(lane)]}
             for name, row, lane in zip(self.names, self.table.tolist(), self.lane.tolist(), strict=True)
         }

@@ -24,6 +24,24 @@ EgoOccupancy = tuple[float, float, "tuple[bool, bool] | np.ndarray"]
 """``(x [m], speed [m/s], lanes_occupied)`` of the ego; lanes_occupied indexable by lane (0, 1)."""
 
 
+def _check_two_lane_world(scenario: Scenario) -> None:
+    """Until the traffic simulates lateral motion: a scenario beyond the two-lane world is refused."""
+    beyond = (
+        scenario.lanes_count != 2
+        or scenario.target_lane != 1
+        or any(
+            v.behavior == "mobil"
+            or v.lane_changes
+            or (v.trajectory is not None and v.trajectory.y is not None)
+            for v in scenario.vehicles
+        )
+    )
+    if beyond:
+        raise NotImplementedError(
+            f"scenario {scenario.name!r}: more lanes and lane-changing traffic are not simulated yet"
+        )
+
+
 class Traffic:
     """State of the surrounding vehicles, arrays of shape ``(n,)``.
 
@@ -36,6 +54,7 @@ class Traffic:
     """
 
     def __init__(self, scenario: Scenario, replay: str = "reactive") -> None:
+        _check_two_lane_world(scenario)
         specs = scenario.vehicles
         self.n = len(specs)
         self.names = [v.name for v in specs]

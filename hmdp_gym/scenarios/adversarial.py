@@ -35,7 +35,7 @@ from collections.abc import Callable
 import numpy as np
 
 from hmdp_gym.constants import D_SAFE, MAX_SPEED, T_QLC, VEHICLE_LENGTH
-from hmdp_gym.scenarios.schema import SpeedProfile
+from hmdp_gym.scenarios.vehicle_schema import SpeedProfile
 
 DURATION = 15.0  # episode length [s]
 MAX_ACCELERATION = 10.0  # highest |acceleration| of a scripted vehicle [m/s²]

@@ -1,25 +1,21 @@
-"""Scenario schema: the ego, the other vehicles and their behaviours, checked field by field.
+"""Scenario schema: the road, the ego and the other vehicles, checked field by field.
 
 A scenario is a dict (or a JSON file holding one)::
 
-    {"ego": {"lane": "right", "x": 0.0, "speed": 25.0},
-     "vehicles": [{"name": "Or", "lane": "right", "x": 110.0, "speed": 0.0},
-                  {"name": "Ob", "lane": "left", "x": -30.0,
+    {"lanes_count": 3,
+     "ego": {"lane": 0, "target_lane": 1, "x": 0.0, "speed": 25.0},
+     "vehicles": [{"name": "Or", "lane": 0, "x": 110.0, "speed": 0.0},
+                  {"name": "Ob", "lane": 1, "x": -30.0,
                    "speed": [[0.0, 20.0], [0.8, 20.0], [2.0, 34.0]], "behavior": "profile"}],
      "duration": 11.0}
 
-Lanes are ``"right"`` (the ego's original lane) and ``"left"`` (the target lane); ``x`` is the
-position of the vehicle's centre along the road [m]; ``speed`` is a number [m/s] or a piecewise
-linear profile ``[[t, v], ...]`` [s, m/s], held after its last breakpoint. ``behavior`` is
-``"idm"`` (default: the profile is the IDM's desired speed, the vehicle reacts to its leader) or
-``"profile"`` (the speed follows the profile exactly and reacts to nothing) or ``"replay"`` (a
-recorded vehicle: ``trajectory`` ``[[t, x, v], ...]`` [s, m, m/s] instead of ``x`` and ``speed``,
-replayed as the env's ``replay`` config says). An IDM or replay vehicle may set
-``max_acceleration`` [m/s²] (its IDM a_max, default 3: a surging driver has more). Any vehicle may
-set its ``length`` and ``width`` [m] (default 5 × 2.5) and the times it ``enter`` s and ``exit`` s
-its lane [s] (default: always there; a replay vehicle, its trajectory's first and last sample):
-it exists only in between, so a recorded vehicle that changes lanes is two vehicles, one leaving
-and one entering at the crossing. ``reference`` records the recorded driver's own lane change.
+The road is straight, ``lanes_count`` lanes (2 to 5, default 2) numbered from 0, the rightmost;
+``"right"`` and ``"left"`` mean lanes 0 and 1 (the paper's two). The ego starts in ``ego.lane``
+(default 0) and changes into ``ego.target_lane``, the lane to its left or its right (default: the
+lane to its left). ``x`` is the position of a vehicle's centre along the road [m]; the vehicles are
+:mod:`hmdp_gym.scenarios.vehicle_schema`'s. ``reference`` records a recorded driver's own lane
+change; ``recording_end`` [s] says where a recording ends: past it, its vehicles go on as reactive
+IDM drivers from their last recorded state.
 
 Every error is a ``ValueError`` whose message starts with the path of the bad field.
 """
@@ -27,107 +23,29 @@ Every error is a ``ValueError`` whose message starts with the path of the bad fi
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from hmdp_gym.constants import VEHICLE_LENGTH
+from hmdp_gym.scenarios.vehicle_schema import (
+    VehicleSpec,
+    check_keys,
+    fail,
+    lane_number,
+    number,
+    parse_vehicle,
+    speed,
+    vehicle_to_dict,
+)
 
-from hmdp_gym.constants import IDM_MAX_ACCELERATION, LANE_WIDTH, MAX_SPEED, VEHICLE_LENGTH, VEHICLE_WIDTH
-
-LANES = ("right", "left")
-"""Lane names; the index is the lane's number in the env (0 = right = original lane)."""
-BEHAVIORS = ("idm", "profile", "replay")
-MAX_VEHICLE_LENGTH = 30.0  # longest vehicle a scenario may hold [m]
+LANES_COUNTS = (2, 5)
+"""The least and the most lanes of a road."""
 REFERENCE_TIMES = ("start", "crossing", "end")
 """Times of the recorded driver's lane change [s from the scenario's start]: its lateral motion
 begins, its centre crosses the lane line, its lateral motion ends (None: outside the recording).
 A reference may also hold ``recording_start`` (where in the recording the scenario starts [s]) and
 ``goal_time`` (a planning problem's goal interval [s from the scenario's start])."""
-
-
-@dataclass(frozen=True)
-class SpeedProfile:
-    """Piecewise-linear speed v(t), held constant after the last breakpoint.
-
-    :param times: breakpoint times [s], strictly increasing, first >= 0
-    :param speeds: speeds at the breakpoints [m/s]
-    """
-
-    times: tuple[float, ...]
-    speeds: tuple[float, ...]
-
-    def speed(self, t: float) -> float:
-        """v(t) [m/s]; held at the first value before the first breakpoint."""
-        if len(self.times) == 1:  # np.interp's answer for one breakpoint, without its cost
-            return float(self.speeds[0])
-        return float(np.interp(t, self.times, self.speeds))
-
-    def distance(self, t0: float, t1: float) -> float:
-        """∫ v dt over [t0, t1] [m], exact for the piecewise-linear profile."""
-        knots = [t0, *(t for t in self.times if t0 < t < t1), t1]
-        speeds = np.interp(knots, self.times, self.speeds).tolist()
-        total = 0.0
-        for k in range(len(knots) - 1):  # trapezoids summed in order
-            total += (knots[k + 1] - knots[k]) * (speeds[k + 1] + speeds[k]) / 2.0
-        return total
-
-    def acceleration(self, t: float) -> float:
-        """Right derivative dv/dt at t [m/s²] (0 outside the breakpoints)."""
-        for i in range(len(self.times) - 1):
-            if self.times[i] <= t < self.times[i + 1]:
-                return (self.speeds[i + 1] - self.speeds[i]) / (self.times[i + 1] - self.times[i])
-        return 0.0
-
-    @property
-    def is_constant(self) -> bool:
-        return len(set(self.speeds)) == 1
-
-
-@dataclass(frozen=True)
-class Trajectory:
-    """Recorded samples of a replay vehicle: times [s] (strictly increasing), centre positions [m]
-    and speeds [m/s], interpolated linearly in between (held outside)."""
-
-    times: tuple[float, ...]
-    x: tuple[float, ...]
-    speeds: tuple[float, ...]
-
-    def position(self, t: float) -> float:
-        """x(t) [m]: the recorded position at a sample time, linear in between."""
-        return float(np.interp(t, self.times, self.x))
-
-    @property
-    def profile(self) -> SpeedProfile:
-        """The recorded speeds as a speed profile (a reactive vehicle's IDM desired speed)."""
-        return SpeedProfile(self.times, self.speeds)
-
-
-@dataclass(frozen=True)
-class VehicleSpec:
-    """One surrounding vehicle; it exists in its lane from ``enter`` to ``exit``."""
-
-    name: str
-    lane: int  # 0 right, 1 left
-    x: float  # centre position at ``enter`` [m]
-    profile: SpeedProfile
-    behavior: str = "idm"
-    max_acceleration: float = IDM_MAX_ACCELERATION  # IDM a_max [m/s²]
-    length: float = VEHICLE_LENGTH  # [m]
-    width: float = VEHICLE_WIDTH  # [m]
-    enter: float = 0.0  # time it enters its lane [s]
-    exit: float = math.inf  # time it leaves its lane [s]
-    trajectory: Trajectory | None = None  # the recording of a "replay" vehicle
-
-    @property
-    def initial_speed(self) -> float:
-        """Speed when it enters [m/s]."""
-        return self.profile.speed(self.enter)
-
-    def present(self, t: float) -> bool:
-        """Whether it is in its lane at time t [s] (from ``enter`` on, gone at ``exit``)."""
-        return self.enter - 1e-9 <= t < self.exit - 1e-9
 
 
 @dataclass(frozen=True)
@@ -139,212 +57,104 @@ class Scenario:
     vehicles: tuple[VehicleSpec, ...]
     duration: float
     ego_lane: int = 0
+    target_lane: int = 1
+    lanes_count: int = 2
     name: str = "custom"
     extra: dict = field(default_factory=dict, compare=False)
     reference: dict | None = None  # the recorded lane change, REFERENCE_TIMES and "goal_time"
+    recording_end: float | None = None  # where a recording ends [s]; None: it lasts the scenario
 
     @property
     def recorded(self) -> bool:
-        """It replays a recording, which ends at ``duration``: nothing is known past it."""
+        """It replays a recording."""
         return any(v.behavior == "replay" for v in self.vehicles)
 
-
-def _fail(path: str, message: str) -> None:
-    raise ValueError(f"{path}: {message}")
-
-
-def _number(value: Any, path: str, *, low: float | None = None, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        _fail(path, f"expected a number, got {value!r}")
-    value = float(value)
-    if math.isnan(value) or math.isinf(value):
-        _fail(path, f"expected a finite number, got {value!r}")
-    if positive and value <= 0:
-        _fail(path, f"must be > 0, got {value!r}")
-    if low is not None and value < low:
-        _fail(path, f"must be >= {low}, got {value!r}")
-    return value
-
-
-def _speed(value: Any, path: str) -> float:
-    speed = _number(value, path, low=0.0)
-    if speed > MAX_SPEED:
-        _fail(path, f"must be <= {MAX_SPEED} m/s, got {speed!r}")
-    return speed
-
-
-def parse_profile(value: Any, path: str) -> SpeedProfile:
-    """A number or ``[[t, v], ...]`` -> SpeedProfile; errors name ``path``."""
-    if not isinstance(value, (list, tuple)):
-        v = _speed(value, path)
-        return SpeedProfile((0.0,), (v,))
-    if len(value) == 0:
-        _fail(path, "a speed profile needs at least one [t, v] breakpoint")
-    times, speeds = [], []
-    for i, point in enumerate(value):
-        p = f"{path}[{i}]"
-        if not isinstance(point, (list, tuple)) or len(point) != 2:
-            _fail(p, f"expected a [t, v] pair, got {point!r}")
-        t = _number(point[0], f"{p}[0]", low=0.0)
-        v = _speed(point[1], f"{p}[1]")
-        if times and t <= times[-1]:
-            _fail(f"{p}[0]", f"profile times must be strictly increasing, got {t!r} after {times[-1]!r}")
-        times.append(t)
-        speeds.append(v)
-    return SpeedProfile(tuple(times), tuple(speeds))
-
-
-def _lane(value: Any, path: str) -> int:
-    if value not in LANES:
-        _fail(path, f'expected "left" or "right", got {value!r}')
-    return LANES.index(value)
-
-
-def _check_keys(obj: Any, path: str, required: set[str], optional: set[str]) -> None:
-    if not isinstance(obj, dict):
-        _fail(path, f"expected an object, got {type(obj).__name__}")
-    for key in obj:
-        if key not in required | optional:
-            _fail(f"{path}.{key}", f"unknown field, expected one of {sorted(required | optional)}")
-    for key in sorted(required):
-        if key not in obj:
-            _fail(f"{path}.{key}", "missing required field")
+    @property
+    def direction(self) -> int:
+        """+1 if the target lane is to the ego's left, -1 to its right."""
+        return 1 if self.target_lane > self.ego_lane else -1
 
 
 def parse_scenario(data: Any, path: str = "scenario", name: str = "custom") -> Scenario:
     """Validate a scenario dict and build a :class:`Scenario`; errors name the field path."""
-    _check_keys(data, path, {"ego", "vehicles"}, {"duration", "name", "description", "reference"})
+    optional = {"duration", "name", "description", "reference", "lanes_count", "recording_end"}
+    check_keys(data, path, {"ego", "vehicles"}, optional)
+    lanes_count = data.get("lanes_count", LANES_COUNTS[0])
+    if isinstance(lanes_count, bool) or not isinstance(lanes_count, int) or not LANES_COUNTS[0] <= lanes_count <= LANES_COUNTS[1]:  # fmt: skip
+        fail(
+            f"{path}.lanes_count",
+            f"expected a whole number of lanes {LANES_COUNTS[0]}..{LANES_COUNTS[1]}, got {lanes_count!r}",
+        )
     ego = data["ego"]
-    _check_keys(ego, f"{path}.ego", {"x", "speed"}, {"lane"})
-    if ego.get("lane", "right") != "right":
-        _lane(ego["lane"], f"{path}.ego.lane")
-        _fail(f"{path}.ego.lane", f'the ego starts in its original lane "right", got {ego["lane"]!r}')
-    ego_x = _number(ego["x"], f"{path}.ego.x")
-    ego_speed = _speed(ego["speed"], f"{path}.ego.speed")
-    duration = _number(data.get("duration", 15.0), f"{path}.duration", positive=True)
+    check_keys(ego, f"{path}.ego", {"x", "speed"}, {"lane", "target_lane"})
+    ego_lane = lane_number(ego.get("lane", 0), f"{path}.ego.lane", lanes_count)
+    target_lane = _target_lane(ego, f"{path}.ego.target_lane", ego_lane, lanes_count)
+    ego_x = number(ego["x"], f"{path}.ego.x")
+    ego_speed = speed(ego["speed"], f"{path}.ego.speed")
+    duration = number(data.get("duration", 15.0), f"{path}.duration", positive=True)
     if not isinstance(data["vehicles"], list):
-        _fail(f"{path}.vehicles", f"expected a list, got {type(data['vehicles']).__name__}")
+        fail(f"{path}.vehicles", f"expected a list, got {type(data['vehicles']).__name__}")
     vehicles = [
-        parse_vehicle(raw, f"{path}.vehicles[{i}]", f"V{i}") for i, raw in enumerate(data["vehicles"])
+        parse_vehicle(raw, f"{path}.vehicles[{i}]", f"V{i}", lanes_count)
+        for i, raw in enumerate(data["vehicles"])
     ]
-    _check_overlaps(ego_x, vehicles, path)
+    _check_overlaps(ego_x, ego_lane, vehicles, path)
     reference = data.get("reference")
+    recording_end = data.get("recording_end")
     return Scenario(
         ego_x=ego_x,
         ego_speed=ego_speed,
         vehicles=tuple(vehicles),
         duration=duration,
+        ego_lane=ego_lane,
+        target_lane=target_lane,
+        lanes_count=lanes_count,
         name=str(data.get("name", name)),
         reference=None if reference is None else _reference(reference, f"{path}.reference"),
+        recording_end=None
+        if recording_end is None
+        else number(recording_end, f"{path}.recording_end", low=0.0),
     )
 
 
-VEHICLE_FIELDS = {"name", "behavior", "max_acceleration", "length", "width", "enter", "exit"}
-"""Optional fields of every vehicle; ``x`` and ``speed`` (``trajectory`` for replay) come on top."""
-
-
-def parse_vehicle(raw: Any, p: str, default_name: str) -> VehicleSpec:
-    """Validate one vehicle dict at path ``p`` and build its :class:`VehicleSpec`."""
-    behavior = raw.get("behavior", "idm") if isinstance(raw, dict) else None
-    replay = behavior == "replay"
-    required = {"lane", "trajectory"} if replay else {"lane", "x", "speed"}
-    _check_keys(raw, p, required, VEHICLE_FIELDS)
-    if behavior not in BEHAVIORS:
-        _fail(f"{p}.behavior", f'expected "idm", "profile" or "replay", got {behavior!r}')
-    max_acc = _number(
-        raw.get("max_acceleration", IDM_MAX_ACCELERATION), f"{p}.max_acceleration", positive=True
-    )
-    if max_acc > 10.0:
-        _fail(f"{p}.max_acceleration", f"must be <= 10 m/s², got {max_acc!r}")
-    if "max_acceleration" in raw and behavior == "profile":
-        _fail(f"{p}.max_acceleration", 'only an "idm" or "replay" vehicle has an IDM maximum acceleration')
-    vehicle_name = raw.get("name", default_name)
-    if not isinstance(vehicle_name, str):
-        _fail(f"{p}.name", f"expected a string, got {vehicle_name!r}")
-    trajectory = parse_trajectory(raw["trajectory"], f"{p}.trajectory") if replay else None
-    enter, exit_ = _presence(raw, p, trajectory)
-    return VehicleSpec(
-        name=vehicle_name,
-        lane=_lane(raw["lane"], f"{p}.lane"),
-        x=trajectory.position(enter) if replay else _number(raw["x"], f"{p}.x"),
-        profile=trajectory.profile if replay else parse_profile(raw["speed"], f"{p}.speed"),
-        behavior=behavior,
-        max_acceleration=max_acc,
-        length=_size(raw, "length", VEHICLE_LENGTH, MAX_VEHICLE_LENGTH, p),
-        width=_size(raw, "width", VEHICLE_WIDTH, LANE_WIDTH, p),
-        enter=enter,
-        exit=exit_,
-        trajectory=trajectory,
-    )
-
-
-def _size(raw: dict, key: str, default: float, limit: float, p: str) -> float:
-    value = _number(raw.get(key, default), f"{p}.{key}", positive=True)
-    if value >= limit:
-        _fail(f"{p}.{key}", f"must be < {limit} m, got {value!r}")
-    return value
-
-
-def _presence(raw: dict, p: str, trajectory: Trajectory | None) -> tuple[float, float]:
-    """(enter, exit) [s]; a replay vehicle's default to its trajectory's span, which must cover them."""
-    first, last = (0.0, math.inf) if trajectory is None else (trajectory.times[0], trajectory.times[-1])
-    enter = _number(raw.get("enter", first), f"{p}.enter", low=0.0)
-    exit_ = raw.get("exit", None if math.isinf(last) else last)
-    exit_ = math.inf if exit_ is None else _number(exit_, f"{p}.exit")
-    if exit_ <= enter:
-        _fail(f"{p}.exit", f"must be after enter ({enter!r} s), got {exit_!r}")
-    if trajectory is not None and not first <= enter < exit_ <= last:
-        _fail(
-            f"{p}.trajectory",
-            f"must cover the vehicle's time in its lane, enter {enter!r} s to exit {exit_!r} s; "
-            f"it runs from {first!r} to {last!r} s",
+def _target_lane(ego: dict, path: str, lane: int, lanes_count: int) -> int:
+    """The lane the ego changes into: given, or the one to its left; a neighbour of ``lane``."""
+    if "target_lane" not in ego:
+        if lane + 1 >= lanes_count:
+            fail(path, f"the ego starts in lane {lane}, the leftmost: give the lane to its right, {lane - 1}")
+        return lane + 1
+    target = lane_number(ego["target_lane"], path, lanes_count)
+    if abs(target - lane) != 1:
+        fail(
+            path,
+            f"expected a lane next to the ego's lane {lane} ({lane - 1} or {lane + 1}), got {ego['target_lane']!r}",
         )
-    return enter, exit_
-
-
-def parse_trajectory(value: Any, path: str) -> Trajectory:
-    """``[[t, x, v], ...]`` -> Trajectory; errors name ``path``."""
-    if not isinstance(value, (list, tuple)):
-        _fail(path, f"expected a list of [t, x, v] samples, got {value!r}")
-    if len(value) < 2:
-        _fail(path, f"needs at least two [t, x, v] samples (a time span), got {value!r}")
-    times, xs, speeds = [], [], []
-    for i, sample in enumerate(value):
-        p = f"{path}[{i}]"
-        if not isinstance(sample, (list, tuple)) or len(sample) != 3:
-            _fail(p, f"expected a [t, x, v] sample, got {sample!r}")
-        t = _number(sample[0], f"{p}[0]", low=0.0)
-        if times and t <= times[-1]:
-            _fail(f"{p}[0]", f"sample times must be strictly increasing, got {t!r} after {times[-1]!r}")
-        times.append(t)
-        xs.append(_number(sample[1], f"{p}[1]"))
-        speeds.append(_speed(sample[2], f"{p}[2]"))
-    return Trajectory(tuple(times), tuple(xs), tuple(speeds))
+    return target
 
 
 def _reference(value: Any, path: str) -> dict:
     """The recorded lane change: REFERENCE_TIMES (numbers >= 0 or null), ``recording_start`` [s] and
     ``goal_time`` [lo, hi]."""
-    _check_keys(value, path, set(), {*REFERENCE_TIMES, "recording_start", "goal_time"})
+    check_keys(value, path, set(), {*REFERENCE_TIMES, "recording_start", "goal_time"})
     reference = {}
     for key in REFERENCE_TIMES:
         item = value.get(key)
-        reference[key] = None if item is None else _number(item, f"{path}.{key}", low=0.0)
+        reference[key] = None if item is None else number(item, f"{path}.{key}", low=0.0)
     if "recording_start" in value:
-        reference["recording_start"] = _number(value["recording_start"], f"{path}.recording_start", low=0.0)
+        reference["recording_start"] = number(value["recording_start"], f"{path}.recording_start", low=0.0)
     goal = value.get("goal_time")
     if goal is not None:
         if not isinstance(goal, (list, tuple)) or len(goal) != 2:
-            _fail(f"{path}.goal_time", f"expected [earliest, latest] [s], got {goal!r}")
-        low = _number(goal[0], f"{path}.goal_time[0]", low=0.0)
-        high = _number(goal[1], f"{path}.goal_time[1]", low=low)
+            fail(f"{path}.goal_time", f"expected [earliest, latest] [s], got {goal!r}")
+        low = number(goal[0], f"{path}.goal_time[0]", low=0.0)
+        high = number(goal[1], f"{path}.goal_time[1]", low=low)
         reference["goal_time"] = [low, high]
     return reference
 
 
-def _check_overlaps(ego_x: float, vehicles: list[VehicleSpec], path: str) -> None:
+def _check_overlaps(ego_x: float, ego_lane: int, vehicles: list[VehicleSpec], path: str) -> None:
     """Vehicles in one lane at t = 0 closer than their half lengths, centre to centre, overlap."""
-    bodies = [("ego", 0, ego_x, VEHICLE_LENGTH)] + [
+    bodies = [("ego", ego_lane, ego_x, VEHICLE_LENGTH)] + [
         (f"{path}.vehicles[{i}]", v.lane, v.x, v.length) for i, v in enumerate(vehicles) if v.present(0.0)
     ]
     for i, (name_i, lane_i, x_i, length_i) in enumerate(bodies):
@@ -352,10 +162,7 @@ def _check_overlaps(ego_x: float, vehicles: list[VehicleSpec], path: str) -> Non
             reach = 0.5 * (length_i + length_j)
             if lane_i == lane_j and abs(x_i - x_j) < reach:
                 other = f"{path}.ego" if name_j == "ego" else name_j
-                _fail(
-                    f"{name_i}.x",
-                    f"overlaps {other} at t = 0 ({x_i!r} vs {x_j!r}, closer than {reach} m)",
-                )
+                fail(f"{name_i}.x", f"overlaps {other} at t = 0 ({x_i!r} vs {x_j!r}, closer than {reach} m)")
 
 
 def load_scenario_file(file: str | Path) -> Scenario:
@@ -374,36 +181,18 @@ def scenario_to_dict(scenario: Scenario) -> dict:
     """The schema dict of a scenario (the inverse of :func:`parse_scenario`)."""
     data = {
         "name": scenario.name,
-        "ego": {"lane": "right", "x": scenario.ego_x, "speed": scenario.ego_speed},
+        "lanes_count": scenario.lanes_count,
+        "ego": {
+            "lane": scenario.ego_lane,
+            "target_lane": scenario.target_lane,
+            "x": scenario.ego_x,
+            "speed": scenario.ego_speed,
+        },
         "vehicles": [vehicle_to_dict(v) for v in scenario.vehicles],
         "duration": scenario.duration,
     }
     if scenario.reference is not None:
         data["reference"] = dict(scenario.reference)
-    return data
-
-
-def vehicle_to_dict(vehicle: VehicleSpec) -> dict:
-    """The schema dict of one vehicle (the inverse of :func:`parse_vehicle`)."""
-    data: dict[str, Any] = {"name": vehicle.name, "lane": LANES[vehicle.lane], "behavior": vehicle.behavior}
-    if vehicle.trajectory is not None:
-        track = vehicle.trajectory
-        data["trajectory"] = [list(sample) for sample in zip(track.times, track.x, track.speeds, strict=True)]
-    else:
-        profile = vehicle.profile
-        constant = len(profile.times) == 1 and profile.times[0] == 0.0
-        data["x"] = vehicle.x
-        data["speed"] = (
-            profile.speeds[0]
-            if constant
-            else [list(p) for p in zip(profile.times, profile.speeds, strict=True)]
-        )
-    if vehicle.behavior != "profile":
-        data["max_acceleration"] = vehicle.max_acceleration
-    data.update(
-        length=vehicle.length,
-        width=vehicle.width,
-        enter=vehicle.enter,
-        exit=None if math.isinf(vehicle.exit) else vehicle.exit,
-    )
+    if scenario.recording_end is not None:
+        data["recording_end"] = scenario.recording_end
     return data

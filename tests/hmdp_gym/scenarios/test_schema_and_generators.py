@@ -12,16 +12,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hmdp_gym import scenarios
-from hmdp_gym.constants import VEHICLE_LENGTH
+from hmdp_gym.constants import MAX_SPEED, VEHICLE_LENGTH
 from hmdp_gym.scenarios import generators
-from hmdp_gym.scenarios.schema import (
-    MAX_SPEED,
-    SpeedProfile,
-    load_scenario_file,
-    parse_profile,
-    parse_scenario,
-    scenario_to_dict,
-)
+from hmdp_gym.scenarios.schema import load_scenario_file, parse_scenario, scenario_to_dict
+from hmdp_gym.scenarios.vehicle_schema import SpeedProfile, parse_profile
 
 PAPER = scenarios.paper_scenario()
 
@@ -138,7 +132,7 @@ def _with(change) -> dict:
 BAD_SCENARIOS = [
     (
         lambda d: d["vehicles"][2].update(lane="middle"),
-        r"scenario\.vehicles\[2\]\.lane: expected \"left\" or \"right\"",
+        r"scenario\.vehicles\[2\]\.lane: expected a lane number 0\.\.1 or \"right\" / \"left\", got 'middle'",
     ),
     (lambda d: d["vehicles"][0].update(colour="red"), r"scenario\.vehicles\[0\]\.colour: unknown field"),
     (lambda d: d.update(weather="rain"), r"scenario\.weather: unknown field"),
@@ -169,7 +163,44 @@ BAD_SCENARIOS = [
     (lambda d: d.update(duration=math.inf), r"scenario\.duration: expected a finite number"),
     (lambda d: d["vehicles"][0].update(behavior="aggressive"), r"scenario\.vehicles\[0\]\.behavior"),
     (lambda d: d["vehicles"][1].update(max_acceleration=2.0), r"scenario\.vehicles\[1\]\.max_acceleration"),
-    (lambda d: d["ego"].update(lane="left"), r"scenario\.ego\.lane"),
+    (
+        lambda d: d["ego"].update(lane="left"),
+        r"scenario\.ego\.target_lane: the ego starts in lane 1, the leftmost",
+    ),
+    (lambda d: d["ego"].update(lane=2), r"scenario\.ego\.lane: expected a lane number 0\.\.1"),
+    (
+        lambda d: d.update(lanes_count=6),
+        r"scenario\.lanes_count: expected a whole number of lanes 2\.\.5, got 6",
+    ),
+    (lambda d: d.update(lanes_count=3.0), r"scenario\.lanes_count: expected a whole number of lanes"),
+    (
+        lambda d: (d.update(lanes_count=4), d["ego"].update(lane=1, target_lane=3)),
+        r"scenario\.ego\.target_lane: expected a lane next to the ego's lane 1 \(0 or 2\), got 3",
+    ),
+    (
+        lambda d: d["vehicles"][2].update(lane_changes=[[1.0, 0], [2.0, 1]]),
+        r"scenario\.vehicles\[2\]\.lane_changes\[1\]\[0\]: begins at 2\.0 s, before the change before it ends \(4\.0 s\)",
+    ),
+    (
+        lambda d: (d.update(lanes_count=3), d["vehicles"][2].update(lane=0, lane_changes=[[1.0, 2]])),
+        r"scenario\.vehicles\[2\]\.lane_changes\[0\]\[1\]: a lane change goes to a neighbouring lane of lane 0, got 2",
+    ),
+    (
+        lambda d: d["vehicles"][2].update(lane_changes=[[1.0, 0, 0.5]]),
+        r"scenario\.vehicles\[2\]\.lane_changes\[0\]\[2\]: must be >= 1\.0",
+    ),
+    (
+        lambda d: d["vehicles"][0].update(behavior="mobil", lane_changes=[[1.0, 1]]),
+        r"scenario\.vehicles\[0\]\.lane_changes: only an \"idm\" or \"profile\" vehicle has scripted lane changes",
+    ),
+    (
+        lambda d: d["vehicles"][0].update(politeness=0.5),
+        r"scenario\.vehicles\[0\]\.politeness: only a \"mobil\" vehicle",
+    ),
+    (
+        lambda d: d["vehicles"][0].update(behavior="mobil", politeness=1.5),
+        r"scenario\.vehicles\[0\]\.politeness: must be <= 1\.0, got 1\.5",
+    ),
     (lambda d: d["ego"].pop("x"), r"scenario\.ego\.x: missing required field"),
     (lambda d: d.update(vehicles={}), r"scenario\.vehicles: expected a list"),
     (
@@ -228,7 +259,7 @@ BAD_SCENARIOS = [
         lambda d: d["vehicles"].append(
             {"lane": "left", "behavior": "replay", "trajectory": [[0.0, 50.0], [1.0, 60.0, 20.0]]}
         ),
-        r"scenario\.vehicles\[3\]\.trajectory\[0\]: expected a \[t, x, v\] sample, got \[0\.0, 50\.0\]",
+        r"scenario\.vehicles\[3\]\.trajectory\[0\]: expected a \[t, x, v\] or \[t, x, v, y\] sample like the first, got \[0\.0, 50\.0\]",
     ),
     (
         lambda d: d["vehicles"].append(
@@ -239,7 +270,7 @@ BAD_SCENARIOS = [
                 "trajectory": [[0.0, 50.0, 20.0], [1.0, 70.0, 20.0]],
             }
         ),
-        r"scenario\.vehicles\[3\]\.trajectory: must cover the vehicle's time in its lane, enter 0\.0 s to exit 5\.0 s",
+        r"scenario\.vehicles\[3\]\.trajectory: must cover the vehicle's time on the road, enter 0\.0 s to exit 5\.0 s",
     ),
     (
         lambda d: d.update(reference={"start": -1.0}),
