@@ -12,15 +12,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 
-from hmdp_gym.constants import MAX_SPEED
-from hmdp_gym.hmdp import GUARDED_RECOVER, TRANSITIONS, Action, Mode, mode_acceleration
+from hmdp_gym.hmdp import GUARDED_RECOVER, N_MODES, TRANSITIONS, Action, Mode, mode_acceleration
 from hmdp_gym.validation import finite_number
-
-# Mode ids as plain ints: an IntEnum member lookup costs a microsecond in the hot loops.
-CRUISE, BRAKING, QLC, ACCELERATION, RETURN = (int(m) for m in Mode)
 
 # allowed[m, m'] is True where f has a transition m -> m' (guards applied separately).
 ALLOWED = np.zeros((5, 5), dtype=bool)
@@ -29,6 +26,39 @@ for _mode, _row in TRANSITIONS.items():
         ALLOWED[_mode, _target] = True
 RECOVER_GUARDED = np.zeros(5, dtype=bool)
 RECOVER_GUARDED[list(GUARDED_RECOVER)] = True
+
+
+class SearchModel(NamedTuple):
+    """The abstract models as the compiled search takes them (:meth:`ModelParameters.search_model`)."""
+
+    lane_width: float
+    """[m]"""
+    vehicle_width: float
+    """The ego's width [m]."""
+    t_qlc: float
+    """Duration of a full lane change [s]."""
+    de: float
+    """Braking's deceleration [m/s²] (< 0)."""
+    d_safe: float
+    """Safety distance of constraints C1 and C2, bumper to bumper [m]."""
+    dt: float
+    """T_l [s]."""
+    substeps: int
+    """T_h / T_l."""
+    period: float
+    """T_h [s]."""
+    collision_margin: float
+    """Bumper-to-bumper clearance constraint C3 demands at every sub-step [m]."""
+    goal_cost: float
+    """c1, the cost J of a period at the goal."""
+    acceleration: np.ndarray
+    """Longitudinal acceleration per mode [m/s²] ``(5,)``."""
+    cost: np.ndarray
+    """The cost J of a period in each mode before the goal ``(5,)``."""
+    transitions: np.ndarray
+    """f as a table: ``transitions[m, m']`` where f has a transition m -> m' ``(5, 5)`` bool."""
+    recover_guarded: np.ndarray
+    """The modes whose Recover waits for the lateral manoeuvre to complete ``(5,)`` bool."""
 
 
 @dataclass(frozen=True)
@@ -56,12 +86,25 @@ class ModelParameters:
         values.flags.writeable = False
         return values
 
-    def scalars(self, goal_cost: float) -> np.ndarray:
-        """The scalars the compiled kernels take (layout in :mod:`agents.planning.ego_kernels`)."""
-        return np.array(
-            [self.lane_width, self.vehicle_width, self.t_qlc, self.de, self.d_safe, self.dt,
-             self.collision_margin, MAX_SPEED, self.period, float(self.substeps), float(goal_cost)]
-        )  # fmt: skip
+    def search_model(self, cost: np.ndarray | None = None, goal_cost: float = 0.0) -> SearchModel:
+        """These parameters as the compiled kernels take them, with J per mode before the goal
+        ``cost`` ``(5,)`` (zero if None: a policy that ranks nothing) and c1 ``goal_cost``."""
+        return SearchModel(
+            lane_width=self.lane_width,
+            vehicle_width=self.vehicle_width,
+            t_qlc=self.t_qlc,
+            de=self.de,
+            d_safe=self.d_safe,
+            dt=self.dt,
+            substeps=self.substeps,
+            period=self.period,
+            collision_margin=self.collision_margin,
+            goal_cost=float(goal_cost),
+            acceleration=np.array(self.acceleration),
+            cost=np.zeros(N_MODES) if cost is None else np.ascontiguousarray(cost, dtype=np.float64),
+            transitions=ALLOWED,
+            recover_guarded=RECOVER_GUARDED,
+        )
 
 
 def parameters_from_config(config: dict, **overrides) -> ModelParameters:

@@ -1,15 +1,14 @@
 """Compiled (numba) primitives of one ego hypothesis, shared by the planners' kernels.
 
-A hypothesis is a row of 9 float64 (``STATE`` fields, in this order): x [m] (relative to the ego
-at the decision), v [m/s], mode (0..4), lane (0 right, 1 left: the lane centre the reference
-holds), active (1.0 while a lateral manoeuvre is in progress), start and target of the
-manoeuvre's lateral reference [m], its elapsed time and its duration [s].
-
-The abstract ego model of the paper (eqs. exaegomodel, accupdate, yupdate): a longitudinal double
-integrator with the mode's acceleration — the env's ideal low level,
-:func:`hmdp_gym.models.longitudinal_step` — and the quintic lateral reference of
+A hypothesis is a record of :data:`EGO_STATE` (a row of a structured array; the kernels take
+``rows[i]`` and change it in place). The abstract ego model of the paper (eqs. exaegomodel,
+accupdate, yupdate): a longitudinal double integrator with the mode's acceleration — the env's
+ideal low level, :func:`hmdp_gym.models.longitudinal_step` — and the quintic lateral reference of
 :class:`hmdp_gym.ego.ModeReference` (:func:`hmdp_gym.models.lateral_position`), stepped at the
 low-level period T_l.
+
+A record lives in the array it was taken from: a kernel that needs a copy writes it into an array
+it keeps (``store[0] = h; g = store[0]``), never into one that dies before the copy is used.
 """
 
 from __future__ import annotations
@@ -20,6 +19,8 @@ import numpy as np
 from numba import njit
 
 from agents.planning.abstract_model import ModelParameters
+from hmdp_gym.constants import COMPLETE_TOLERANCE
+from hmdp_gym.hmdp import N_MODES, Mode
 from hmdp_gym.models import (
     drop_stale_caches_of,
     lateral_position,
@@ -31,124 +32,145 @@ from hmdp_gym.observation import Scene
 
 drop_stale_caches_of(Path(__file__).resolve().parent)
 
-STATE = ("x", "v", "mode", "lane", "m_active", "m_start", "m_target", "m_elapsed", "m_duration")
-X, V, MODE, LANE, ACTIVE, START, TARGET, ELAPSED, DURATION = range(len(STATE))
-CRUISE, BRAKING, QLC, ACCELERATION, RETURN = 0, 1, 2, 3, 4
-COMPLETE_TOLERANCE = 1e-9  # as hmdp_gym.constants [s]
-# Layout of the model's scalars ``c`` the kernels take: lane width, vehicle width [m], t_qlc [s],
-# de [m/s²], d_safe [m], T_l [s], collision margin [m], MAX_SPEED [m/s], T_h [s], T_h / T_l, c1
-# (the goal's cost).
-LANE_WIDTH, VEHICLE_WIDTH, T_QLC, DE, D_SAFE, DT, MARGIN, MAX_SPEED, PERIOD, SUBSTEPS, GOAL_COST = range(11)
+EGO_STATE = np.dtype(
+    [
+        ("x", np.float64),
+        ("speed", np.float64),
+        ("mode", np.int64),
+        ("lane", np.int64),
+        ("manoeuvring", np.bool_),
+        ("start_lat", np.float64),
+        ("target_lat", np.float64),
+        ("elapsed", np.float64),
+        ("duration", np.float64),
+    ],
+    align=True,
+)
+"""One ego hypothesis: ``x`` [m] (relative to the ego at the decision), ``speed`` [m/s], ``mode``
+(a :class:`hmdp_gym.hmdp.Mode`), ``lane`` (0 right, 1 left: the lane centre the reference holds),
+``manoeuvring`` (a lateral manoeuvre is in progress), its lateral reference's ``start_lat`` and
+``target_lat`` [m], its ``elapsed`` time and its ``duration`` [s]."""
 
 
-def from_scene(scene: Scene, p: ModelParameters) -> np.ndarray:
-    """The ego's row now, from a decoded observation, ``(9,)``."""
-    row = np.zeros(len(STATE))
-    row[V], row[MODE], row[LANE] = scene.speed, int(scene.mode), scene.ref_lane
-    if scene.mode in (QLC, RETURN) and scene.lc_duration > 0.0:  # a manoeuvre in progress
-        row[ACTIVE], row[START] = 1.0, scene.lc_start_lat
-        row[TARGET] = p.lane_width if scene.mode == QLC else 0.0
-        row[ELAPSED], row[DURATION] = scene.lc_elapsed, scene.lc_duration
-    return row
+def from_scene(scene: Scene, p: ModelParameters) -> np.void:
+    """The ego's hypothesis now (an :data:`EGO_STATE` record), from a decoded observation."""
+    h = np.zeros(1, dtype=EGO_STATE)[0]
+    h["speed"], h["mode"], h["lane"] = scene.speed, int(scene.mode), scene.ref_lane
+    if scene.mode in (Mode.QLC, Mode.RETURN) and scene.lc_duration > 0.0:  # a manoeuvre in progress
+        h["manoeuvring"], h["start_lat"] = True, scene.lc_start_lat
+        h["target_lat"] = p.lane_width if scene.mode == Mode.QLC else 0.0
+        h["elapsed"], h["duration"] = scene.lc_elapsed, scene.lc_duration
+    return h
 
 
 @njit(cache=True)
 def lat_at(h, elapsed, lane_width):
-    """Reference lateral position [m] of row h at manoeuvre time ``elapsed`` [s]."""
-    if h[ACTIVE] < 0.5:
-        return h[LANE] * lane_width * 1.0
-    return lateral_position(h[START], h[TARGET], manoeuvre_time(elapsed, 0.0), h[DURATION])
+    """Reference lateral position [m] of h at manoeuvre time ``elapsed`` [s]."""
+    if not h.manoeuvring:
+        return h.lane * lane_width
+    return lateral_position(h.start_lat, h.target_lat, manoeuvre_time(elapsed, 0.0), h.duration)
 
 
 @njit(cache=True)
 def lat(h, lane_width):
-    """Reference lateral position [m] now (EgoBatch.lat)."""
-    return lat_at(h, h[ELAPSED], lane_width)
+    """Reference lateral position [m] now."""
+    return lat_at(h, h.elapsed, lane_width)
 
 
 @njit(cache=True)
 def complete(h):
-    """The lateral manoeuvre in progress is complete (EgoBatch.lateral_complete)."""
-    return h[ACTIVE] > 0.5 and h[ELAPSED] >= h[DURATION] - COMPLETE_TOLERANCE
+    """The lateral manoeuvre in progress is complete."""
+    return h.manoeuvring and h.elapsed >= h.duration - COMPLETE_TOLERANCE
 
 
 @njit(cache=True)
 def lateral(mode):
-    return mode == QLC or mode == RETURN
+    """A mode that moves the ego sideways: QLC or Return."""
+    return mode == Mode.QLC or mode == Mode.RETURN
 
 
 @njit(cache=True)
 def settle(h, lane_width):
     """A completed manoeuvre sets the held lane; it is dropped once the mode leaves it."""
     if complete(h):
-        h[LANE] = 1.0 if h[TARGET] > 0.5 * lane_width else 0.0
-        h[ACTIVE] = 1.0 if lateral(int(h[MODE])) else 0.0
+        h.lane = 1 if h.target_lat > 0.5 * lane_width else 0
+        h.manoeuvring = lateral(h.mode)
 
 
 @njit(cache=True)
 def settled_lane(h):
     """The lane held with no lateral motion pending, or -1 during a lane change."""
-    return int(h[LANE]) if h[ACTIVE] < 0.5 or complete(h) else -1
+    return h.lane if not h.manoeuvring or complete(h) else -1
 
 
 @njit(cache=True)
 def at_target(h):
-    return h[LANE] == 1.0 and (h[ACTIVE] < 0.5 or h[TARGET] > 0.0)
+    """In the left lane, or on the way there."""
+    return h.lane == 1 and (not h.manoeuvring or h.target_lat > 0.0)
 
 
 @njit(cache=True)
 def at_goal(h):
     """Cruise in the left lane: the goal."""
-    return int(h[MODE]) == CRUISE and at_target(h)
+    return h.mode == Mode.CRUISE and at_target(h)
 
 
 @njit(cache=True)
 def switch(h, new, lane_width, t_qlc):
-    """Enter mode ``new`` now: a QLC or Return starts a quintic from the reference (EgoBatch.switch)."""
+    """Enter mode ``new`` now: a QLC or Return starts a quintic from the reference.
+
+    :param lane_width: [m]; ``t_qlc``: a full lane change's duration [s]
+    """
     settle(h, lane_width)
-    if lateral(new) and new != int(h[MODE]):
+    if lateral(new) and new != h.mode:
         now = lat(h, lane_width)
-        target = lane_width if new == QLC else 0.0
-        h[START], h[TARGET], h[ELAPSED] = now, target, 0.0
-        h[DURATION] = manoeuvre_duration(now, target, lane_width, t_qlc)
-        h[ACTIVE] = 1.0
-    h[MODE] = new
+        target = lane_width if new == Mode.QLC else 0.0
+        h.start_lat, h.target_lat, h.elapsed = now, target, 0.0
+        h.duration = manoeuvre_duration(now, target, lane_width, t_qlc)
+        h.manoeuvring = True
+    h.mode = new
 
 
 @njit(cache=True)
 def allowed(h, transitions, recover_guarded, lane_width, out):
-    """The modes f allows next into ``out`` (5,) bool (EgoBatch.allowed; settles h)."""
+    """The modes f allows next into ``out`` ``(5,)`` bool (settles h).
+
+    :param transitions: f as a table ``(5, 5)`` bool; ``recover_guarded``: the modes whose
+        Recover waits for the manoeuvre to complete ``(5,)`` bool
+    """
     settle(h, lane_width)
-    mode = int(h[MODE])
-    for m in range(5):
+    mode = h.mode
+    for m in range(N_MODES):
         out[m] = transitions[mode, m]
     if recover_guarded[mode] and not complete(h):
-        out[CRUISE] = False
-    if at_target(h) and mode != QLC:
-        out[QLC] = False
+        out[Mode.CRUISE] = False
+    if at_target(h) and mode != Mode.QLC:
+        out[Mode.QLC] = False
 
 
 @njit(cache=True)
 def advance(h, substeps, dt, acceleration, lane_width, xs, lats):
-    """One decision period of the current mode (EgoBatch.advance): the x and lat of each sub-step
-    into ``xs``, ``lats`` (substeps,); returns the lane held without lateral motion throughout
-    (-1 if none)."""
+    """One decision period of the current mode: the x and lat [m] of each sub-step into ``xs``,
+    ``lats`` ``(substeps,)``; returns the lane held without lateral motion throughout (-1 if none).
+
+    :param dt: T_l [s]; ``acceleration``: per mode [m/s²] ``(5,)``
+    """
     before = settled_lane(h)
-    active = h[ACTIVE] > 0.5
-    acc = acceleration[int(h[MODE])]
-    clock = h[ELAPSED]
+    active = h.manoeuvring
+    acc = acceleration[h.mode]
+    clock = h.elapsed
     elapsed = clock
     for j in range(substeps):
-        h[X], h[V], _ = longitudinal_step(h[X], h[V], acc, dt)
-        xs[j] = h[X]
+        h.x, h.speed, _ = longitudinal_step(h.x, h.speed, acc, dt)
+        xs[j] = h.x
         if active:
             clock = clock + dt  # summed unrounded within the period, rounded at each step
             elapsed = manoeuvre_time(clock, 0.0)
             lats[j] = lat_at(h, elapsed, lane_width)
         else:
-            lats[j] = h[LANE] * lane_width * 1.0
+            lats[j] = h.lane * lane_width
     if active:
-        h[ELAPSED] = elapsed
+        h.elapsed = elapsed
     settle(h, lane_width)
     after = settled_lane(h)
     return before if before == after else -1
@@ -156,9 +178,8 @@ def advance(h, substeps, dt, acceleration, lane_width, xs, lats):
 
 @njit(cache=True)
 def stop_mode(h):
-    """The ``"stop"`` fallback policy (fallback.stop_modes): abandon or finish the lateral motion,
-    then brake to a standstill."""
-    mode = int(h[MODE])
-    if lateral(mode):
-        return CRUISE if complete(h) else RETURN
-    return BRAKING
+    """The ``"stop"`` fallback policy (:mod:`agents.planning.fallback`): abandon or finish the
+    lateral motion, then brake to a standstill."""
+    if lateral(h.mode):
+        return Mode.CRUISE if complete(h) else Mode.RETURN
+    return Mode.BRAKING

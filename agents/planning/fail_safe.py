@@ -14,6 +14,7 @@ followers stopped behind it, or the episode's post-goal window is over.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -25,8 +26,9 @@ from agents.planning.abstract_model import (
     parameters_from_config,
 )
 from agents.planning.ego_kernels import from_scene
-from agents.planning.fallback import AFTER_GOAL, Ending, driver_constants
-from agents.planning.safety import SafetyAssumptions, WorstCase
+from agents.planning.fail_safe_kernels import CheckParameters
+from agents.planning.fallback import AFTER_GOAL, AfterGoal, Ending, LowLevelModel, low_level_model
+from agents.planning.safety import SafetyAssumptions, WorstCase, WorstCaseTables
 from hmdp_gym.constants import MAX_SPEED
 from hmdp_gym.hmdp import N_MODES
 from hmdp_gym.observation import Scene, decode
@@ -46,6 +48,17 @@ def ending_from_config(config: dict) -> Ending:
     )
 
 
+class FailSafeInputs(NamedTuple):
+    """What the compiled check takes for one decision (:meth:`FailSafeCheck.prepare`)."""
+
+    worst: WorstCaseTables
+    """The vehicles' worst case."""
+    check: CheckParameters
+    """The check's constants."""
+    driver: LowLevelModel
+    """The env's low level, replayed."""
+
+
 class FailSafeCheck:
     """The worst-case check of nodes, for one decision at a time (:meth:`prepare`).
 
@@ -60,9 +73,9 @@ class FailSafeCheck:
     ) -> None:
         self.p, self.ending, self.assumptions, self.periods = p, ending, assumptions, periods
         self.strict_margin = 2.0 * assumptions.margin  # to begin a lane change (hysteresis)
-        self.driver = driver_constants(p, ending)
+        self.driver = low_level_model(p, ending)
         self.worst: WorstCase | None = None
-        self.inputs: tuple = ()  # (worst-case tables, the check's scalars, the driver's constants)
+        self.inputs: FailSafeInputs | None = None
 
     @classmethod
     def from_config(cls, config: dict, assumptions: dict | None = None, periods: int = 1) -> FailSafeCheck:
@@ -87,14 +100,19 @@ class FailSafeCheck:
         """Bound the vehicles of this decision's observation."""
         p, s, ending = self.p, self.assumptions, self.ending
         self.worst = WorstCase(scene, p, self.grid_steps(scene), s)
-        w = np.zeros(10)
-        w[kernels.MARGIN], w[kernels.STRICT_MARGIN] = s.margin, self.strict_margin
-        w[kernels.BESIDE] = p.vehicle_width + s.lateral_margin
-        w[kernels.LANE_WIDTH], w[kernels.VEHICLE_WIDTH] = p.lane_width, p.vehicle_width
-        w[kernels.AFTER_GOAL] = AFTER_GOAL.index(ending.after_goal)
-        w[kernels.WINDOW_STEPS] = int(round(ending.window / p.dt))
-        w[kernels.SUBSTEPS], w[kernels.GRID], w[kernels.T_QLC] = p.substeps, self.worst.steps, p.t_qlc
-        self.inputs = (self.worst.tables(), w, self.driver)
+        check = CheckParameters(
+            margin=float(s.margin),
+            strict_margin=float(self.strict_margin),
+            beside=p.vehicle_width + s.lateral_margin,
+            lane_width=p.lane_width,
+            vehicle_width=p.vehicle_width,
+            after_goal=int(AfterGoal[ending.after_goal.upper()]),
+            window_steps=int(round(ending.window / p.dt)),
+            substeps=p.substeps,
+            grid_steps=self.worst.steps,
+            t_qlc=p.t_qlc,
+        )
+        self.inputs = FailSafeInputs(self.worst.tables(), check, self.driver)
 
     # ------------------------------------------------------------------ the shield's question
     def safe_modes(self, obs: np.ndarray) -> tuple[np.ndarray, list[list[int]]]:

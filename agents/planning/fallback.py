@@ -17,15 +17,27 @@ Two fallbacks, each a policy over the HMDP's modes that f allows:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import IntEnum
+from typing import NamedTuple
 
 import numpy as np
 
 from agents.planning.abstract_model import ModelParameters
-from hmdp_gym.constants import IDM_MAX_ACCELERATION, MAX_SPEED
-from hmdp_gym.models import LEADER_MAX_DECELERATION, STOP_MARGIN
+from hmdp_gym.constants import IDM_MAX_ACCELERATION
 
 FALLBACKS = ("stop", "complete")
 AFTER_GOAL = ("idm", "terminate", "agent")
+
+
+class AfterGoal(IntEnum):
+    """What follows the goal, as the kernels take it: the value is its index in :data:`AFTER_GOAL`."""
+
+    IDM = 0
+    """The env's post-goal window: the ego handed to an IDM car-follower."""
+    TERMINATE = 1
+    """The episode ends."""
+    AGENT = 2
+    """The agent drives on."""
 
 
 @dataclass(frozen=True)
@@ -40,21 +52,40 @@ class Ending:
     emergency_braking: bool = True
 
 
-def driver_constants(p: ModelParameters, ending: Ending) -> np.ndarray:
-    """The constants the worst-case driver's kernels take (the layout of fallback_kernels' ``c``)."""
-    return np.array(
-        [
-            p.lane_width,
-            p.vehicle_width,
-            p.dt,
-            p.t_qlc,
-            ending.de,
-            ending.emergency,
-            float(ending.emergency_braking),
-            STOP_MARGIN,
-            LEADER_MAX_DECELERATION,
-            MAX_SPEED,
-            *p.acceleration,
-            IDM_MAX_ACCELERATION,
-        ]
+class LowLevelModel(NamedTuple):
+    """The env's low level as the kernels of :mod:`agents.planning.fallback_kernels` replay it
+    (:func:`low_level_model`)."""
+
+    lane_width: float
+    """[m]"""
+    vehicle_width: float
+    """The ego's width [m]."""
+    dt: float
+    """T_l [s]."""
+    t_qlc: float
+    """Duration of a full lane change [s]."""
+    de: float
+    """Braking's deceleration [m/s²] (< 0)."""
+    emergency_deceleration: float
+    """The ego's hardest braking [m/s²] (< 0)."""
+    emergency_braking: bool
+    """Every mode may brake in an emergency."""
+    acceleration: np.ndarray
+    """Longitudinal acceleration per mode [m/s²] ``(5,)``."""
+    idm_max_acceleration: float
+    """The post-goal window's IDM a_max [m/s²]."""
+
+
+def low_level_model(p: ModelParameters, ending: Ending) -> LowLevelModel:
+    """The env's low level of these model parameters and this ending, as the kernels take it."""
+    return LowLevelModel(
+        lane_width=p.lane_width,
+        vehicle_width=p.vehicle_width,
+        dt=p.dt,
+        t_qlc=p.t_qlc,
+        de=float(ending.de),
+        emergency_deceleration=float(ending.emergency),
+        emergency_braking=bool(ending.emergency_braking),
+        acceleration=np.array(p.acceleration),
+        idm_max_acceleration=IDM_MAX_ACCELERATION,
     )

@@ -1,37 +1,22 @@
-"""Compiled (numba) worst-case driver of the fallbacks (:mod:`agents.planning.fallback`).
+"""Compiled (numba) low level of the fallbacks (:mod:`agents.planning.fallback`) in the worst case.
 
-They step ego hypotheses (rows of :mod:`agents.planning.ego_kernels`) on the T_l grid as the env's
-low level would, the vehicles ahead at their worst — the same operations in the same order on
-float64 as the numpy code they replaced, so decisions are reproduced bit for bit (a golden log of
-decisions checks it, ``tests/agents/planning/test_planner_golden.py``). Vehicles: ``low`` and
-``low_speed`` ``(n, steps + 1)`` (their lowest path), ``lanes`` ``(n,)``, ``reach`` ``(n,)``
-(centre distance at which bumpers touch [m]). ``c``: the driver's constants, laid out as
-:func:`agents.planning.fallback.driver_constants` builds them.
+They step ego hypotheses (:data:`agents.planning.ego_kernels.EGO_STATE` records) on the T_l grid
+as the env's low level would, the vehicles ahead on their lowest paths: ``worst`` is an
+:class:`agents.planning.safety.WorstCaseTables` (its ``low``, ``low_speed``, ``lane`` and
+``reach``), ``driver`` a :class:`agents.planning.fallback.LowLevelModel`. The decisions they lead
+to are pinned by ``tests/agents/planning/test_planner_golden.py``.
 """
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
-from agents.planning.ego_kernels import (
-    ACTIVE,
-    BRAKING,
-    CRUISE,
-    ELAPSED,
-    LANE,
-    MODE,
-    QLC,
-    RETURN,
-    V,
-    X,
-    at_target,
-    complete,
-    lat,
-    lateral,
-    settle,
-    switch,
-)
+from agents.planning.ego_kernels import at_target, complete, lat, lateral, settle, switch
+from agents.planning.fallback import AfterGoal
+from hmdp_gym.hmdp import Mode
 from hmdp_gym.models import (
     braking_acceleration,
     emergency_acceleration,
@@ -40,18 +25,23 @@ from hmdp_gym.models import (
     manoeuvre_time,
 )
 
-# Layout of ``c``: lane width, vehicle width [m], T_l, t_qlc [s], de, the emergency limit [m/s²],
-# emergency braking (0/1), STOP_MARGIN [m], LEADER_MAX_DECELERATION [m/s²], MAX_SPEED [m/s], the
-# modes' accelerations (5) [m/s²], the IDM's a_max [m/s²].
-LANE_WIDTH, VEHICLE_WIDTH, DT, T_QLC, DE, EMERGENCY, EMERGENCY_BRAKING, STOP_MARGIN = range(8)
-LEADER_MAX, MAX_SPEED, ACCELERATION0 = 8, 9, 10
-IDM_A = 15
+
+class FallbackRun(NamedTuple):
+    """Where a running fallback is, besides its hypothesis."""
+
+    done: bool
+    """The run is over: the goal where the episode ends there, or the post-goal window's end."""
+    window_left: int
+    """T_l steps of the post-goal window left, -1 before it."""
+    goal_speed: float
+    """The speed at the goal [m/s]: the window's IDM desired speed."""
 
 
 @njit(cache=True, inline="always")
-def _leader(k, x, right, left, low, low_speed, lanes, reach):
-    """Bumper gap [m] and speed [m/s] of the nearest vehicle ahead at its lowest, in the lanes
-    marked (WorstCase.leader)."""
+def _leader(k, x, right, left, worst):
+    """Bumper gap [m] and speed [m/s] of the nearest vehicle ahead of x [m] at its lowest at grid
+    index k, in the lanes marked."""
+    low, low_speed, lanes, reach = worst.low, worst.low_speed, worst.lane, worst.reach
     gap, speed = np.inf, 0.0
     for j in range(len(lanes)):
         looked = left if lanes[j] == 1 else right
@@ -62,90 +52,93 @@ def _leader(k, x, right, left, low, low_speed, lanes, reach):
 
 
 @njit(cache=True, inline="always")
-def _acceleration(h, k, in_window, v_goal, low, low_speed, lanes, reach, c):
-    """WorstCaseDriver's acceleration of hypothesis h at grid index k [m/s²]."""
-    emergency, x, v, mode = c[EMERGENCY], h[X], h[V], int(h[MODE])
-    acc = c[ACCELERATION0 + mode]
+def _acceleration(h, k, in_window, v_goal, worst, driver):
+    """The low level's acceleration of hypothesis h at grid index k [m/s²]; ``in_window``: the
+    post-goal window's IDM towards ``v_goal`` [m/s]."""
+    emergency, x, v, mode = driver.emergency_deceleration, h.x, h.speed, h.mode
+    acc = driver.acceleration[mode]
     right, left, gap, speed = False, False, np.inf, 0.0  # the last leader looked for: lanes, gap, speed
-    if mode == BRAKING and not in_window:
-        right, left = h[LANE] == 0.0, h[LANE] == 1.0
-        gap, speed = _leader(k, x, right, left, low, low_speed, lanes, reach)
-        acc = braking_acceleration(v, gap, speed, c[DE], emergency)
+    if mode == Mode.BRAKING and not in_window:
+        right, left = h.lane == 0, h.lane == 1
+        gap, speed = _leader(k, x, right, left, worst)
+        acc = braking_acceleration(v, gap, speed, driver.de, emergency)
     if in_window:
         right, left = False, True
-        gap, speed = _leader(k, x, right, left, low, low_speed, lanes, reach)
-        acc = idm_acceleration(v, v_goal, gap, speed, c[IDM_A], -emergency)
-    if c[EMERGENCY_BRAKING] > 0.5:
-        y = lat(h, c[LANE_WIDTH])
-        half, line = 0.5 * c[VEHICLE_WIDTH], 0.5 * c[LANE_WIDTH]
+        gap, speed = _leader(k, x, right, left, worst)
+        acc = idm_acceleration(v, v_goal, gap, speed, driver.idm_max_acceleration, -emergency)
+    if driver.emergency_braking:
+        y = lat(h, driver.lane_width)
+        half, line = 0.5 * driver.vehicle_width, 0.5 * driver.lane_width
         in_right, in_left = y - half < line, y + half > line
         if in_right != right or in_left != left:  # else the same leader
-            gap, speed = _leader(k, x, in_right, in_left, low, low_speed, lanes, reach)
-        acc = emergency_acceleration(acc, v, gap, speed, c[DT], emergency)
+            gap, speed = _leader(k, x, in_right, in_left, worst)
+        acc = emergency_acceleration(acc, v, gap, speed, driver.dt, emergency)
     return acc
 
 
 @njit(cache=True, inline="always")
-def _step(h, k, in_window, v_goal, low, low_speed, lanes, reach, c):
+def _step(h, k, in_window, v_goal, worst, driver):
     """One T_l step of hypothesis h (moving)."""
-    acc = _acceleration(h, k, in_window, v_goal, low, low_speed, lanes, reach, c)
-    h[X], h[V], _ = longitudinal_step(h[X], h[V], acc, c[DT])
-    if h[ACTIVE] > 0.5:
-        h[ELAPSED] = manoeuvre_time(h[ELAPSED] + c[DT], 0.0)
+    acc = _acceleration(h, k, in_window, v_goal, worst, driver)
+    h.x, h.speed, _ = longitudinal_step(h.x, h.speed, acc, driver.dt)
+    if h.manoeuvring:
+        h.elapsed = manoeuvre_time(h.elapsed + driver.dt, 0.0)
 
 
 @njit(cache=True, inline="always")
-def drive_period(h, k0, substeps, low, low_speed, lanes, reach, c, xs, lats):
+def drive_period(h, k0, substeps, worst, driver, xs, lats):
     """One decision period of h's mode from grid index k0 as the low level runs it at worst; the x
-    and lat of each step into ``xs``, ``lats`` (substeps,); h is advanced (and settled) in place."""
+    and lat [m] of each step into ``xs``, ``lats`` ``(substeps,)``; h is advanced (and settled) in
+    place."""
     for step in range(substeps):
-        _step(h, k0 + step, False, h[V], low, low_speed, lanes, reach, c)
-        xs[step] = h[X]
-        lats[step] = lat(h, c[LANE_WIDTH])
-    settle(h, c[LANE_WIDTH])
+        _step(h, k0 + step, False, h.speed, worst, driver)
+        xs[step] = h.x
+        lats[step] = lat(h, driver.lane_width)
+    settle(h, driver.lane_width)
 
 
 @njit(cache=True, inline="always")
 def _policy(h, complete_first):
     """The ``"stop"`` (or with ``complete_first`` the ``"complete"``) fallback's mode for h."""
-    mode, done = int(h[MODE]), complete(h)
-    if complete_first and mode == QLC and not done:
-        return QLC
+    mode, done = h.mode, complete(h)
+    if complete_first and mode == Mode.QLC and not done:
+        return Mode.QLC
     if lateral(mode) and not done:
-        return RETURN
-    return CRUISE if lateral(mode) else BRAKING
+        return Mode.RETURN
+    return Mode.CRUISE if lateral(mode) else Mode.BRAKING
 
 
 @njit(cache=True, inline="always")
-def begin_period(h, complete_first, after_goal, window_steps, run, c):
+def begin_period(h, complete_first, after_goal, window_steps, run, driver):
     """At a decision instant of a running fallback: start the post-goal window (or end the run)
-    once at the goal, else apply the fallback's policy; returns the mode of the period.
+    once at the goal, else apply the fallback's policy. Returns the mode of the period and the
+    run (a :class:`FallbackRun`) after it.
 
-    ``run`` holds the run's state: [done (0/1), window steps left (-1 before it), goal speed [m/s]].
-    ``after_goal``: 0 idm (the post-goal window of ``window_steps``), 1 terminate, 2 agent.
+    :param after_goal: an :class:`agents.planning.fallback.AfterGoal`; ``window_steps``: the
+        post-goal window's length [T_l steps]
     """
-    lw = c[LANE_WIDTH]
+    lw = driver.lane_width
     settle(h, lw)
-    done, window_left = run[0] > 0.5, int(run[1])
-    if int(h[MODE]) == CRUISE and at_target(h) and window_left < 0 and not done:
-        if after_goal == 0:
-            run[1], run[2], window_left = window_steps, h[V], window_steps
-        elif after_goal == 1:
-            run[0], done = 1.0, True
-    choice = int(h[MODE]) if (window_left >= 0 or done) else _policy(h, complete_first)
-    switch(h, choice, lw, c[T_QLC])
-    return choice
+    done, window_left, goal_speed = run.done, run.window_left, run.goal_speed
+    if h.mode == Mode.CRUISE and at_target(h) and window_left < 0 and not done:
+        if after_goal == AfterGoal.IDM:
+            window_left, goal_speed = window_steps, h.speed
+        elif after_goal == AfterGoal.TERMINATE:
+            done = True
+    choice = h.mode if (window_left >= 0 or done) else _policy(h, complete_first)
+    switch(h, choice, lw, driver.t_qlc)
+    return choice, FallbackRun(done, window_left, goal_speed)
 
 
 @njit(cache=True, inline="always")
-def fallback_step(h, k, run, rest, low, low_speed, lanes, reach, c):
-    """One T_l step of a running fallback from grid index k (``run`` as :func:`begin_period`);
-    returns whether h is at rest (it stays there). The run is done when ``run[0]`` is set."""
-    window_left = int(run[1])
-    if run[0] < 0.5 and not rest:
-        _step(h, k, window_left > 0, run[2], low, low_speed, lanes, reach, c)
+def fallback_step(h, k, run, rest, worst, driver):
+    """One T_l step of a running fallback from grid index k (``run`` as :func:`begin_period`'s);
+    returns whether h is at rest (it stays there) and the run after the step."""
+    done, window_left = run.done, run.window_left
+    if not done and not rest:
+        _step(h, k, window_left > 0, run.goal_speed, worst, driver)
     if window_left > 0:
-        run[1] = window_left - 1
-    if int(run[1]) == 0:
-        run[0] = 1.0
-    return rest or (int(h[MODE]) == BRAKING and h[V] <= 0.0 and h[ACTIVE] < 0.5 and run[0] < 0.5)
+        window_left = window_left - 1
+    done = done or window_left == 0
+    resting = rest or (h.mode == Mode.BRAKING and h.speed <= 0.0 and not h.manoeuvring and not done)
+    return resting, FallbackRun(done, window_left, run.goal_speed)

@@ -31,13 +31,7 @@ import numpy as np
 
 from agents.base import Agent
 from agents.planning import search_kernels as kernels
-from agents.planning.abstract_model import (
-    ALLOWED,
-    RECOVER_GUARDED,
-    ModelParameters,
-    action_labels,
-    parameters_from_config,
-)
+from agents.planning.abstract_model import ModelParameters, action_labels, parameters_from_config
 from agents.planning.ego_kernels import from_scene
 from agents.planning.prediction import PREDICTIONS, OthersPrediction
 from agents.planning.rule_based import rule_policy
@@ -115,10 +109,8 @@ class HMDPMPCAgent(Agent):
         self.costs = hmdp.validate_costs(costs if costs is not None else self.config["costs"])
         self._cost = hmdp.cost_vector(self.costs)  # pre-goal cost per mode
         self._goal_cost = self.costs["c1"]
-        self._scalars = self.params.scalars(self._goal_cost)  # for the compiled search
-        self._acceleration = np.array(self.params.acceleration)
-        self._baseline = kernels.RULE  # π̄ of the rollouts, and what it needs
-        self._policy = rule_policy()
+        self._model = self.params.search_model(self._cost, self._goal_cost)  # for the compiled search
+        self._policy = rule_policy(respect_d_safe=True)  # π̄ of the rollouts
 
     # ------------------------------------------------------------------ policy
     def act(self, obs: np.ndarray, info: dict | None = None) -> int:
@@ -149,9 +141,8 @@ class HMDPMPCAgent(Agent):
         vehicles = others.tables()
         root = from_scene(scene, p)
         leaves, sequences, running, goal_step, _, _ = kernels.expand(
-            root, self.horizon, True, vehicles, self._scalars, self._acceleration, self._cost, ALLOWED,
-            RECOVER_GUARDED,
-        )  # fmt: skip
+            root, self.horizon, True, vehicles, self._model
+        )
         if len(leaves):
             plan = self._best(leaves, sequences, running, goal_step, vehicles)
             if plan is None:
@@ -164,12 +155,12 @@ class HMDPMPCAgent(Agent):
     def _best(self, leaves, sequences, running, goal_step, vehicles) -> Plan | None:
         """The leaf of least value (then the earliest goal, the least running cost, the first).
 
-        :param leaves: the leaves as kernel rows ``(L, 9)`` (:func:`agents.planning.search_kernels.expand`)
+        :param leaves: the leaves ``(L,)`` :data:`agents.planning.ego_kernels.EGO_STATE`
+            (:func:`agents.planning.search_kernels.expand`)
         """
         values, goal_at, pruned = kernels.rollouts(
-            leaves, running, self.horizon, self.rollout_steps, vehicles, self._scalars, self._acceleration,
-            self._cost, ALLOWED, self._baseline, self._policy,
-        )  # fmt: skip
+            leaves, running, self.horizon, self.rollout_steps, vehicles, self._model, self._policy
+        )
         if not np.count_nonzero(np.isfinite(values)):
             return None
         goal = np.minimum(goal_step, goal_at)
@@ -192,20 +183,17 @@ class HMDPMPCAgent(Agent):
         change in progress); the leaf is kept if that rollout keeps C1 and C3. The first safe
         leaf in order of running cost is taken.
         """
-        safe = kernels.safe_stops(
-            leaves, self.horizon, self.rollout_steps, vehicles, self._scalars, self._acceleration
-        )
+        safe = kernels.safe_stops(leaves, self.horizon, self.rollout_steps, vehicles, self._model)
         if not np.count_nonzero(safe):
             return None
         order = np.lexsort((np.arange(len(running)), running))
         return _fallback_plan(sequences[order[safe[order]][0]], leaves=len(leaves))
 
-    def _fallback(self, root: np.ndarray, vehicles) -> Plan:
+    def _fallback(self, root: np.void, vehicles) -> Plan:
         """No feasible sequence: the allowed first mode with the largest predicted clearance."""
         _, sequences, _, _, first_bad, clearance = kernels.expand(
-            root, self.horizon, False, vehicles, self._scalars, self._acceleration, self._cost, ALLOWED,
-            RECOVER_GUARDED,
-        )  # fmt: skip
+            root, self.horizon, False, vehicles, self._model
+        )
         # Latest first violation, then the largest clearance, then the gentlest first mode.
         preference = FALLBACK_PREFERENCE[sequences[:, 0]]
         best = np.lexsort((np.arange(len(clearance)), preference, -clearance, -first_bad))[0]

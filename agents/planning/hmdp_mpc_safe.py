@@ -31,7 +31,7 @@ from dataclasses import replace
 import gymnasium as gym
 import numpy as np
 
-from agents.planning import ego_kernels, search_kernels
+from agents.planning import ego_kernels
 from agents.planning import safe_search_kernels as safe_kernels
 from agents.planning.abstract_model import ALLOWED, RECOVER_GUARDED
 from agents.planning.ego_kernels import from_scene
@@ -76,7 +76,6 @@ class HMDPMPCSafeAgent(HMDPMPCAgent):
         self._verified, self._source = False, None
         self._gaps = GapAcceptance(self.params, self.assumptions, self.ending)
         # π̄ of the rollouts: begin a lane change only into a gap that survives the worst case
-        self._baseline = search_kernels.GAP_ACCEPTANCE
         self._policy = self._gaps.kernel_policy(hold=self.horizon * self.params.period)
         self._stored: list[int] = []  # the verified fallback's modes for the coming periods
 
@@ -97,10 +96,10 @@ class HMDPMPCSafeAgent(HMDPMPCAgent):
         steps = (self.horizon + self.rollout_steps) * p.substeps
         vehicles = OthersPrediction(scene, p, steps, hold=self.horizon * p.period).tables()
         root = from_scene(scene, p)
+        handover = self.ending.after_goal != "agent"
         leaves, sequences, running, goal_step, fallbacks, counts, viable, easy = safe_kernels.expand_safe(
-            root, self.horizon, self.ending.after_goal != "agent", vehicles, self._scalars,
-            self._acceleration, self._cost, ALLOWED, RECOVER_GUARDED, *self.check.inputs,
-        )  # fmt: skip
+            root, self.horizon, handover, vehicles, self._model, *self.check.inputs
+        )
         plan = None
         if len(leaves):
             plan = self._choose(leaves, sequences, running, goal_step, viable, easy, vehicles)

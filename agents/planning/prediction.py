@@ -6,7 +6,7 @@ bounds), tabulated on the low-level grid T_l. Vehicles keep their lanes.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -18,6 +18,30 @@ if TYPE_CHECKING:
     from agents.planning.abstract_model import ModelParameters
 
 PREDICTIONS = ("constant-acceleration", "interval")
+
+
+class PredictionTables(NamedTuple):
+    """The prediction of n vehicles as the compiled kernels take it, on the grid k = 0..K (k·T_l
+    after the decision)."""
+
+    low: np.ndarray
+    """Lowest centre position of vehicle j at grid index k [m], ``low[j, k]`` ``(n, K + 1)``."""
+    high: np.ndarray
+    """Highest centre position [m] ``(n, K + 1)``."""
+    low_speed: np.ndarray
+    """Speed on the lowest path [m/s] ``(n, K + 1)``."""
+    high_speed: np.ndarray
+    """Speed on the highest path [m/s] ``(n, K + 1)``."""
+    low_acceleration: np.ndarray
+    """The lower acceleration of each vehicle [m/s²] ``(n,)``."""
+    high_acceleration: np.ndarray
+    """The upper acceleration [m/s²] ``(n,)``."""
+    lane: np.ndarray
+    """0 right, 1 left ``(n,)`` int."""
+    ahead: np.ndarray
+    """Ahead of the ego at the decision ``(n,)`` bool."""
+    reach: np.ndarray
+    """Centre distance at which its bumper touches the ego's [m] ``(n,)``."""
 
 
 class OthersPrediction:
@@ -58,23 +82,21 @@ class OthersPrediction:
             self.low, self.v_low = _double_integrator(x0, v0, a_low, times, interval_duration)
             self.high, self.v_high = _double_integrator(x0, v0, a_high, times, interval_duration)
 
-    def tables(self) -> tuple:
-        """The prediction as the compiled kernels take it (:mod:`agents.planning.search_kernels`):
-        (low, high, v_low, v_high) vehicle-major ``(n, steps + 1)``, (a_low, a_high) ``(n,)``,
-        lane, ahead, reach ``(n,)``."""
+    def tables(self) -> PredictionTables:
+        """The prediction as the compiled kernels take it (:mod:`agents.planning.search_kernels`)."""
         tables = self.__dict__.get("_tables")
         if tables is None:
             f8 = np.float64
-            tables = self._tables = (
-                np.ascontiguousarray(self.low.T, dtype=f8),
-                np.ascontiguousarray(self.high.T, dtype=f8),
-                np.ascontiguousarray(self.v_low.T, dtype=f8),
-                np.ascontiguousarray(self.v_high.T, dtype=f8),
-                np.ascontiguousarray(self.a_low, dtype=f8),
-                np.ascontiguousarray(self.a_high, dtype=f8),
-                np.ascontiguousarray(self.lane, dtype=np.int64),
-                np.ascontiguousarray(self.ahead, dtype=np.bool_),
-                np.ascontiguousarray(self.reach, dtype=f8),
+            tables = self._tables = PredictionTables(
+                low=np.ascontiguousarray(self.low.T, dtype=f8),
+                high=np.ascontiguousarray(self.high.T, dtype=f8),
+                low_speed=np.ascontiguousarray(self.v_low.T, dtype=f8),
+                high_speed=np.ascontiguousarray(self.v_high.T, dtype=f8),
+                low_acceleration=np.ascontiguousarray(self.a_low, dtype=f8),
+                high_acceleration=np.ascontiguousarray(self.a_high, dtype=f8),
+                lane=np.ascontiguousarray(self.lane, dtype=np.int64),
+                ahead=np.ascontiguousarray(self.ahead, dtype=np.bool_),
+                reach=np.ascontiguousarray(self.reach, dtype=f8),
             )
         return tables
 
@@ -93,16 +115,15 @@ def _double_integrator(x0, v0, a, times, accelerate_for: float) -> tuple[np.ndar
 
 
 # ---------------------------------------------------------------------------- compiled queries
-# ``vehicles``: the tuple of :meth:`OthersPrediction.tables`.
 @njit(cache=True)
-def nearest(k, x, lane, ahead, vehicles):
-    """The nearest vehicle of ``lane`` ahead of x (low bound >= x) or behind it (high bound < x):
-    its index (the lane's first where there is none, -1 when the lane is empty) and the bumper gap
-    [m] (inf if none)."""
-    low, high, _, _, _, _, lanes, _, reach = vehicles
+def nearest(k, x, lane, ahead, others):
+    """The nearest vehicle of ``lane`` ahead of x [m] (low bound >= x) or behind it (high bound
+    < x) at grid index k of ``others`` (:class:`PredictionTables`): its index (the lane's first
+    where there is none, -1 when the lane is empty) and the bumper gap [m] (inf if none)."""
+    low, high, reach = others.low, others.high, others.reach
     first, index, key = -1, -1, np.inf
-    for j in range(len(lanes)):
-        if lanes[j] != lane:
+    for j in range(len(others.lane)):
+        if others.lane[j] != lane:
             continue
         if first < 0:
             first = j
@@ -116,9 +137,9 @@ def nearest(k, x, lane, ahead, vehicles):
 
 
 @njit(cache=True)
-def within(k, x, lane, distance, vehicles):
+def within(k, x, lane, distance, others):
     """Some vehicle of ``lane`` is within ``distance`` [m] of x, bumper to bumper (at its bounds)."""
-    low, high, _, _, _, _, lanes, _, reach = vehicles
+    low, high, lanes, reach = others.low, others.high, others.lane, others.reach
     for j in range(len(lanes)):
         if lanes[j] == lane and max(max(low[j, k] - x, x - high[j, k]), 0.0) - reach[j] <= distance:
             return True

@@ -12,53 +12,43 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from agents.planning.ego_kernels import (
-    CRUISE,
-    DT,
-    LANE_WIDTH,
-    MODE,
-    QLC,
-    SUBSTEPS,
-    T_QLC,
-    advance,
-    allowed,
-    at_goal,
-    lat,
-    switch,
-)
-from agents.planning.fail_safe_kernels import GRID, check_node
+from agents.planning.ego_kernels import EGO_STATE, advance, allowed, at_goal, lat, switch
+from agents.planning.fail_safe_kernels import check_node
 from agents.planning.fallback_kernels import drive_period
 from agents.planning.gap_acceptance import comfortable
 from agents.planning.search_kernels import stage_cost, violated
+from hmdp_gym.hmdp import N_MODES, Mode
 
 
 @njit(cache=True)
-def expand_safe(root, horizon, handover, vehicles, c, acc, cost, transitions, guarded, worst, w, f):
-    """The safe leaves after the horizon, in the order of expansion (parent-major, modes ascending).
+def expand_safe(root, horizon, handover, others, model, worst, check, driver):
+    """The safe leaves after the horizon from ``root``, in the order of expansion (parent-major,
+    modes ascending).
 
     ``handover``: after the goal the env decides (the post-goal window, or the episode's end), so a
     plan that reached it only cruises on and needs no fallback of its own. Returns the leaves
-    ``(L, 9)``, their sequences ``(L, N)``, running costs and first goal steps ``(L,)``, the modes of
-    the fallback verified after each leaf's first period ``(L, P)`` and their counts ``(L,)``,
-    whether the lane change in progress may be finished (else it must be abandoned: its J̄ is not
-    the baseline's) and whether the plan never needs emergency braking nominally ``(L,)``.
+    ``(L,)`` :data:`EGO_STATE`, their sequences ``(L, N)``, running costs and first goal steps
+    ``(L,)``, the modes of the fallback verified after each leaf's first period ``(L, P)`` and their
+    counts ``(L,)``, whether the lane change in progress may be finished (else it must be
+    abandoned: its J̄ is not the baseline's) and whether the plan never needs emergency braking
+    nominally ``(L,)``.
     """
-    low, low_speed, _, lanes, half_length, _, _, _ = worst
-    n, lw = int(c[SUBSTEPS]), c[LANE_WIDTH]
-    periods = int(w[GRID]) // n + 2
+    n, lw = model.substeps, model.lane_width
+    periods = check.grid_steps // n + 2
     lat0 = lat(root, lw)
-    level, executed = root.reshape(1, -1).copy(), root.reshape(1, -1).copy()
+    level, executed = np.empty(1, dtype=EGO_STATE), np.empty(1, dtype=EGO_STATE)
+    level[0], executed[0] = root, root
     sequences = np.zeros((1, horizon), dtype=np.int64)
-    running = np.array([stage_cost(root, cost, c)])
+    running = np.array([stage_cost(root, model)])
     goal = np.array([0.0 if at_goal(root) else np.inf])
     history_x, history_lat = np.zeros((1, horizon * n)), np.zeros((1, horizon * n))
     fallbacks, counts = np.zeros((1, periods), dtype=np.int64), np.zeros(1, dtype=np.int64)
     viable, easy = np.ones(1, dtype=np.bool_), np.ones(1, dtype=np.bool_)
-    mask = np.zeros(5, dtype=np.bool_)
+    mask = np.zeros(N_MODES, dtype=np.bool_)
     xs, lats, xs_w, lats_w = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     for i in range(horizon):
-        k, size = i * n, 5 * len(level)
-        children, child_executed = np.empty((size, level.shape[1])), np.empty((size, level.shape[1]))
+        k, size = i * n, N_MODES * len(level)
+        children, child_executed = np.empty(size, dtype=EGO_STATE), np.empty(size, dtype=EGO_STATE)
         child_sequences = np.empty((size, horizon), dtype=np.int64)
         child_running, child_goal = np.empty(size), np.empty(size)
         child_x, child_lat = np.empty((size, horizon * n)), np.empty((size, horizon * n))
@@ -69,29 +59,29 @@ def expand_safe(root, horizon, handover, vehicles, c, acc, cost, transitions, gu
         child_viable, child_easy = np.empty(size, dtype=np.bool_), np.empty(size, dtype=np.bool_)
         count = 0
         for parent in range(len(level)):
-            allowed(level[parent], transitions, guarded, lw, mask)
+            allowed(level[parent], model.transitions, model.recover_guarded, lw, mask)
             handed = handover and np.isfinite(goal[parent])
             if handed:
                 mask[:] = False
-                mask[CRUISE] = True
-            for mode in range(5):
+                mask[Mode.CRUISE] = True
+            for mode in range(N_MODES):
                 if not mask[mode]:
                     continue
+                children[count] = level[parent]
                 h = children[count]
-                h[:] = level[parent]
-                starting = mode == QLC and int(h[MODE]) != QLC
-                switch(h, mode, lw, c[T_QLC])
-                settled = advance(h, n, c[DT], acc, lw, xs, lats)
-                if violated(k, xs, lats, settled, vehicles, c):
+                starting = mode == Mode.QLC and h.mode != Mode.QLC
+                switch(h, mode, lw, model.t_qlc)
+                settled = advance(h, n, model.dt, model.acceleration, lw, xs, lats)
+                if violated(k, xs, lats, settled, others, model):
                     continue
+                child_executed[count] = executed[parent]
                 e = child_executed[count]
-                e[:] = executed[parent]
-                switch(e, mode, lw, c[T_QLC])
-                drive_period(e, k, n, low, low_speed, lanes, half_length, f, xs_w, lats_w)
+                switch(e, mode, lw, model.t_qlc)
+                drive_period(e, k, n, worst, driver, xs_w, lats_w)
                 hx, hl = child_x[count], child_lat[count]
                 hx[:k], hl[:k] = history_x[parent, :k], history_lat[parent, :k]
                 hx[k : k + n], hl[k : k + n] = xs_w, lats_w
-                safe, finishable, found = check_node(e, k + n, hx, hl, lat0, starting, worst, w, f,
+                safe, finishable, found = check_node(e, k + n, hx, hl, lat0, starting, worst, check, driver,
                                                      child_fallbacks[count])  # fmt: skip
                 if not (safe or handed):
                     continue
@@ -100,13 +90,13 @@ def expand_safe(root, horizon, handover, vehicles, c, acc, cost, transitions, gu
                 else:
                     child_fallbacks[count], child_counts[count] = fallbacks[parent], counts[parent]
                 child_viable[count] = finishable
-                child_easy[count] = easy[parent] and comfortable(h, k + n, vehicles, c)
+                child_easy[count] = easy[parent] and comfortable(h, k + n, others, model)
                 child_sequences[count] = sequences[parent]
                 child_sequences[count, i] = mode
                 child_goal[count] = i + 1.0 if np.isinf(goal[parent]) and at_goal(h) else goal[parent]
                 child_running[count] = running[parent]
                 if i + 1 < horizon:
-                    child_running[count] = running[parent] + stage_cost(h, cost, c)
+                    child_running[count] = running[parent] + stage_cost(h, model)
                 count += 1
         level, executed, sequences = children[:count], child_executed[:count], child_sequences[:count]
         running, goal = child_running[:count], child_goal[:count]

@@ -25,6 +25,7 @@ Positions are relative to the ego's position at the decision (x = 0), as in
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -34,8 +35,28 @@ from hmdp_gym.constants import MAX_SPEED, VEHICLE_LENGTH
 from hmdp_gym.observation import Scene
 from hmdp_gym.validation import finite_number
 
-NEVER = np.iinfo(np.int32).max // 2
-"""Entry index of a lane the ego never enters."""
+
+class WorstCaseTables(NamedTuple):
+    """The bounds of :class:`WorstCase` as the compiled checks take them, for n vehicles of which
+    F are followers trusted to react, on the grid k = 0..K."""
+
+    low: np.ndarray
+    """Lowest centre position of vehicle j at grid index k [m], ``low[j, k]`` ``(n, K + 1)``."""
+    low_speed: np.ndarray
+    """Its speed on the lowest path [m/s] ``(n, K + 1)``."""
+    high: np.ndarray
+    """Highest centre position [m] ``(n, K + 1)``."""
+    lane: np.ndarray
+    """0 right, 1 left ``(n,)`` int."""
+    reach: np.ndarray
+    """Centre distance at which its body touches the ego's [m] ``(n,)``."""
+    rank: np.ndarray
+    """Index among the followers, -1 if not one ``(n,)`` int."""
+    reactive_high: np.ndarray
+    """A follower's highest position if the ego's body entered its lane at grid index e (K + 1:
+    never) [m], ``reactive_high[f, e, k]`` ``(F, K + 2, K + 1)``."""
+    follower_rest: np.ndarray
+    """Where that follower comes to rest [m] ``(F, K + 1)``."""
 
 
 @dataclass(frozen=True)
@@ -97,7 +118,7 @@ class WorstCase:
         self.p, self.assumptions, self.steps = p, s, steps
         self.n = len(scene.dx)
         self.lane = np.ascontiguousarray(scene.lanes(p.lane_width), dtype=np.int64)
-        self.half_length = np.ascontiguousarray(
+        self.reach = np.ascontiguousarray(
             0.5 * (VEHICLE_LENGTH + scene.others_length), dtype=np.float64
         )  # centre distance of touching bodies [m]
         sensed = scene.others_acceleration
@@ -115,11 +136,18 @@ class WorstCase:
             self.followers.astype(np.int64), p.dt, steps, s.reaction_time, s.response_deceleration, MAX_SPEED,
         )  # fmt: skip
 
-    def tables(self) -> tuple:
-        """The bounds as the compiled checks take them: (low, low_speed, high, lane, half_length,
-        rank, reactive_high, follower_rest)."""
-        return (self.low, self.low_speed, self.high, self.lane, self.half_length, self.rank,
-                self.reactive_high, self.follower_rest)  # fmt: skip
+    def tables(self) -> WorstCaseTables:
+        """The bounds as the compiled checks take them."""
+        return WorstCaseTables(
+            low=self.low,
+            low_speed=self.low_speed,
+            high=self.high,
+            lane=self.lane,
+            reach=self.reach,
+            rank=self.rank,
+            reactive_high=self.reactive_high,
+            follower_rest=self.follower_rest,
+        )
 
 
 @njit(cache=True)

@@ -2,9 +2,9 @@
 
 The compiled kernels of :mod:`agents.planning.ego_kernels`, :mod:`agents.planning.prediction`,
 :mod:`agents.planning.rule_based` and :mod:`agents.planning.search_kernels` are written for speed
-(one hypothesis row at a time, vehicle-major tables, branch and bound with early exits). Each test here recomputes the same
-quantity one hypothesis, one vehicle and one T_l step at a time, the obvious way, and demands
-agreement: bit for bit where the fast code claims it, to 1e-9 elsewhere.
+(one hypothesis record at a time, vehicle-major tables, branch and bound with early exits). Each
+test here recomputes the same quantity one hypothesis, one vehicle and one T_l step at a time,
+the obvious way, and demands agreement: exactly where the fast code claims it, to 1e-9 elsewhere.
 """
 
 from __future__ import annotations
@@ -19,11 +19,7 @@ import hmdp_gym  # noqa: F401  (registers the env)
 from agents import make_agent
 from agents.planning import ego_kernels as ego
 from agents.planning import search_kernels as kernels
-from agents.planning.abstract_model import (
-    ALLOWED,
-    RECOVER_GUARDED,
-    parameters_from_config,
-)
+from agents.planning.abstract_model import ALLOWED, RECOVER_GUARDED, parameters_from_config
 from agents.planning.prediction import OthersPrediction
 from agents.planning.rule_based import crossing_time, mss, rule_mode, rule_policy
 from hmdp_gym.constants import MAX_SPEED, VEHICLE_LENGTH
@@ -36,8 +32,7 @@ from hmdp_gym.observation import Scene
 CONFIG = gym.make("hmdp-lane-change-v0").unwrapped.config
 P = parameters_from_config(CONFIG)
 W = P.lane_width
-C = P.scalars(goal_cost=0.0)  # the kernels' scalars
-ACC = np.array(P.acceleration)
+MODEL = P.search_model()  # the parameters as the kernels take them
 
 
 def random_scene(rng: np.random.Generator, n: int | None = None, manoeuvre: bool = True) -> Scene:
@@ -90,10 +85,10 @@ def test_ego_kernels_step_as_the_envs_ideal_low_level():
     v0 = np.concatenate(
         [rng.uniform(0.0, 3.0, 20), rng.uniform(38.0, MAX_SPEED, 20), rng.uniform(0.0, 45.0, 20)]
     )
-    rows = np.zeros((b, len(ego.STATE)))
-    rows[:, ego.X], rows[:, ego.V] = rng.uniform(-5.0, 5.0, b), v0
+    rows = np.zeros(b, dtype=ego.EGO_STATE)
+    rows["x"], rows["speed"] = rng.uniform(-5.0, 5.0, b), v0
     refs = [ModeReference(W, P.t_qlc, P.de, P.ac) for _ in range(b)]
-    x, v = rows[:, ego.X].copy(), v0.copy()
+    x, v = rows["x"].copy(), v0.copy()
     mask, xs, lats = np.zeros(5, dtype=bool), np.empty((P.substeps, b)), np.empty((P.substeps, b))
     t = 0.0
     for _ in range(periods):
@@ -105,7 +100,7 @@ def test_ego_kernels_step_as_the_envs_ideal_low_level():
             mode = int(rng.choice(expected))
             ref.start(Mode(mode), t)
             ego.switch(rows[i], mode, W, P.t_qlc)
-            ego.advance(rows[i], P.substeps, P.dt, ACC, W, xs[:, i], lats[:, i])
+            ego.advance(rows[i], P.substeps, P.dt, MODEL.acceleration, W, xs[:, i], lats[:, i])
         for k in range(P.substeps):
             t_next = t + (k + 1) * P.dt
             acc = np.array([ref.acceleration for ref in refs])
@@ -115,7 +110,7 @@ def test_ego_kernels_step_as_the_envs_ideal_low_level():
             lat = np.array([float(ref.lat(t_next)) for ref in refs])
             np.testing.assert_allclose(lats[k], lat, atol=1e-9)
         t += P.period
-        assert np.array_equal(rows[:, ego.V], v)
+        assert np.array_equal(rows["speed"], v)
     assert (v == 0.0).any() and np.isclose(v, MAX_SPEED).any(), "stops and the cap were exercised"
 
 
@@ -156,26 +151,26 @@ def test_mss_is_the_maximum_over_the_window():
 
 # ----------------------------------------------------------------------------- the rule
 def ref_lat(e: dict) -> float:
-    if not e["m_active"]:
+    if not e["manoeuvring"]:
         return e["lane"] * W
-    s = e["m_elapsed"] / e["m_duration"] if e["m_duration"] > 0 else 1.0
-    return e["m_start"] + (e["m_target"] - e["m_start"]) * float(quintic(s))
+    s = e["elapsed"] / e["duration"] if e["duration"] > 0 else 1.0
+    return e["start_lat"] + (e["target_lat"] - e["start_lat"]) * float(quintic(s))
 
 
 def ref_baseline(e: dict, k: int, others: OthersPrediction, lengths: np.ndarray, respect_d_safe: bool) -> int:
     """Zhang's rule with Jula's MSS for one hypothesis, vehicle by vehicle (``lengths`` [m])."""
     lat = ref_lat(e)
-    complete = e["m_active"] and e["m_elapsed"] >= e["m_duration"] - 1e-9
+    complete = e["manoeuvring"] and e["elapsed"] >= e["duration"] - 1e-9
     if complete:  # settle
-        e["lane"] = int(e["m_target"] > 0.5 * W)
-        e["m_active"] = e["mode"] in (Mode.QLC, Mode.RETURN)
-    if e["lane"] == 1 and (not e["m_active"] or e["m_target"] > 0):
+        e["lane"] = int(e["target_lat"] > 0.5 * W)
+        e["manoeuvring"] = e["mode"] in (Mode.QLC, Mode.RETURN)
+    if e["lane"] == 1 and (not e["manoeuvring"] or e["target_lat"] > 0):
         return Mode.CRUISE
     if e["mode"] == Mode.QLC:
         return Mode.CRUISE if complete else Mode.QLC
-    x, v = e["x"], e["v"]
+    x, v = e["x"], e["speed"]
     duration = P.t_qlc * max(W - lat, 0.0) / W
-    t_c = crossing_time(lat, C, *rule_policy()[:2])
+    t_c = crossing_time(lat, MODEL, rule_policy(respect_d_safe))
     ok, lead = True, None
     for lane, ahead in ((1, True), (1, False), (0, True)):
         best = None
@@ -231,18 +226,15 @@ def test_the_compiled_rule_matches_the_scalar_rule(prediction):
         others = OthersPrediction(scene, P, 40, prediction)
         # Many hypotheses: random positions, speeds and manoeuvre progress.
         b = 40
-        rows = np.tile(ego.from_scene(scene, P), (b, 1))
-        rows[:, ego.X], rows[:, ego.V] = rng.uniform(-40.0, 40.0, b), rng.uniform(0.0, 40.0, b)
-        rows[:, ego.ELAPSED] += rng.uniform(0.0, 1.0, b) * rows[:, ego.ACTIVE]
+        rows = np.full(b, ego.from_scene(scene, P), dtype=ego.EGO_STATE)
+        rows["x"], rows["speed"] = rng.uniform(-40.0, 40.0, b), rng.uniform(0.0, 40.0, b)
+        rows["elapsed"] += rng.uniform(0.0, 1.0, b) * rows["manoeuvring"]
         k = int(rng.integers(0, 40))
         for respect in (True, False):
-            states = [
-                {f: (bool(v) if f == "m_active" else int(v) if f in ("mode", "lane") else float(v))
-                 for f, v in zip(ego.STATE, row, strict=True)}
-                for row in rows
-            ]  # fmt: skip
+            states = [dict(zip(ego.EGO_STATE.names, row.item(), strict=True)) for row in rows]
             tables = others.tables()
-            fast = [rule_mode(row.copy(), k, tables, C, ALLOWED, respect, rule_policy()) for row in rows]
+            policy = rule_policy(respect)
+            fast = [rule_mode(row.copy(), k, tables, MODEL, policy) for row in rows]
             slow = [ref_baseline(s, k, others, scene.others_length, respect) for s in states]
             assert fast == [int(m) for m in slow]
             checked.update(slow)
@@ -263,7 +255,8 @@ def test_constraints_match_a_vehicle_by_vehicle_check():
         tables = others.tables()
         for i in range(b):
             column = np.ascontiguousarray(xs[:, i]), np.ascontiguousarray(lats[:, i]), int(settled[i])
-            fast, clear = kernels.violated(k0, *column, tables, C), kernels.clearance(k0, *column, tables, C)
+            fast = kernels.violated(k0, *column, tables, MODEL)
+            clear = kernels.clearance(k0, *column, tables, MODEL)
             blocked = kernels.qlc_blocked(k0, xs[0, i], tables, P.d_safe)
             bad, gaps = False, [math.inf]
             for kk in range(P.substeps):
@@ -301,13 +294,12 @@ def exhaustive_plan(agent, scene: Scene):
         scene, p, (agent.horizon + agent.rollout_steps) * p.substeps, agent.prediction,
         agent.acceleration_range, agent.interval_duration,
     )  # fmt: skip
-    tables, c = others.tables(), p.scalars(agent._goal_cost)
+    tables, model = others.tables(), p.search_model(agent._cost, agent._goal_cost)
     root = ego.from_scene(scene, p)
-    leaves, sequences, running, goal_step, _, _ = kernels.expand(
-        root, agent.horizon, True, tables, c, ACC, agent._cost, ALLOWED, RECOVER_GUARDED
-    )
+    leaves, sequences, running, goal_step, _, _ = kernels.expand(root, agent.horizon, True, tables, model)
     xs, lats = np.empty(p.substeps), np.empty(p.substeps)
     values, goals = [], []
+    policy = rule_policy(respect_d_safe=True)
     for i in range(len(leaves)):
         e = leaves[i].copy()
         total, goal, k = 0.0, math.inf, agent.horizon * p.substeps
@@ -317,13 +309,13 @@ def exhaustive_plan(agent, scene: Scene):
         for step in range(agent.rollout_steps):
             if goal < math.inf:
                 break
-            bounds.append((total, kernels.cost_to_go_bound(e, agent._cost, c)))
-            total += agent._cost[int(e[ego.MODE])]
-            mode = rule_mode(e, k, tables, c, ALLOWED, True, rule_policy())
-            unsafe = mode == Mode.QLC and kernels.qlc_blocked(k, e[ego.X], tables, p.d_safe)
+            bounds.append((total, kernels.cost_to_go_bound(e, model)))
+            total += agent._cost[e["mode"]]
+            mode = rule_mode(e, k, tables, model, policy)
+            unsafe = mode == Mode.QLC and kernels.qlc_blocked(k, e["x"], tables, p.d_safe)
             ego.switch(e, mode, p.lane_width, p.t_qlc)
-            settled = ego.advance(e, p.substeps, p.dt, ACC, p.lane_width, xs, lats)
-            if unsafe or kernels.violated(k, xs, lats, settled, tables, c):
+            settled = ego.advance(e, p.substeps, p.dt, model.acceleration, p.lane_width, xs, lats)
+            if unsafe or kernels.violated(k, xs, lats, settled, tables, model):
                 total = math.inf
                 break
             if ego.at_goal(e):
