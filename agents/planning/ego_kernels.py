@@ -54,13 +54,13 @@ EGO_STATE = np.dtype(
 
 def from_scene(scene: Scene, p: ModelParameters) -> np.void:
     """The ego's hypothesis now (an :data:`EGO_STATE` record), from a decoded observation."""
-    h = np.zeros(1, dtype=EGO_STATE)[0]
-    h["speed"], h["mode"], h["lane"] = scene.speed, int(scene.mode), scene.ref_lane
-    if scene.mode in (Mode.QLC, Mode.RETURN) and scene.lc_duration > 0.0:  # a manoeuvre in progress
-        h["manoeuvring"], h["start_lat"] = True, scene.lc_start_lat
-        h["target_lat"] = p.lane_width if scene.mode == Mode.QLC else 0.0
-        h["elapsed"], h["duration"] = scene.lc_elapsed, scene.lc_duration
-    return h
+    mode = int(scene.mode)
+    if mode in (Mode.QLC, Mode.RETURN) and scene.lc_duration > 0.0:  # a manoeuvre in progress
+        target = p.lane_width if mode == Mode.QLC else 0.0
+        manoeuvre = (True, scene.lc_start_lat, target, scene.lc_elapsed, scene.lc_duration)
+    else:
+        manoeuvre = (False, 0.0, 0.0, 0.0, 0.0)
+    return np.array((0.0, scene.speed, mode, scene.ref_lane, *manoeuvre), dtype=EGO_STATE)[()]
 
 
 @njit(cache=True)

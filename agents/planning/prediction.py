@@ -120,10 +120,10 @@ def nearest(k, x, lane, ahead, others):
     """The nearest vehicle of ``lane`` ahead of x [m] (low bound >= x) or behind it (high bound
     < x) at grid index k of ``others`` (:class:`PredictionTables`): its index (the lane's first
     where there is none, -1 when the lane is empty) and the bumper gap [m] (inf if none)."""
-    low, high, reach = others.low, others.high, others.reach
+    low, high, lanes, reach = others.low, others.high, others.lane, others.reach
     first, index, key = -1, -1, np.inf
-    for j in range(len(others.lane)):
-        if others.lane[j] != lane:
+    for j in range(len(lanes)):
+        if lanes[j] != lane:
             continue
         if first < 0:
             first = j

@@ -53,7 +53,7 @@ def mss(dv, da, t0, t1):
     return max(best, 0.0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def crossing_time(start_lat, model, policy):
     """t_c: time into a QLC from ``start_lat`` [m] when the ego's corner crosses the lane line [s]."""
     line = 0.5 * (model.lane_width - model.vehicle_width)
@@ -104,7 +104,7 @@ def rule_mode(h, k, others, model, policy):
     return Mode.BRAKING if can_stop(v, lead, gap_or, v_or, a_or, model) else Mode.ACCELERATION
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def can_stop(v, lead, gap_or, v_or, a_j, model):
     """The ego (speed v [m/s]) can brake to a stop d_safe behind Or (gap [m], speed [m/s] and
     acceleration [m/s²]; True if there is none)."""
