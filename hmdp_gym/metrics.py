@@ -7,6 +7,7 @@ and every decision; :meth:`EpisodeMetrics.summary` returns a flat dict of JSON-a
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -52,12 +53,42 @@ def collision_phase(
     return "before-change"
 
 
-# The per-step accumulators of EpisodeMetrics, entries of its state vector.
-_MIN_GAP = 0  # 0, 1, 2: the minimum gap to Or, Og, Ob [m]
-_REAR, _TTC, _RSS, _AFTER_GAP, _AFTER_TTC = 3, 4, 5, 6, 7  # [m, s, s, m, s]
-_STEPS, _SPEED_SUM, _JERK, _LATERAL = 8, 9, 10, 11  # [-, m/s, m/s³, m/s²]
-_PREVIOUS_ACC, _PREVIOUS_LAT, _PREVIOUS_LAT_RATE = 12, 13, 14  # [m/s², m, m/s]
-_STATE_SIZE = 15
+class StepGeometry(NamedTuple):
+    """What the per-step metrics need of the road and the ego."""
+
+    lane_width: float
+    """[m]"""
+    ego_length: float
+    """[m]"""
+    ego_width: float
+    """[m]"""
+    dt: float
+    """The low-level step [s]."""
+
+
+ACCUMULATORS = np.dtype(
+    [
+        ("min_gap", np.float64, (3,)),
+        ("min_gap_rear", np.float64),
+        ("min_ttc", np.float64),
+        ("rss_seconds", np.float64),
+        ("after_goal_min_gap", np.float64),
+        ("after_goal_min_ttc", np.float64),
+        ("steps", np.float64),
+        ("speed_sum", np.float64),
+        ("max_jerk", np.float64),
+        ("max_lateral_acceleration", np.float64),
+        ("previous_acceleration", np.float64),
+        ("previous_lat", np.float64),
+        ("previous_lat_rate", np.float64),
+    ],
+    align=True,
+)
+"""The per-step accumulators of :class:`EpisodeMetrics`: the minimum gap to Or, Og, Ob [m]; the
+minimum gap to the rear vehicle of the target lane during the change [m]; the minimum TTC [s]; the
+time under the RSS distance [s]; the post-goal minimum gap [m] and TTC [s]; the steps driven by
+the agent, the sum of its speeds [m/s], its largest jerk [m/s³] and lateral acceleration [m/s²];
+its acceleration [m/s²], lat [m] and lateral speed [m/s] at the previous step."""
 
 
 @njit(cache=True)
@@ -73,29 +104,41 @@ def _py_max(a: float, b: float) -> float:
 
 
 @njit(cache=True)
-def _update_motion(ego, acc, dt, state) -> None:
-    """Jerk, lateral acceleration and mean speed of one step of the agent's own driving."""
-    state[_STEPS] += 1.0
-    state[_SPEED_SUM] += ego[3]
-    if state[_STEPS] >= 2.0:
-        state[_JERK] = _py_max(state[_JERK], abs(acc - state[_PREVIOUS_ACC]) / dt)
-    state[_PREVIOUS_ACC] = acc
-    if state[_STEPS] >= 2.0:
-        lat_rate = (ego[1] - state[_PREVIOUS_LAT]) / dt
-        if state[_STEPS] >= 3.0:
-            state[_LATERAL] = _py_max(state[_LATERAL], abs(lat_rate - state[_PREVIOUS_LAT_RATE]) / dt)
-        state[_PREVIOUS_LAT_RATE] = lat_rate
-    state[_PREVIOUS_LAT] = ego[1]
+def _update_motion(ego, acc, dt, accumulators) -> None:
+    """Jerk, lateral acceleration and mean speed of one step of the agent's own driving.
+
+    :param ego: ``[x, lat, heading, speed]``; ``acc``: its acceleration [m/s²]; ``dt`` [s]
+    :param accumulators: ``(1,)`` :data:`ACCUMULATORS`, updated
+    """
+    a = accumulators[0]
+    lat, speed = ego[1], ego[3]
+    a.steps += 1.0
+    a.speed_sum += speed
+    if a.steps >= 2.0:
+        a.max_jerk = _py_max(a.max_jerk, abs(acc - a.previous_acceleration) / dt)
+    a.previous_acceleration = acc
+    if a.steps >= 2.0:
+        lat_rate = (lat - a.previous_lat) / dt
+        if a.steps >= 3.0:
+            a.max_lateral_acceleration = _py_max(
+                a.max_lateral_acceleration, abs(lat_rate - a.previous_lat_rate) / dt
+            )
+        a.previous_lat_rate = lat_rate
+    a.previous_lat = lat
 
 
 @njit(cache=True)
-def _update_gaps(ego, others, lanes, lengths, slots, params, after_goal, state) -> None:
+def _update_gaps(ego, others, lanes, lengths, slots, geometry, after_goal, accumulators) -> None:
     """Role gaps, the rear gap over the lane line, TTC and RSS of one step against ``others``.
 
+    :param ego: ``[x, lat, heading, speed]``; ``others``: rows ``[x, lat, speed]`` ``(m, 3+)``;
+        ``lanes``, ``lengths`` [m]: theirs ``(m,)``
     :param slots: the rows of Or, Og and Ob (:func:`hmdp_gym.roles.role_slots`; -1: none)
-    :param params: ``[lane width, ego length, ego width, dt]`` [m, m, m, s]
+    :param geometry: :class:`StepGeometry`; ``after_goal``: the goal was reached
+    :param accumulators: ``(1,)`` :data:`ACCUMULATORS`, updated
     """
-    lane_width, ego_length, ego_width, dt = params[0], params[1], params[2], params[3]
+    a = accumulators[0]
+    lane_width, ego_length, ego_width, dt = geometry
     m = others.shape[0]
     dx, reach = np.empty(m), np.empty(m)
     for j in range(m):
@@ -107,7 +150,7 @@ def _update_gaps(ego, others, lanes, lengths, slots, params, after_goal, state) 
     for role in range(3):
         j = slots[role]
         if j >= 0 and (right if role == 0 else left):
-            state[_MIN_GAP + role] = _py_min(state[_MIN_GAP + role], abs(dx[j]) - reach[j])
+            a.min_gap[role] = _py_min(a.min_gap[role], abs(dx[j]) - reach[j])
     if left and ego_lat > 0.5 * ego_width:  # body over the lane line, not just touching
         rear = -1
         for j in range(m):
@@ -118,7 +161,7 @@ def _update_gaps(ego, others, lanes, lengths, slots, params, after_goal, state) 
             ):
                 rear = j
         if rear >= 0:
-            state[_REAR] = _py_min(state[_REAR], -dx[rear] - reach[rear])
+            a.min_gap_rear = _py_min(a.min_gap_rear, -dx[rear] - reach[rear])
     mine, unsafe = False, False
     step_gap = step_ttc = math.inf
     for j in range(m):
@@ -136,12 +179,12 @@ def _update_gaps(ego, others, lanes, lengths, slots, params, after_goal, state) 
             step_ttc = _py_min(step_ttc, _py_max(gap, 0.0) / closing)
         unsafe = unsafe or gap < rss_safe_distance(v_rear, v_front)
     if mine:
-        state[_TTC] = _py_min(state[_TTC], step_ttc)
+        a.min_ttc = _py_min(a.min_ttc, step_ttc)
         if unsafe:
-            state[_RSS] += dt
+            a.rss_seconds += dt
         if after_goal:
-            state[_AFTER_GAP] = _py_min(state[_AFTER_GAP], step_gap)
-            state[_AFTER_TTC] = _py_min(state[_AFTER_TTC], step_ttc)
+            a.after_goal_min_gap = _py_min(a.after_goal_min_gap, step_gap)
+            a.after_goal_min_ttc = _py_min(a.after_goal_min_ttc, step_ttc)
 
 
 class EpisodeMetrics:
@@ -152,7 +195,7 @@ class EpisodeMetrics:
     the safety metrics go on and the post-goal minimum gap and TTC are also kept apart; the motion
     metrics (jerk, lateral acceleration, mean speed) describe the agent's driving, so they stop
     when the ego is handed to the IDM of the post-goal window (:meth:`start_window`). The
-    per-step accumulators live in one state vector updated by compiled kernels.
+    per-step accumulators (:data:`ACCUMULATORS`) are updated by compiled kernels.
 
     :param lane_width: [m]
     :param vehicle_length: the ego's length [m]
@@ -162,7 +205,9 @@ class EpisodeMetrics:
 
     def __init__(self, lane_width: float, vehicle_length: float, vehicle_width: float, dt: float) -> None:
         self.dt = dt
-        self._params = np.array([lane_width, vehicle_length, vehicle_width, dt])
+        self._geometry = StepGeometry(
+            float(lane_width), float(vehicle_length), float(vehicle_width), float(dt)
+        )
         self.collision = False
         self.collision_at_fault = False
         self.collision_time: float | None = None
@@ -175,8 +220,15 @@ class EpisodeMetrics:
         self.aborts = 0
         self.cost = 0.0
         self.time = 0.0
-        self._state = np.zeros(_STATE_SIZE)
-        self._state[[_MIN_GAP, _MIN_GAP + 1, _MIN_GAP + 2, _REAR, _TTC, _AFTER_GAP, _AFTER_TTC]] = math.inf
+        self._accumulators = np.zeros(1, dtype=ACCUMULATORS)
+        for never_observed in (
+            "min_gap",
+            "min_gap_rear",
+            "min_ttc",
+            "after_goal_min_gap",
+            "after_goal_min_ttc",
+        ):
+            self._accumulators[never_observed] = math.inf
 
     def update_low_level(
         self,
@@ -197,7 +249,7 @@ class EpisodeMetrics:
         self.time = t
         ego = np.asarray(ego, dtype=float)
         if not self.in_window:
-            _update_motion(ego, float(ego_acceleration), self.dt, self._state)
+            _update_motion(ego, float(ego_acceleration), self.dt, self._accumulators)
         if len(others) == 0:
             return
         others = np.asarray(others, dtype=float)
@@ -205,7 +257,7 @@ class EpisodeMetrics:
         lengths = np.asarray(lengths, dtype=float)
         slots = role_slots(others[:, 0], float(ego[0]), lanes)
         _update_gaps(
-            ego, others, lanes, lengths, slots, self._params, self.goal_time is not None, self._state
+            ego, others, lanes, lengths, slots, self._geometry, self.goal_time is not None, self._accumulators
         )
 
     def update_decision(self, mode_cost: float, abandoned: bool) -> None:
@@ -234,7 +286,7 @@ class EpisodeMetrics:
 
     def summary(self) -> dict[str, float | int | bool | None]:
         """Flat dict of the episode's metrics; infinities (never observed) become None."""
-        state = self._state.tolist()
+        state = self._accumulators[0]
 
         def finite(value: float) -> float | None:
             return None if math.isinf(value) else value
@@ -248,18 +300,18 @@ class EpisodeMetrics:
             "success": self.success,
             "time_to_goal": self.time_to_goal,
             "aborts": self.aborts,
-            "min_ttc": finite(state[_TTC]),
-            "rss_seconds": round(state[_RSS], 10),
-            "max_jerk": state[_JERK],
-            "max_lateral_acceleration": state[_LATERAL],
-            "mean_speed": state[_SPEED_SUM] / max(int(state[_STEPS]), 1),
+            "min_ttc": finite(float(state["min_ttc"])),
+            "rss_seconds": round(float(state["rss_seconds"]), 10),
+            "max_jerk": float(state["max_jerk"]),
+            "max_lateral_acceleration": float(state["max_lateral_acceleration"]),
+            "mean_speed": float(state["speed_sum"]) / max(int(state["steps"]), 1),
             "cost": float(self.cost),
-            "min_gap_rear_during_change": finite(state[_REAR]),
+            "min_gap_rear_during_change": finite(float(state["min_gap_rear"])),
             "duration": self.time,
             "after_goal_time": None if self.goal_time is None else round(self.time - self.goal_time, 10),
-            "after_goal_min_gap": finite(state[_AFTER_GAP]),
-            "after_goal_min_ttc": finite(state[_AFTER_TTC]),
+            "after_goal_min_gap": finite(float(state["after_goal_min_gap"])),
+            "after_goal_min_ttc": finite(float(state["after_goal_min_ttc"])),
         }
         for k, role in enumerate(ROLES):
-            result[f"min_gap_{role}"] = finite(state[_MIN_GAP + k])
+            result[f"min_gap_{role}"] = finite(float(state["min_gap"][k]))
         return result

@@ -302,10 +302,8 @@ class MPCController:
         self._upper_inputs[:, 1] = c["max_acceleration"]
         self._lower_ellipse = self._lower[nu : nu + ns]
         self._ellipse_rows_used = 0
-        axes = np.array([c["ellipse_longitudinal"], c["ellipse_lateral"]])
-        inverse_axes_squared = 1.0 / (axes * axes)
-        self._ellipse_shape = np.concatenate(
-            [inverse_axes_squared, [c["ellipse_longitudinal"], SAME_LANE_OFFSET, -OSQP_INFINITY]]
+        self._ellipse_shape = kernels.ellipse_shape(
+            c["ellipse_longitudinal"], c["ellipse_lateral"], SAME_LANE_OFFSET, -OSQP_INFINITY
         )
 
     def _build_workspace(self) -> None:

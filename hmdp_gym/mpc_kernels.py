@@ -35,6 +35,32 @@ class StepLimits(NamedTuple):
     """Lateral acceleration bound that tightens the steering bound at speed [m/s²]."""
 
 
+class EllipseShape(NamedTuple):
+    """The ellipse an obstacle keeps the ego out of, and what a free constraint row holds."""
+
+    inverse_longitudinal_squared: float
+    """1/A², A the semi-axis along the road [1/m²]."""
+    inverse_lateral_squared: float
+    """1/B², B the semi-axis across it [1/m²]."""
+    longitudinal: float
+    """A [m]."""
+    same_lane_offset: float
+    """Lateral offset under which an obstacle counts as in line with the ego [m]."""
+    free_lower_bound: float
+    """The lower bound of a row left free: OSQP's -infinity."""
+
+
+def ellipse_shape(longitudinal: float, lateral: float, same_lane_offset: float, free: float) -> EllipseShape:
+    """The :class:`EllipseShape` of semi-axes A = ``longitudinal`` and B = ``lateral`` [m]."""
+    return EllipseShape(
+        inverse_longitudinal_squared=1.0 / (longitudinal * longitudinal),
+        inverse_lateral_squared=1.0 / (lateral * lateral),
+        longitudinal=float(longitudinal),
+        same_lane_offset=float(same_lane_offset),
+        free_lower_bound=float(free),
+    )
+
+
 @njit(cache=True)
 def steering_bound(speed, max_steering, max_lateral_acceleration):
     """Largest steering angle whose lateral acceleration v² sin β / (L/2) is admissible [rad]."""
@@ -262,12 +288,12 @@ def ellipse_rows(sens, offset, nominal, obstacles, times, shape, rows_used, ax_i
     """Fill the ellipse rows ``n·S u + s >= h - n·(offset - p_j)`` of A and l; return the rows used.
 
     Row ``j·N + k`` holds obstacle j at step k+1; rows used at the previous step and not now are
-    emptied and left free (lower bound ``shape[4]``, OSQP's -infinity).
+    emptied and left free (lower bound ``shape.free_lower_bound``).
 
     :param sens: ``(N, 4, 2N)``; ``offset``: z_k = offset_k + sens_k u ``(N, 4)``
     :param nominal: z̄_1..z̄_N ``(N, 4)``, where the ellipses are linearised
     :param obstacles: the obstacles kept, ``[x, lat, speed, acceleration]`` ``(M, 4)``
-    :param shape: ``[1/A², 1/B², A, same-lane offset, -infinity]`` [1/m², 1/m², m, m, m]
+    :param shape: :class:`EllipseShape`
     :param ax_inputs: A's values over the input columns ``(2N, 1 + rows)``: each column's bound
         row, then its ellipse rows
     :param lower_ellipse: l over the ellipse rows
@@ -276,7 +302,7 @@ def ellipse_rows(sens, offset, nominal, obstacles, times, shape, rows_used, ax_i
     rows = obstacles.shape[0] * n
     for row in range(rows, rows_used):
         ax_inputs[:, 1 + row] = 0.0
-        lower_ellipse[row] = shape[4]
+        lower_ellipse[row] = shape.free_lower_bound
     obs_x = np.empty((obstacles.shape[0], n))
     predict_obstacles(obstacles, times, obs_x)
     for j in range(obstacles.shape[0]):
@@ -284,20 +310,20 @@ def ellipse_rows(sens, offset, nominal, obstacles, times, shape, rows_used, ax_i
         for k in range(n):
             dx = nominal[k, 0] - obs_x[j, k]
             dy = nominal[k, 1] - obs_lat
-            gx = dx * shape[0]  # half the gradient of the ellipse function
-            gy = dy * shape[1]
+            gx = dx * shape.inverse_longitudinal_squared  # half the gradient of the ellipse function
+            gy = dy * shape.inverse_lateral_squared
             norm = elementary.hypot(gx, gy)
             if norm == 0.0:  # exactly on the obstacle's centre: push backwards
                 dx = -1e-6
-                gx = dx * shape[0]
+                gx = dx * shape.inverse_longitudinal_squared
                 norm = elementary.hypot(gx, gy)
             # Tangent half-plane at the radial projection p_j + d / r: n·(p - p_j) >= r / |∇|.
             nx, ny = gx / norm, gy / norm
             lower = math.sqrt(dx * gx + dy * gy) / norm
             # An obstacle (nearly) in line with the ego is kept clear of by braking, not by
             # swerving into the other lane: its half-plane is the vertex tangent, |x - x_j| >= A.
-            if abs(dy) < shape[3]:
-                nx, ny, lower = (1.0 if dx >= 0.0 else -1.0), 0.0, shape[2]
+            if abs(dy) < shape.same_lane_offset:
+                nx, ny, lower = (1.0 if dx >= 0.0 else -1.0), 0.0, shape.longitudinal
             lower -= nx * (offset[k, 0] - obs_x[j, k])
             lower -= ny * (offset[k, 1] - obs_lat)
             row = j * n + k

@@ -69,12 +69,11 @@ class Traffic:
         self._gap = np.empty(self.n)  # bumper gap to each vehicle's leader [m]
         self._lead_speed = np.empty(self.n)  # its speed [m/s]
         # The kernels' view of the vehicles (arrays updated in place, never rebound).
-        self._vehicles = (self._order, self.lane, self.present, self.x, self.speed, self.half)
+        self._vehicles = kernels.Vehicles(self._order, self.lane, self.present, self.x, self.speed, self.half)
         self._previous_speed = np.empty(self.n)
         self._idm_index = np.flatnonzero([v.behavior == "idm" for v in specs])
         self._idm_acc_max = self.acc_max[self._idm_index]
         self._idm_target = np.array([self.profiles[i].speed(0.0) for i in self._idm_index], dtype=float)
-        self._idm_params: tuple = (None, None)  # ((dt, apply), the kernel's parameters)
         # IDM vehicles whose desired speed varies: (position in the IDM subset, profile).
         self._idm_dynamic = [
             (k, self.profiles[i])
@@ -88,7 +87,9 @@ class Traffic:
         )
         self._profile_dynamic = [int(i) for i in profile_index if not self.profiles[i].is_constant]
         constant = self._profile_constant
-        self._constant = (constant, self._x0[constant], self.enter[constant], self.speed[constant])
+        self._constant = kernels.ConstantSpeed(
+            constant, self._x0[constant], self.enter[constant], self.speed[constant]
+        )
         self._initial_index = np.array([*profile_index.tolist(), *self.replay.index], dtype=np.int64)
 
     def _initial_acceleration(self) -> np.ndarray:
@@ -111,20 +112,19 @@ class Traffic:
             target[k] = profile.speed(self.time)
         return target
 
-    def _idm_arguments(self, acceleration: np.ndarray, dt: float, apply: bool) -> tuple:
-        """:func:`~hmdp_gym.traffic_kernels.idm_step`'s ``idm`` (its parameters cached), the
+    def _idm_arguments(self, acceleration: np.ndarray, dt: float, apply: bool) -> kernels.IDMVehicles:
+        """The IDM vehicles as :func:`~hmdp_gym.traffic_kernels.idm_step` takes them, the
         accelerations written to ``acceleration``, a step of ``dt`` [s] applied or not."""
-        key = (dt, apply)
-        if self._idm_params[0] != key:
-            self._idm_params = (key, np.array([BRAKE_LIMIT, dt, float(apply), float(apply)]))
-        vehicles = (self._idm_index, self._idm_targets(), self._idm_acc_max)
-        return (*vehicles, self.crashed, self._idm_params[1], acceleration)
+        step = kernels.IDMStep(BRAKE_LIMIT, float(dt), bool(apply), bool(apply))
+        return kernels.IDMVehicles(
+            self._idm_index, self._idm_targets(), self._idm_acc_max, self.crashed, step, acceleration
+        )
 
-    def _occupancy(self, ego: EgoOccupancy | None) -> np.ndarray:
-        """The ego as the leader search takes it: ``[x, speed, half length, in lane 0, in lane 1]``."""
+    def _occupancy(self, ego: EgoOccupancy | None) -> kernels.Ego:
+        """The ego as the leader search takes it."""
         if ego is None:
-            return np.array([0.0, 0.0, EGO_HALF_LENGTH, 0.0, 0.0])
-        return np.array([ego[0], ego[1], EGO_HALF_LENGTH, float(ego[2][0]), float(ego[2][1])])
+            return kernels.Ego(0.0, 0.0, EGO_HALF_LENGTH, False, False)
+        return kernels.Ego(float(ego[0]), float(ego[1]), EGO_HALF_LENGTH, bool(ego[2][0]), bool(ego[2][1]))
 
     def _leaders(self, ego: EgoOccupancy | None) -> None:
         """Fill ``_gap`` and ``_lead_speed``: each vehicle's leader now (inf gap if none)."""

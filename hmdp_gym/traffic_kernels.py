@@ -14,11 +14,89 @@ their lanes, so it changes only when one passes another).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
+import numpy as np
 from numba import njit
 
 from hmdp_gym.idm import idm_acceleration
 from hmdp_gym.numpy_rules import np_max
+
+
+class Vehicles(NamedTuple):
+    """Every vehicle of the traffic, arrays ``(n,)`` updated in place."""
+
+    order: np.ndarray
+    """The vehicles' indices sorted by (lane, x, index), re-sorted by the kernels (int)."""
+    lane: np.ndarray
+    """0 right, 1 left (int)."""
+    present: np.ndarray
+    """In its lane now (bool)."""
+    x: np.ndarray
+    """Centre position [m]."""
+    speed: np.ndarray
+    """[m/s]"""
+    half_length: np.ndarray
+    """Half its length [m]."""
+
+
+class Ego(NamedTuple):
+    """The ego as the traffic sees it: a leader in the lanes its body overlaps."""
+
+    x: float
+    """Centre position [m]."""
+    speed: float
+    """[m/s]"""
+    half_length: float
+    """Half its length [m]."""
+    in_right: bool
+    """Its body overlaps lane 0."""
+    in_left: bool
+    """Its body overlaps lane 1."""
+
+
+class IDMStep(NamedTuple):
+    """How :func:`idm_step` steps."""
+
+    brake_limit: float
+    """The IDM's hardest braking [m/s²]."""
+    dt: float
+    """[s]"""
+    crash_stop: bool
+    """A crashed vehicle stops within the step."""
+    apply: bool
+    """The Euler step (position first, then speed) is applied to ``x`` and ``speed``; else only
+    the accelerations are computed."""
+
+
+class IDMVehicles(NamedTuple):
+    """The IDM vehicles, a subset of k of the traffic's n."""
+
+    index: np.ndarray
+    """Their indices in the traffic ``(k,)`` (int)."""
+    target_speed: np.ndarray
+    """Their desired speeds [m/s] ``(k,)``."""
+    max_acceleration: np.ndarray
+    """Their a_max [m/s²] ``(k,)``."""
+    crashed: np.ndarray
+    """Every vehicle's crash flag ``(n,)`` (bool)."""
+    step: IDMStep
+    """How they are stepped."""
+    acceleration: np.ndarray
+    """Out: every vehicle's acceleration [m/s²] ``(n,)`` (only the IDM vehicles' are written)."""
+
+
+class ConstantSpeed(NamedTuple):
+    """The vehicles that drive at constant speed, a subset of m."""
+
+    index: np.ndarray
+    """Their indices in the traffic ``(m,)`` (int)."""
+    x0: np.ndarray
+    """Their position when they enter [m] ``(m,)``."""
+    enter: np.ndarray
+    """When they enter [s] ``(m,)``."""
+    speed: np.ndarray
+    """[m/s] ``(m,)``."""
 
 
 @njit(cache=True)
@@ -45,20 +123,19 @@ def sort_order(order, lane, x) -> None:
 
 @njit(cache=True)
 def leaders(vehicles, ego, gap, lead_speed) -> None:
-    """Bumper gap to each vehicle's leader in its lane [m] and the leader's speed [m/s] (inf, 0 if none).
+    """Bumper gap to each vehicle's leader in its lane [m] and the leader's speed [m/s] (inf, 0 if
+    none), into ``gap`` and ``lead_speed`` ``(n,)``.
 
-    :param vehicles: ``(order, lane, present, x, speed, half length)`` of every vehicle [-, -, -,
-        m, m/s, m]; ``order`` is re-sorted
-    :param ego: ``[x, speed, half length, in lane 0, in lane 1]`` [m, m/s, m, -, -]: a leader in
-        the lanes it overlaps, after every vehicle at its x. Absent vehicles are skipped.
+    :param vehicles: :class:`Vehicles` (``order`` is re-sorted); absent vehicles are skipped
+    :param ego: :class:`Ego`: a leader in the lanes it overlaps, after every vehicle at its x
     """
     order, lane, present, x, speed, half = vehicles
     sort_order(order, lane, x)
     gap[:] = math.inf
     lead_speed[:] = 0.0
-    ego_x, ego_speed, ego_half = ego[0], ego[1], ego[2]
+    ego_x, ego_speed, ego_half = ego.x, ego.speed, ego.half_length
     for this_lane in range(2):
-        ego_inserted = ego[3 + this_lane] == 0.0  # only lanes the ego overlaps hold it
+        ego_inserted = not (ego.in_left if this_lane == 1 else ego.in_right)  # only lanes it overlaps hold it
         follower = -2  # none yet; -1 is the ego
         for k in range(order.shape[0]):
             i = order[k]
@@ -81,18 +158,14 @@ def leaders(vehicles, ego, gap, lead_speed) -> None:
 
 @njit(cache=True)
 def idm_step(idm, gap, lead_speed, x, speed) -> None:
-    """One IDM step of the IDM vehicles, or (``params[3] == 0``) only their accelerations.
+    """One IDM step of the IDM vehicles, or (without ``idm.step.apply``) only their accelerations.
 
-    :param idm: ``(index, target, acc_max, crashed, params, acceleration)``: the vehicles, their
-        desired speeds [m/s] and a_max [m/s²]; every vehicle's crash flag; ``[braking limit, dt,
-        crash stop, apply]`` [m/s², s, -, -] (with ``crash stop`` a crashed vehicle stops within
-        the step; with ``apply`` the Euler step, position first, then speed, is applied to ``x``
-        and ``speed``); out, every vehicle's acceleration [m/s²]
+    :param idm: :class:`IDMVehicles`
     :param gap, lead_speed: every vehicle's leader (:func:`leaders`)
+    :param x, speed: every vehicle's position [m] and speed [m/s] ``(n,)``
     """
-    index, target, acc_max, crashed, params, acceleration = idm
-    brake_limit, dt = params[0], params[1]
-    crash_stop, apply = params[2] != 0.0, params[3] != 0.0
+    index, target, acc_max, crashed, step, acceleration = idm
+    brake_limit, dt, crash_stop, apply = step
     for k in range(index.shape[0]):
         i = index[k]
         acc = idm_acceleration(speed[i], target[k], gap[i], lead_speed[i], acc_max[k], brake_limit)
@@ -105,8 +178,10 @@ def idm_step(idm, gap, lead_speed, x, speed) -> None:
 
 
 @njit(cache=True)
-def constant_profiles(index, x0, enter, constant_speed, t1, x) -> None:
-    """Positions of the vehicles ``index`` that drive at constant speed, at time t1 [s]."""
+def constant_profiles(constant, t1, x) -> None:
+    """Positions [m] into ``x`` of the vehicles that drive at constant speed (:class:`ConstantSpeed`),
+    at time t1 [s]."""
+    index, x0, enter, constant_speed = constant
     for k in range(index.shape[0]):
         x[index[k]] = x0[k] + (t1 - enter[k]) * constant_speed[k]
 
@@ -117,15 +192,14 @@ def advance(vehicles, ego, gap, lead_speed, idm, constant, t1, previous_speed):
     find the leaders (:func:`leaders`), step the IDM vehicles (:func:`idm_step`) and place the
     constant-speed ones at t1 (:func:`constant_profiles`).
 
-    :param idm: :func:`idm_step`'s first argument; ``constant``: :func:`constant_profiles`'s
-        arguments before ``t1``; the others as :func:`leaders`'
+    :param idm: :class:`IDMVehicles`; ``constant``: :class:`ConstantSpeed`; the others as
+        :func:`leaders`'; ``previous_speed``: out, the speeds before the step [m/s] ``(n,)``
     """
-    x, speed = vehicles[3], vehicles[4]
+    x, speed = vehicles.x, vehicles.speed
     previous_speed[:] = speed
     leaders(vehicles, ego, gap, lead_speed)
     idm_step(idm, gap, lead_speed, x, speed)
-    constant_index, x0, enter, constant_speed = constant
-    constant_profiles(constant_index, x0, enter, constant_speed, t1, x)
+    constant_profiles(constant, t1, x)
 
 
 @njit(cache=True)
@@ -139,7 +213,7 @@ def sensed_acceleration(speed, previous_speed, dt, out) -> None:
 def mark_collisions(vehicles, crashed) -> None:
     """Every present vehicle whose body overlaps the next one's in its lane is crashed (both).
 
-    :param vehicles: as :func:`leaders`'
+    :param vehicles: :class:`Vehicles`; ``crashed``: every vehicle's crash flag ``(n,)``
     """
     order, lane, present, x, _, half = vehicles
     sort_order(order, lane, x)
