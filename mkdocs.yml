@@ -66,8 +66,7 @@ plugins:
               - !relative $config_dir/docs/hooks/griffe_roles.py:
                   # Modules being edited elsewhere with known broken references (the manual's
                   # Development page): their roles render as code, unchecked, until fixed.
-                  unchecked:
-                    - agents.planning.fail_safe_kernels
+                  unchecked: []
             scoped_crossrefs: true
             relative_crossrefs: true
             show_root_heading: true

@@ -21,17 +21,30 @@ from hmdp_gym.hmdp import N_MODES, Mode
 
 
 @njit(cache=True)
+def _buffers(size, horizon, steps, periods):
+    """Room for ``size`` children of a level: their hypotheses (nominal, executed), sequences
+    ``(size, horizon)``, running costs, goal steps, histories x and lat ``(size, steps)``, fallback
+    modes ``(size, periods)`` and counts, whether finishable, whether easy."""
+    hypotheses, executed = np.empty(size, dtype=EGO_STATE), np.empty(size, dtype=EGO_STATE)
+    sequences = np.empty((size, horizon), dtype=np.int64)
+    history_x, history_lat = np.empty((size, steps)), np.empty((size, steps))
+    fallbacks, counts = np.empty((size, periods), dtype=np.int64), np.empty(size, dtype=np.int64)
+    finishable, easy = np.empty(size, dtype=np.bool_), np.empty(size, dtype=np.bool_)
+    return (hypotheses, executed, sequences, np.empty(size), np.empty(size), history_x, history_lat,
+            fallbacks, counts, finishable, easy)  # fmt: skip
+
+
+@njit(cache=True)
 def expand_safe(root, horizon, handover, others, model, worst, check, driver):
     """The safe leaves after the horizon from ``root``, in the order of expansion (parent-major,
     modes ascending).
 
     ``handover``: after the goal the env decides (the post-goal window, or the episode's end), so a
-    plan that reached it only cruises on and needs no fallback of its own. Returns the leaves
-    ``(L,)`` :data:`EGO_STATE`, their sequences ``(L, N)``, running costs and first goal steps
-    ``(L,)``, the modes of the fallback verified after each leaf's first period ``(L, P)`` and their
-    counts ``(L,)``, whether the lane change in progress may be finished (else it must be
-    abandoned: its J̄ is not the baseline's) and whether the plan never needs emergency braking
-    nominally ``(L,)``.
+    plan that reached it only cruises on and needs no fallback. Returns the leaves ``(L,)``
+    :data:`EGO_STATE`, their sequences ``(L, N)``, running costs and first goal steps ``(L,)``, the
+    fallback's modes verified after each leaf's first period ``(L, P)`` and their counts ``(L,)``,
+    whether the lane change in progress may be finished (else abandoned: its J̄ is not the
+    baseline's) and whether the plan never needs emergency braking nominally ``(L,)``.
     """
     n, lw = model.substeps, model.lane_width
     periods = check.grid_steps // n + 2
@@ -48,15 +61,8 @@ def expand_safe(root, horizon, handover, others, model, worst, check, driver):
     xs, lats, xs_w, lats_w = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     for i in range(horizon):
         k, size = i * n, N_MODES * len(level)
-        children, child_executed = np.empty(size, dtype=EGO_STATE), np.empty(size, dtype=EGO_STATE)
-        child_sequences = np.empty((size, horizon), dtype=np.int64)
-        child_running, child_goal = np.empty(size), np.empty(size)
-        child_x, child_lat = np.empty((size, horizon * n)), np.empty((size, horizon * n))
-        child_fallbacks, child_counts = (
-            np.empty((size, periods), dtype=np.int64),
-            np.empty(size, dtype=np.int64),
-        )
-        child_viable, child_easy = np.empty(size, dtype=np.bool_), np.empty(size, dtype=np.bool_)
+        (children, child_executed, child_sequences, child_running, child_goal, child_x, child_lat,
+         child_fallbacks, child_counts, child_viable, child_easy) = _buffers(size, horizon, horizon * n, periods)  # fmt: skip
         count = 0
         for parent in range(len(level)):
             allowed(level[parent], model.transitions, model.recover_guarded, lw, mask)

@@ -78,7 +78,7 @@ def reach(lengths: np.ndarray, j: int) -> float:
 # ----------------------------------------------------------------------------- ego dynamics
 def test_ego_kernels_step_as_the_envs_ideal_low_level():
     """The ego rows over random mode sequences == hmdp_gym.ego.ModeReference + longitudinal_step,
-    one T_l step at a time: the modes f allows, x and v bit for bit, the lateral reference to 1e-9.
+    one T_l step at a time: the modes f allows, x and v exactly, the lateral reference to 1e-9.
     Speeds are drawn near 0 and near MAX_SPEED so stops and the speed cap happen mid-period."""
     rng = np.random.default_rng(0)
     b, periods = 60, 12
