@@ -55,12 +55,16 @@ def _ids(description: str) -> tuple[list[int], list[int]]:
 
 def test_the_shipped_files_and_their_provenance_ship_with_the_package():
     names = sorted(p.name for p in DATA_DIR.iterdir())
-    assert names == [
-        "LICENSE-commonroad-crime.txt", "LICENSE-commonroad-drivability-checker.txt", "LICENSE-commonroad-io.txt",
-        "README.md", "USA_US101-3_1_T-1.xml", "USA_US101-3_3_T-1.xml", "USA_US101-4_1_T-1.xml",
-        "USA_US101-5_1_T-1.xml",
+    provenance = (DATA_DIR / "provenance.tsv").read_text().splitlines()
+    gzipped = [line.split("\t")[0] + ".gz" for line in provenance[1:]]
+    licences = {line.split("\t")[5] for line in provenance[1:]}
+    assert len(gzipped) == 34 and all(name in names for name in gzipped)
+    assert all(name in names for name in licences)
+    assert [name for name in names if name.endswith(".xml")] == [
+        "USA_US101-3_1_T-1.xml", "USA_US101-3_3_T-1.xml", "USA_US101-4_1_T-1.xml", "USA_US101-5_1_T-1.xml",
     ]  # fmt: skip
-    assert "NGSIM" in (DATA_DIR / "README.md").read_text()
+    readme = (DATA_DIR / "README.md").read_text()
+    assert "NGSIM" in readme and all(name in readme for name in gzipped)
 
 
 def test_the_number_of_situations_per_file():
