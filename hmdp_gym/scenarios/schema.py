@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from hmdp_gym.constants import VEHICLE_LENGTH
+from hmdp_gym.constants import LANE_WIDTH, VEHICLE_LENGTH, VEHICLE_WIDTH
 from hmdp_gym.scenarios.vehicle_schema import (
     VehicleSpec,
     check_keys,
@@ -153,16 +153,27 @@ def _reference(value: Any, path: str) -> dict:
 
 
 def _check_overlaps(ego_x: float, ego_lane: int, vehicles: list[VehicleSpec], path: str) -> None:
-    """Vehicles in one lane at t = 0 closer than their half lengths, centre to centre, overlap."""
-    bodies = [("ego", ego_lane, ego_x, VEHICLE_LENGTH)] + [
-        (f"{path}.vehicles[{i}]", v.lane, v.x, v.length) for i, v in enumerate(vehicles) if v.present(0.0)
+    """Vehicles whose bodies overlap at t = 0: closer than their half lengths centre to centre, and
+    than their half widths across (a vehicle without a recorded lateral position on its lane's
+    centre: in one lane they overlap across, in two they do not)."""
+    bodies = [("ego", ego_lane * LANE_WIDTH, ego_x, VEHICLE_LENGTH, VEHICLE_WIDTH)] + [
+        (f"{path}.vehicles[{i}]", _lateral(v), v.x, v.length, v.width)
+        for i, v in enumerate(vehicles)
+        if v.present(0.0)
     ]
-    for i, (name_i, lane_i, x_i, length_i) in enumerate(bodies):
-        for name_j, lane_j, x_j, length_j in bodies[:i]:
+    for i, (name_i, lat_i, x_i, length_i, width_i) in enumerate(bodies):
+        for name_j, lat_j, x_j, length_j, width_j in bodies[:i]:
             reach = 0.5 * (length_i + length_j)
-            if lane_i == lane_j and abs(x_i - x_j) < reach:
+            if abs(lat_i - lat_j) < 0.5 * (width_i + width_j) and abs(x_i - x_j) < reach:
                 other = f"{path}.ego" if name_j == "ego" else name_j
                 fail(f"{name_i}.x", f"overlaps {other} at t = 0 ({x_i!r} vs {x_j!r}, closer than {reach} m)")
+
+
+def _lateral(vehicle: VehicleSpec) -> float:
+    """A vehicle's lateral position at t = 0 [m]: recorded, or its lane's centre."""
+    track = vehicle.trajectory
+    lateral = None if track is None else track.lateral(0.0)
+    return vehicle.lane * LANE_WIDTH if lateral is None else lateral
 
 
 def load_scenario_file(file: str | Path) -> Scenario:

@@ -16,7 +16,8 @@ A vehicle is a dict of the scenario's ``vehicles`` list (see :mod:`hmdp_gym.scen
   ``lane_changes`` say;
 * ``"replay"``: a recorded vehicle, ``trajectory`` ``[[t, x, v], ...]`` or ``[[t, x, v, y], ...]``
   [s, m, m/s, m] (``y``: its centre's lateral position, lane k's centre at k lane widths) instead
-  of ``x`` and ``speed``.
+  of ``x`` and ``speed``; it is on the road from its first sample to its last, or with ``exit:
+  null`` past its last (a recording's vehicle that goes on past the scenario's ``recording_end``).
 
 A scripted lane change ``[t, lane]`` or ``[t, lane, duration]`` [s, -, s] moves the vehicle's
 centre to the lane's centre along a quintic path begun at ``t`` (one lane at a time; a change ends
@@ -381,7 +382,8 @@ def _presence(raw: dict, p: str, trajectory: Trajectory | None) -> tuple[float, 
     exit_ = math.inf if exit_ is None else number(exit_, f"{p}.exit")
     if exit_ <= enter:
         fail(f"{p}.exit", f"must be after enter ({enter!r} s), got {exit_!r}")
-    if trajectory is not None and not first <= enter < exit_ <= last:
+    goes_on = "exit" in raw and raw["exit"] is None  # a replay vehicle on the road past its last sample
+    if trajectory is not None and not (first <= enter < min(exit_, last) and (goes_on or exit_ <= last)):
         fail(
             f"{p}.trajectory",
             f"must cover the vehicle's time on the road, enter {enter!r} s to exit {exit_!r} s; "

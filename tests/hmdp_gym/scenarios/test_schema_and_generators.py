@@ -295,6 +295,39 @@ def test_touching_vehicles_are_not_overlapping():
     assert parse_scenario(data).vehicles[1].x == 5.0
 
 
+def test_recorded_vehicles_side_by_side_in_one_lane_do_not_overlap_and_one_may_go_on_past_its_recording():
+    """Recorded lateral positions: two cars abreast in a wide lane are apart across; a replay
+    vehicle with ``exit: null`` is on the road past its last sample (a recording's end)."""
+    track = lambda y: [[0.0, 40.0, 10.0, y], [1.0, 50.0, 10.0, y]]  # noqa: E731
+    data = {
+        "lanes_count": 3,
+        "ego": {"lane": 0, "x": 0.0, "speed": 10.0},
+        "vehicles": [
+            {"name": "A", "lane": 1, "behavior": "replay", "trajectory": track(2.9), "width": 1.8},
+            {
+                "name": "B",
+                "lane": 1,
+                "behavior": "replay",
+                "trajectory": track(4.9),
+                "width": 1.8,
+                "exit": None,
+            },
+        ],
+        "recording_end": 1.0,
+    }
+    scenario = parse_scenario(data)
+    assert scenario.vehicles[0].exit == 1.0 and scenario.vehicles[1].exit == math.inf
+    assert parse_scenario(scenario_to_dict(scenario)) == scenario
+    data["vehicles"][1]["trajectory"] = track(4.6)  # 1.7 m apart across: their bodies overlap
+    with pytest.raises(
+        ValueError, match=r"scenario\.vehicles\[1\]\.x: overlaps scenario\.vehicles\[0\] at t = 0"
+    ):
+        parse_scenario(data)
+    data["vehicles"][1].update(trajectory=track(4.9), exit=2.0)  # a given exit is within the recording
+    with pytest.raises(ValueError, match=r"scenario\.vehicles\[1\]\.trajectory: must cover"):
+        parse_scenario(data)
+
+
 def test_scenario_files(tmp_path):
     with pytest.raises(ValueError, match="does not exist"):
         load_scenario_file(tmp_path / "missing.json")
