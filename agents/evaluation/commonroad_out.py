@@ -45,9 +45,9 @@ def export_episode(
 def recorded_source(task: EpisodeTask) -> Path | None:
     """The CommonRoad file a task's recorded situation came from, or None for other scenarios."""
     if task.suite == "real":
-        from hmdp_gym.scenarios.commonroad import DATA_DIR
+        from hmdp_gym.scenarios.commonroad import shipped_file
 
-        return DATA_DIR / f"{task.setting.partition('/')[0]}.xml"
+        return shipped_file(task.setting.partition("/")[0])
     if task.suite == "file" and task.scenario_file.endswith(".xml"):
         return Path(task.scenario_file)
     return None

@@ -20,7 +20,7 @@ from pathlib import Path
 import hmdp_gym
 from agents.evaluation import provenance
 from agents.evaluation.store import RUN_FILE
-from agents.evaluation.tasks import EPISODE_SEED_RULE
+from agents.evaluation.tasks import EPISODE_SEED_RULE, import_notes
 
 RESUME_KEYS = ("seed", "low_level", "after_goal", "model", "agent_kwargs", "crime")
 """Arguments every episode of an output shares: a resumed run must repeat them."""
@@ -116,6 +116,7 @@ def start_run(
         "models": setup.models,
         "episode_seed_rule": EPISODE_SEED_RULE,
         "env_config": provenance.env_config_snapshot(args.low_level, args.after_goal),
+        "import_notes": list(dict.fromkeys([*previous.get("import_notes", []), *import_notes()])),
         "invocations": [*(invocations or []), invocation],
     }
 

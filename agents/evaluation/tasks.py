@@ -208,12 +208,21 @@ def plan_tasks(
     return tasks
 
 
+_IMPORT_NOTES: dict[str, list[str]] = {}
+"""What the CommonRoad importer left out, by source (``"real"`` or a file), as it imported them."""
+
+
+def import_notes() -> list[str]:
+    """The importer's notes on the recorded situations imported so far (``run.json``'s ``import_notes``)."""
+    return [note for notes in _IMPORT_NOTES.values() for note in notes]
+
+
 @functools.cache
 def _real_situations() -> tuple[dict, ...]:
     """The ``real`` suite's situations, imported once per process."""
     from hmdp_gym.scenarios.commonroad import real_situations
 
-    return tuple(real_situations())
+    return tuple(real_situations(report=_IMPORT_NOTES.setdefault("real", [])))
 
 
 def commonroad_settings(path: str) -> dict[str, str]:
@@ -234,7 +243,7 @@ def commonroad_situations(path: str) -> tuple[dict, ...]:
     """The lane-change situations of a CommonRoad file, imported once per process."""
     from hmdp_gym.scenarios.commonroad import from_commonroad
 
-    return tuple(from_commonroad(path))
+    return tuple(from_commonroad(path, report=_IMPORT_NOTES.setdefault(path, [])))
 
 
 def _by_name(situations: Sequence[dict], name: str) -> dict:

@@ -8,7 +8,9 @@ imports this module until an export is asked for).
   ``lane_width`` apart, long enough for every position); x along it, lateral positions as recorded;
 * **recorded situations** (``recorded_from`` the CommonRoad file they came from): the file's own
   road, obstacle ids and time steps; the ego's and the vehicles' positions mapped back from arc
-  length along the ego's lane and the fraction of the way to the target lane's centre line.
+  length along the ego's lane and the lateral position, the importer's rule backwards (the
+  fraction across the kept lane between its bounds, :meth:`RecordedRoad.point
+  <hmdp_gym.scenarios.commonroad.RecordedRoad.point>`).
 
 The ego is a dynamic obstacle (a recorded vehicle's situation keeps that vehicle's id); the
 planning problem starts at the ego's first state and its goal is the target lane (a recorded
@@ -17,7 +19,6 @@ planning problem keeps its own). A vehicle that leaves and comes back is one obs
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -33,9 +34,9 @@ from commonroad.scenario.scenario import Scenario, ScenarioID
 from commonroad.scenario.state import CustomState, InitialState
 from commonroad.scenario.trajectory import Trajectory
 
-from hmdp_gym import elementary
 from hmdp_gym.recording import Recording
-from hmdp_gym.scenarios.commonroad import project_on, recorded_road
+from hmdp_gym.scenarios.commonroad import recorded_road
+from hmdp_gym.scenarios.commonroad_road import point_at
 
 EGO_ID_SYNTHETIC = 1000  # [-]: the ego's obstacle id on a generated road (the vehicles follow it)
 ROAD_MARGIN = 50.0  # [m] of road before the first and after the last position
@@ -46,41 +47,19 @@ class _Placement:
 
     def __init__(self, lane_width: float, road=None) -> None:
         self.lane_width, self.road = lane_width, road
-        self.side = 1.0  # +1 if the target lane is to the left of the ego's; -1: the env's road is mirrored
-        if road is not None:
-            middle = road.target_centre[len(road.target_centre) // 2]
-            self.side = math.copysign(1.0, project_on(road.lane_centre, middle)[1])
 
     def point(self, x: float, lat: float) -> tuple[np.ndarray, float]:
         """Position ``[x, y]`` [m] and the road's direction there [rad]."""
         if self.road is None:
             return np.array([x, lat]), 0.0
-        here, angle = _along(self.road.lane_centre, x)
-        there, _ = _along(self.road.target_centre, project_on(self.road.target_centre, here)[0])
-        return here + (lat / self.lane_width) * (there - here), angle
+        return self.road.point(x, lat)
 
     def heading(self, x: float, heading: float) -> float:
         """A heading relative to the env's road as an orientation on this road [rad]."""
         if self.road is None:
             return heading
-        _, angle = _along(self.road.lane_centre, x)
-        return angle + self.side * heading
-
-
-def _along(centre: np.ndarray, s: float) -> tuple[np.ndarray, float]:
-    """The point at arc length ``s`` [m] of a centre line (clamped to it) and its direction [rad];
-    written segment by segment so that the file is the same on every machine."""
-    points = centre.tolist()
-    start = 0.0
-    for i in range(len(points) - 1):
-        (x0, y0), (x1, y1) = points[i], points[i + 1]
-        length = elementary.hypot(x1 - x0, y1 - y0)
-        if s <= start + length or i == len(points) - 2:
-            u = min(max((s - start) / max(length, 1e-12), 0.0), 1.0)
-            point = np.array([x0 + u * (x1 - x0), y0 + u * (y1 - y0)])
-            return point, elementary.atan2(y1 - y0, x1 - x0)
-        start += length
-    raise ValueError("a centre line needs at least two points")
+        _, angle = point_at(self.road.lane_centre, x)
+        return angle + heading
 
 
 def _straight_road(recording: Recording):
