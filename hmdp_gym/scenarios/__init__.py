@@ -6,7 +6,8 @@
 * :mod:`hmdp_gym.scenarios.adversarial`: seeded families of scripted traffic that turns against a
   lane change;
 * :mod:`hmdp_gym.scenarios.commonroad`: recorded traffic, a scenario per lane change of a
-  CommonRoad file (:func:`from_commonroad`; needs the ``commonroad`` extra).
+  CommonRoad file (:func:`from_commonroad`; needs the ``commonroad`` extra), what it cannot map
+  left out with a note (:class:`~hmdp_gym.scenarios.commonroad_notes.ImportNote`).
 
 Every generator returns a schema dict, so any scenario the package draws can be written to a JSON
 file and replayed.

@@ -105,6 +105,8 @@ def from_commonroad(
 
 def imported(path: Path, report: list[str] | None = None, horizon: float = HORIZON) -> Recording:
     """A file read and its situations made (``found``), its notes into ``report`` (or warned)."""
+    if isinstance(horizon, bool) or not isinstance(horizon, (int, float)) or not 0.0 < horizon < math.inf:
+        raise ValueError(f"{path}: horizon: expected a duration > 0 [s], got {horizon!r}")
     recording = _recording(path, Notes(path, report), horizon)
     recording.found = recording.situations()
     return recording

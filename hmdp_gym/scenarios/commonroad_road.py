@@ -18,7 +18,6 @@ the same on every machine.
 from __future__ import annotations
 
 import gzip
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -196,8 +195,3 @@ def lanes_at(network, lanes: Lanes, points: np.ndarray) -> list[int | None]:
 def lane_end(lanes: Lanes, lane: int, reference: int) -> float:
     """Where ``lane``'s recorded lanelets end, as arc length along lane ``reference`` [m]."""
     return project_on(lanes.centres[reference], lanes.centres[lane][-1])[0]
-
-
-def side(offset: float) -> str:
-    """``"left"`` for an offset > 0, else ``"right"``."""
-    return "left" if math.copysign(1.0, offset) > 0 else "right"

@@ -5,7 +5,7 @@ change of a recorded vehicle (:mod:`hmdp_gym.scenarios.commonroad_tracks`; that 
 the ego and leaves the traffic). For each:
 
 * **lanes**: the ego's lane and its neighbours chained outwards, up to five, centred on the ego's
-  lane as far as the road's edges allow (:meth:`Lanes.window`); numbered 0, the rightmost kept,
+  lane as far as the road's edges allow (:meth:`~hmdp_gym.scenarios.commonroad_road.Lanes.window`); numbered 0, the rightmost kept,
   upwards; the ego's ``lane`` and ``target_lane`` as recorded, to the left or to the right;
 * **vehicles**: every recorded vehicle in the kept lanes, one ``"replay"`` vehicle per stay in
   them (normally one: a vehicle changing lanes within them stays one vehicle), samples
@@ -68,7 +68,6 @@ class Recording:
         self.end_step = max((t.steps[-1] for t in self.tracks), default=0)
         self.placed: dict[str, Placed] = {}  # situation name -> where it lies
         self._arcs: dict[int, dict[int, list[float]]] = {}  # lane -> track -> arc lengths [m]
-        self.changes = 0  # the recorded lane changes found
         self.found: list[dict] = []  # the situations, once made
 
     def situations(self) -> list[dict]:
@@ -78,7 +77,6 @@ class Recording:
             found.append(self.problem_situation(problem))
         for track in self.tracks:
             changes = lane_changes(track, self.lanes, self.notes.add)
-            self.changes += len(changes)
             for n, change in enumerate(changes):
                 found.append(
                     self.change_situation(change, str(track.ident) if n == 0 else f"{track.ident}-{n + 1}")
