@@ -50,7 +50,9 @@ def read_commonroad(path: Path):
 
 def project_points(line: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(arc length [m], signed offset [m], > 0 to the left) of points ``(n, 2)`` on a polyline
-    ``(m, 2)``: on its first nearest segment, the point's foot clamped to the segment."""
+    ``(m, 2)``: on its first nearest segment, the point's foot clamped to the segment (the first
+    and the last segment extended beyond the line's ends, so a point before its start has a
+    negative arc length)."""
     x0, y0 = line[:-1, 0], line[:-1, 1]
     sx, sy = line[1:, 0] - x0, line[1:, 1] - y0
     length = np.sqrt(sx * sx + sy * sy)
@@ -61,7 +63,9 @@ def project_points(line: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np
         travelled += segment
     rx = points[:, :1] - x0  # (n, m)
     ry = points[:, 1:2] - y0
-    s = np.clip((rx * sx + ry * sy) / np.maximum(length * length, 1e-12), 0.0, 1.0)
+    low, high = np.zeros(len(length)), np.ones(len(length))
+    low[0], high[-1] = -np.inf, np.inf
+    s = np.clip((rx * sx + ry * sy) / np.maximum(length * length, 1e-12), low, high)
     dx, dy = rx - s * sx, ry - s * sy
     nearest = np.argmin(dx * dx + dy * dy, axis=1)
     rows = np.arange(len(points))
