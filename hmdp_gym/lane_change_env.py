@@ -10,7 +10,6 @@ Environment page lists every config key.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from typing import Any
 
@@ -20,7 +19,6 @@ from gymnasium import spaces
 from highway_env.envs.common.abstract import AbstractEnv
 
 from hmdp_gym import hmdp, observation, scenarios
-from hmdp_gym.after_goal import EgoFollower
 from hmdp_gym.config import (
     UNUSED_BASE_KEYS,
     env_defaults,
@@ -28,26 +26,25 @@ from hmdp_gym.config import (
     parse_scenario_config,
     validate_config,
 )
-from hmdp_gym.constants import VEHICLE_LENGTH
-from hmdp_gym.ego import ModeReference
 from hmdp_gym.hmdp import Mode
 from hmdp_gym.lateral import manoeuvre_time
-from hmdp_gym.low_level import LowLevel
-from hmdp_gym.metrics import EpisodeMetrics
 from hmdp_gym.mpc import MPCController
-from hmdp_gym.rendering import Renderer, Snapshot
+from hmdp_gym.rendering import Renderer
 from hmdp_gym.scenarios.schema import LANES, Scenario, parse_scenario
-from hmdp_gym.surroundings import Surroundings
-from hmdp_gym.traffic import Traffic
+from hmdp_gym.snapshot import Snapshot
+from hmdp_gym.world import World
 
 LowLevelCallback = Callable[["LaneChangeEnv"], None]
 
 
-class LaneChangeEnv(LowLevel, AbstractEnv):
+class LaneChangeEnv(AbstractEnv):
     """Two-lane road, an obstacle ahead, a lane change to make among moving traffic.
 
     Action space: ``Discrete(5)``, the mode requested next (0 Cruise, 1 Braking, 2 QLC,
     3 Acceleration, 4 Return). Observation: see :mod:`hmdp_gym.observation`.
+
+    The simulated state is :attr:`world` (:class:`~hmdp_gym.world.World`), made anew by every
+    reset.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
@@ -68,6 +65,7 @@ class LaneChangeEnv(LowLevel, AbstractEnv):
         self._scenario_fixed: Scenario | None = None
         self.scenario: Scenario | None = None
         self.traffic_setting: str | None = None
+        self.world: World | None = None
         self._renderer = None
         self._low_level_callback: LowLevelCallback | None = None
         super().__init__(config, render_mode)
@@ -112,23 +110,11 @@ class LaneChangeEnv(LowLevel, AbstractEnv):
         self.time = 0.0
         self.steps = 0
         self.ended: str | None = None  # how the episode ended, e.g. "terminated: a collision"; None while on
-        cfg = self.config
-        self.reference = ModeReference(cfg["lane_width"], cfg["t_qlc"], cfg["de"], cfg["ac"])
-        self.mode = Mode.CRUISE
-        self.ego_state = np.array([self.scenario.ego_x, 0.0, 0.0, self.scenario.ego_speed])
-        self.ego_acceleration = 0.0
-        self.ref_speed = self.scenario.ego_speed
-        self.traffic = Traffic(self.scenario, cfg["replay"])
-        self._lane_lat = self.traffic.lane * cfg["lane_width"]  # lanes never change [m]
-        self._surroundings: Surroundings | None = None
+        controller = self._controller() if self.config["low_level"] == "mpc" else None
+        self.world = World(self.scenario, self.config, controller)
+        self.world.observer = self._after_low_level_step
+        self._trace: list[dict] = []  # info["low_level"] of the step running
         self._mask_key: tuple | None = None  # (time, mode, lane, manoeuvre) of the cached action mask
-        self.crashed = False
-        self._last_hit: int | None = None
-        self.goal_reached = False
-        self.follower: EgoFollower | None = None  # the ego's driver in the post-goal window
-        self.controller = self._controller() if cfg["low_level"] == "mpc" else None
-        self.metrics = EpisodeMetrics(cfg["lane_width"], VEHICLE_LENGTH, cfg["vehicle_width"], self.dt)
-        self._window_end = self.scenario.duration if self.scenario.recorded else math.inf  # [s]
         if self._renderer is not None:
             self._renderer.reset()
         obs = self._observe()
@@ -166,63 +152,58 @@ class LaneChangeEnv(LowLevel, AbstractEnv):
 
     def action_masks(self) -> np.ndarray:
         """Boolean mask of the modes f allows next (sb3-contrib's MaskablePPO convention)."""
-        reference = self.reference
-        key = (self.time, self.mode, reference.lane, reference.manoeuvre)
+        time, ego = self.world.time, self.world.ego
+        reference = ego.reference
+        key = (time, ego.mode, reference.lane, reference.manoeuvre)
         if self._mask_key != key:  # asked for 2-3 times per decision at the same instant
-            lateral_complete, at_target = (
-                reference.lateral_complete(self.time),
-                reference.at_target(self.time),
-            )
-            self._mask = hmdp.allowed_modes(self.mode, lateral_complete=lateral_complete, at_target=at_target)
-            self._mask_key = (self.time, self.mode, reference.lane, reference.manoeuvre)
+            lateral_complete, at_target = reference.lateral_complete(time), reference.at_target(time)
+            self._mask = hmdp.allowed_modes(ego.mode, lateral_complete=lateral_complete, at_target=at_target)
+            self._mask_key = (time, ego.mode, reference.lane, reference.manoeuvre)
         return self._mask.copy()
 
     def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
         if self.scenario is None:
             raise RuntimeError("call reset() before step()")
+        world, cfg = self.world, self.config
         if self.ended is not None:
             raise RuntimeError(
-                f"step: the episode ended at t = {self.time:.1f} s ({self.ended}); call reset() before stepping again"
+                f"step: the episode ended at t = {world.time:.1f} s ({self.ended}); call reset() before stepping again"
             )
         requested = _as_mode(action)
-        mask = self.action_masks()
-        invalid = not mask[requested]
-        previous = self.mode
-        if not invalid and requested != self.mode:
-            self.reference.start(requested, self.time)
-            self.ref_speed = float(self.ego_state[3])
-            self.mode = requested
-        hmdp_action = hmdp.action_for(previous, self.mode)
-        frames = int(round(self.config["simulation_frequency"] / self.config["policy_frequency"]))
-        self._trace: list[dict] = []
-        for _ in range(frames):
-            self._low_level_step()
-            if self.crashed:
+        invalid = not self.action_masks()[requested]
+        previous = world.ego.mode
+        if not invalid and requested != previous:
+            world.ego.switch(requested, world.time)
+        mode = world.ego.mode
+        hmdp_action = hmdp.action_for(previous, mode)
+        self._trace = []
+        for _ in range(int(round(cfg["simulation_frequency"] / cfg["policy_frequency"]))):
+            world.step()
+            if world.crashed:
                 break
         self.steps += 1
-        at_target = self.reference.at_target(self.time)
-        at_goal = hmdp.is_goal(self.mode, at_target)
-        cost = hmdp.mode_cost(self.mode, at_goal, self.config["costs"])
-        self.metrics.update_decision(cost, hmdp_action == hmdp.Action.ABANDON)
-        if at_goal and not self.crashed and not self.goal_reached:
-            self.goal_reached = True
-            self.metrics.record_goal(self.time)
-            if self.config["after_goal"] == "idm":
-                self._post_goal_window()
-        reward = -cost + (self.config["collision_reward"] if self.crashed else 0.0)
+        at_goal = hmdp.is_goal(mode, world.ego.reference.at_target(world.time))
+        cost = hmdp.mode_cost(mode, at_goal, cfg["costs"])
+        world.metrics.update_decision(cost, hmdp_action == hmdp.Action.ABANDON)
+        if at_goal and not world.crashed and not world.goal_reached:
+            world.reach_goal()
+            if cfg["after_goal"] == "idm":
+                world.post_goal_window()
+        self.time = world.time
+        reward = -cost + (cfg["collision_reward"] if world.crashed else 0.0)
         terminated = self._is_terminated()
-        truncated = not terminated and self.time >= self.episode_duration - 1e-9
+        truncated = not terminated and self._is_truncated()
         obs = self._observe()
         info = self._info(hmdp_action=hmdp_action, invalid=invalid)
-        if self.config["record_low_level"]:
+        if cfg["record_low_level"]:
             info["low_level"] = self._trace
         if terminated or truncated:
-            info["metrics"] = self.metrics.summary()
+            info["metrics"] = world.metrics.summary()
             self.ended = (
                 "truncated: its duration is over"
                 if truncated
                 else "terminated: a collision"
-                if self.crashed
+                if world.crashed
                 else "terminated: the goal was reached"
             )
         if self.render_mode == "human":
@@ -233,50 +214,61 @@ class LaneChangeEnv(LowLevel, AbstractEnv):
     def set_low_level_callback(self, callback: LowLevelCallback | None) -> None:
         """Call ``callback(env)`` after every low-level step (T_l) from now on; None removes it.
 
-        The callback sees the env after the step, as :meth:`snapshot` and :meth:`render` show it
-        (a video frame every T_l, say); it must not change the env.
+        The callback sees the env after the step, as :attr:`world`, :meth:`snapshot` and
+        :meth:`render` show it (a video frame every T_l, say); it must not change the env.
         """
         if callback is not None and not callable(callback):
             raise ValueError(f"callback: expected a callable or None, got {callback!r}")
         self._low_level_callback = callback
 
+    def _after_low_level_step(self, world: World) -> None:
+        """The world's observer: ``info["low_level"]``'s record, the callback, the human window."""
+        if self.config["record_low_level"]:
+            self._trace.append(world.record())
+        if self._low_level_callback is not None:
+            self._low_level_callback(self)
+        if self.render_mode == "human":  # a frame per T_l, shown in real time
+            self.render()
+
     # ----------------------------------------------------------------- observation / info
     def _manoeuvre_features(self) -> tuple[float, float, float]:
-        m = self.reference.manoeuvre
-        if m is None or self.mode not in (Mode.QLC, Mode.RETURN):
+        ego = self.world.ego
+        m = ego.reference.manoeuvre
+        if m is None or ego.mode not in (Mode.QLC, Mode.RETURN):
             return (0.0, 0.0, 0.0)
-        return (min(manoeuvre_time(self.time, m.start_time), m.duration), m.duration, m.start_lat)
+        return (min(manoeuvre_time(self.world.time, m.start_time), m.duration), m.duration, m.start_lat)
 
     def _observe(self) -> np.ndarray:
-        view = self._view()
+        ego, near = self.world.ego, self.world.surroundings()
         return observation.encode(
-            self.ego_state,
-            self.mode,
+            ego.state,
+            ego.mode,
             self._manoeuvre_features(),
-            self.reference.lane,
-            self.ego_acceleration,
-            view.table,
-            view.length,
+            ego.reference.lane,
+            ego.acceleration,
+            near.table,
+            near.length,
             self.config["vehicles_count"],
             self.config["perception_distance"],
         )
 
     def _info(self, hmdp_action: hmdp.Action | None, invalid: bool) -> dict:
-        lane_w = self.config["lane_width"]
-        gaps = self._view().gaps(float(self.ego_state[0]))
+        world, lane_w = self.world, self.config["lane_width"]
+        state = world.ego.state
+        gaps = world.surroundings().gaps(float(state[0]))
         return {
-            "mode": self.mode.label,
+            "mode": world.ego.mode.label,
             "hmdp_action": None if hmdp_action is None else hmdp_action.label,
             "invalid_action": invalid,
             "action_mask": self.action_masks(),
-            "crashed": self.crashed,
-            "success": self.goal_reached and not self.crashed,
-            "time": round(self.time, 10),
+            "crashed": world.crashed,
+            "success": world.goal_reached and not world.crashed,
+            "time": round(world.time, 10),
             "ego": {
-                "x": float(self.ego_state[0]),
-                "y": float(self.ego_state[1]),
-                "speed": float(self.ego_state[3]),
-                "lane": LANES[int(self.ego_state[1] > 0.5 * lane_w)],
+                "x": float(state[0]),
+                "y": float(state[1]),
+                "speed": float(state[3]),
+                "lane": LANES[int(state[1] > 0.5 * lane_w)],
             },
             "gaps": gaps,
             "scenario": self.scenario.name,
@@ -287,36 +279,16 @@ class LaneChangeEnv(LowLevel, AbstractEnv):
         raise NotImplementedError
 
     def _is_terminated(self) -> bool:
-        return self.crashed or (self.goal_reached and self.config["after_goal"] != "agent")
+        world = self.world
+        return world.crashed or (world.goal_reached and self.config["after_goal"] != "agent")
 
     def _is_truncated(self) -> bool:
-        return self.time >= self.episode_duration - 1e-9
+        return self.world.time >= self.episode_duration - 1e-9
 
     # ----------------------------------------------------------------- rendering
     def snapshot(self) -> Snapshot:
-        """The state of this instant as a frame shows it (a copy: later steps do not change it)."""
-        traffic, active = self.traffic, self.traffic.active
-        crashed = traffic.crashed.copy()
-        if self.crashed and self._last_hit is not None:
-            crashed[self._last_hit] = True
-        return Snapshot(
-            time=self.time,
-            mode=self.mode.label,
-            ego=tuple(float(v) for v in self.ego_state),
-            ego_crashed=self.crashed,
-            goal_reached=self.goal_reached,
-            after_goal=self.follower is not None,
-            names=tuple(traffic.names[i] for i in active.tolist()),
-            x=traffic.x[active],
-            lane=traffic.lane[active],
-            speed=traffic.speed[active],
-            length=traffic.length[active],
-            width=traffic.width[active],
-            crashed=crashed[active],
-            gaps=self._view().gaps(float(self.ego_state[0])),
-            lane_width=self.config["lane_width"],
-            vehicle_width=self.config["vehicle_width"],
-        )
+        """This instant as a frame shows it (a copy: later steps do not change it)."""
+        return self.world.snapshot()
 
     def render(self) -> np.ndarray | None:
         """Draw the road through highway-env's viewer, with the mode and time on the frame."""
@@ -325,7 +297,7 @@ class LaneChangeEnv(LowLevel, AbstractEnv):
             return None
         if self._renderer is None:
             self._renderer = Renderer(self.config, self.render_mode)
-        return self._renderer.draw(self.snapshot())
+        return self._renderer.draw(self.world.snapshot())
 
     def close(self) -> None:
         if self._renderer is not None:

@@ -1,12 +1,12 @@
 """Frames of ``hmdp-lane-change-v0``: highway-env's road view with what explains it around it.
 
-The simulation runs on arrays (:mod:`hmdp_gym.traffic`); the env hands the renderer a
-:class:`Snapshot` of one instant, and the :class:`Renderer` copies it into a highway-env ``Road``
+The simulation runs on arrays (:mod:`hmdp_gym.world`); the env hands the renderer a
+:class:`~hmdp_gym.snapshot.Snapshot` of one instant, and the :class:`Renderer` copies it into a highway-env ``Road``
 of two ``StraightLane`` s and ``Vehicle`` s of its own, which highway-env's ``EnvViewer`` draws
 (offscreen, into the road view). Around the road view the frame has a header (time, mode, the
 ego's speed, the gaps to Or, Og and Ob), role labels on those vehicles, an overview of the road
 from 50 m behind the ego to the perception distance ahead (so the obstacle is on every frame) and a
-legend (:mod:`hmdp_gym.frame_panels`). Nothing is written into the env. highway-env's world y axis
+legend (:mod:`hmdp_gym.frame_panels`). Nothing is written into the world. highway-env's world y axis
 points to the right of the driving direction, so the right (original) lane sits at y = lane width
 and the left (target) lane at y = 0.
 
@@ -31,6 +31,7 @@ from highway_env.vehicle.kinematics import Vehicle
 
 from hmdp_gym import frame_panels as panels
 from hmdp_gym.roles import role_indices
+from hmdp_gym.snapshot import Snapshot
 
 ROAD_LENGTH = 10000.0  # [m]
 ROAD_START = -1000.0  # [m]
@@ -79,50 +80,6 @@ class Pacer:
         if self.speed <= 0:
             return "as fast as drawn"
         return f"{'real time' if self.speed == 1 else f'{self.speed:g}x real time'}  (+/- to change)"
-
-
-@dataclass(frozen=True)
-class Snapshot:
-    """What one frame shows, copied out of the env: the ego and the vehicles present (arrays of
-    shape ``(n,)``), each drawn with its ``length`` and ``width`` [m].
-
-    :param ego: ``(x [m], lat [m], heading [rad], speed [m/s])``
-    :param crashed: per vehicle, stopped by a collision (the ego's partner included)
-    :param gaps: bumper-to-bumper gap to Or, Og, Ob [m] or None, as ``info["gaps"]``
-    :param after_goal: the ego is in the post-goal window, driven by its IDM (config after_goal="idm")
-    """
-
-    time: float
-    mode: str
-    ego: tuple[float, float, float, float]
-    ego_crashed: bool
-    goal_reached: bool
-    after_goal: bool
-    names: tuple[str, ...]
-    x: np.ndarray
-    lane: np.ndarray
-    speed: np.ndarray
-    length: np.ndarray
-    width: np.ndarray
-    crashed: np.ndarray
-    gaps: dict[str, float | None]
-    lane_width: float
-    vehicle_width: float  # the ego's [m]
-
-    @property
-    def status(self) -> str:
-        """What stands out: a collision, the goal, the post-goal window ("" otherwise)."""
-        if self.ego_crashed:
-            return "post-goal window   COLLISION" if self.after_goal else "COLLISION"
-        if self.after_goal:
-            return "goal reached: post-goal window (ego on IDM)"
-        return "goal" if self.goal_reached else ""
-
-    @property
-    def label(self) -> str:
-        """The time, the mode and the status, as the frame writes them."""
-        text = f"t = {self.time:4.1f} s   mode: {self.mode}"
-        return f"{text}   {self.status}" if self.status else text
 
 
 @dataclass

@@ -48,9 +48,9 @@ class Runner:
         self._count_vehicles()
 
     def _count_vehicles(self) -> None:
-        traffic = getattr(self.env.unwrapped, "traffic", None)
-        if traffic is not None:
-            self.vehicles.append(traffic.n)
+        world = getattr(self.env.unwrapped, "world", None)
+        if world is not None:
+            self.vehicles.append(world.traffic.n)
 
     def _action(self) -> int:
         if self.masked:

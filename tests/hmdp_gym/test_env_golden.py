@@ -148,9 +148,12 @@ class LowLevelRecorder:
         self.traffic: list[bytes] = []
 
     def __call__(self, env) -> None:
-        state = [float(v) for v in env.ego_state]
-        self.scalars.append([env.time, *state[:4], float(env.ego_acceleration), float(int(env.mode))])
-        traffic = env.traffic
+        world = env.world
+        state = [float(v) for v in world.ego.state]
+        self.scalars.append(
+            [world.time, *state[:4], float(world.ego.acceleration), float(int(world.ego.mode))]
+        )
+        traffic = world.traffic
         state = np.concatenate(
             [
                 traffic.x,
@@ -176,7 +179,7 @@ def run_case(label, config, seed, policy_name, scenarios, actions=None) -> dict:
     done = False
     while not done:
         if actions is None:
-            action = policy(obs, unwrapped.action_masks(), unwrapped.goal_reached)
+            action = policy(obs, unwrapped.action_masks(), unwrapped.world.goal_reached)
         else:
             action = int(actions[len(taken)])
         taken.append(action)

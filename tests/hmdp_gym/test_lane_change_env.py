@@ -150,7 +150,7 @@ def test_info_keys():
     assert set(info["ego"]) >= {"x", "y", "speed", "lane"} and info["ego"]["lane"] == "right"
     assert set(info["gaps"]) == {"Or", "Og", "Ob"}
     # Paper scenario at t = 0.4 s in Cruise: gaps bumper to bumper from the vehicles' positions.
-    traffic, ego_x = env.unwrapped.traffic, info["ego"]["x"]
+    traffic, ego_x = env.unwrapped.world.traffic, info["ego"]["x"]
     assert info["gaps"]["Or"] == pytest.approx(traffic.x[0] - ego_x - 5.0)
     assert info["gaps"]["Og"] == pytest.approx(traffic.x[1] - ego_x - 5.0)
     assert info["gaps"]["Ob"] == pytest.approx(ego_x - traffic.x[2] - 5.0)
@@ -255,7 +255,7 @@ def test_collision_terminates_with_the_penalty():
     assert terminated and not truncated and info["crashed"] and not info["success"]
     assert reward == -hmdp.DEFAULT_COSTS["c0"] - 50.0
     assert info["metrics"]["collision"] and info["metrics"]["collision_at_fault"]
-    assert info["ego"]["x"] + 5.0 >= env.unwrapped.traffic.x[0] - 1e-9
+    assert info["ego"]["x"] + 5.0 >= env.unwrapped.world.traffic.x[0] - 1e-9
 
 
 def test_truncated_at_duration():
@@ -307,7 +307,7 @@ def test_observation_decodes_to_the_state():
     assert scene.mode == Mode.QLC and scene.lat == info["ego"]["y"] and scene.speed == info["ego"]["speed"]
     # The QLC began at t = 0 (the episode may end early: this seed's change meets Og).
     assert scene.lc_elapsed == pytest.approx(info["time"]) and scene.lc_duration == pytest.approx(T_QLC)
-    traffic = unwrapped.traffic
+    traffic = unwrapped.world.traffic
     dx = traffic.x - info["ego"]["x"]
     # The nearest ahead and behind in each lane first, then the nearest others, sorted by |dx|.
     priority = []

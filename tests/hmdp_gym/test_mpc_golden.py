@@ -108,7 +108,7 @@ def run_episode(seed: int, mpc: dict, actions: np.ndarray | None = None) -> dict
     env = golden_env(mpc)
     env.reset(seed=seed)
     unwrapped = env.unwrapped
-    recorder = CallRecorder(unwrapped.controller)
+    recorder = CallRecorder(unwrapped.world.ego.controller)
     policy = hold_policy(seed)
     taken, trace, done = [], [], False
     try:
@@ -120,7 +120,7 @@ def run_episode(seed: int, mpc: dict, actions: np.ndarray | None = None) -> dict
             done = terminated or truncated
     finally:
         recorder.detach()
-    c = unwrapped.controller
+    c = unwrapped.world.ego.controller
     counts = [c.solve_count, c.fallback_count, c.approximate_count]
     outcome = [int(info["crashed"]), int(info["success"]), len(taken)]
     env.close()

@@ -54,7 +54,7 @@ def test_profile_vehicles_follow_their_profile_exactly_and_react_to_nothing():
 def test_profile_vehicles_in_the_env_follow_their_profile():
     env = gym.make(hmdp_gym.ENV_ID, config={"scenario": "paper", "low_level": "ideal"})
     env.reset(seed=0)
-    traffic = env.unwrapped.traffic
+    traffic = env.unwrapped.world.traffic
     specs = env.unwrapped.scenario.vehicles
     for action in [Mode.QLC] * 3 + [Mode.RETURN] * 2 + [Mode.QLC] * 6:
         _, _, terminated, truncated, info = env.step(int(action))
@@ -193,11 +193,11 @@ def _cut_in_run(cut_in: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     unwrapped = env.unwrapped
     times, lats, accs, lanes = [], [], [], []
     for _ in range(30):
-        lats.append(unwrapped.ego_state[1])
+        lats.append(unwrapped.world.ego.state[1])
         _, _, terminated, truncated, info = env.step(int(Mode.QLC if cut_in else Mode.CRUISE))
         times.append(info["time"])
-        accs.append(unwrapped.traffic.sensed_acceleration[0])
-        lanes.append(unwrapped.traffic.lane[0])
+        accs.append(unwrapped.world.traffic.sensed_acceleration[0])
+        lanes.append(unwrapped.world.traffic.lane[0])
         assert not info["crashed"]
     assert set(lanes) == {1}
     return np.array(times), np.array(lats), np.array(accs)
