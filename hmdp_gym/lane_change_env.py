@@ -17,6 +17,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from highway_env.envs.common.abstract import AbstractEnv
+from highway_env.road.road import Road
+from highway_env.vehicle.kinematics import Vehicle
 
 from hmdp_gym import hmdp, observation, scenarios
 from hmdp_gym.config import (
@@ -30,6 +32,7 @@ from hmdp_gym.hmdp import Mode
 from hmdp_gym.lateral import manoeuvre_time
 from hmdp_gym.mpc import MPCController
 from hmdp_gym.rendering import Renderer
+from hmdp_gym.road import RoadScene
 from hmdp_gym.scenarios.schema import LANES, Scenario, parse_scenario
 from hmdp_gym.snapshot import Snapshot
 from hmdp_gym.world import World
@@ -44,7 +47,7 @@ class LaneChangeEnv(AbstractEnv):
     3 Acceleration, 4 Return). Observation: see :mod:`hmdp_gym.observation`.
 
     The simulated state is :attr:`world` (:class:`~hmdp_gym.world.World`), made anew by every
-    reset.
+    reset; :attr:`road` and :attr:`vehicle` show it as highway-env's objects.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
@@ -66,6 +69,7 @@ class LaneChangeEnv(AbstractEnv):
         self.scenario: Scenario | None = None
         self.traffic_setting: str | None = None
         self.world: World | None = None
+        self._road_scene: RoadScene | None = None
         self._renderer = None
         self._low_level_callback: LowLevelCallback | None = None
         super().__init__(config, render_mode)
@@ -100,6 +104,25 @@ class LaneChangeEnv(AbstractEnv):
     def episode_duration(self) -> float:
         return float(self.config["duration"] or self.scenario.duration)
 
+    @property
+    def road(self) -> Road | None:
+        """highway-env's ``Road`` of the scenario's two lanes and the vehicles as they are now
+        (:mod:`hmdp_gym.road`; a copy of the world, synced when read); None before a reset."""
+        if self.world is None:
+            return None
+        return self._road_scene.sync(self.world.snapshot())
+
+    @road.setter
+    def road(self, value: None) -> None:
+        # AbstractEnv.__init__ clears the road before the first reset; the world makes it after.
+        if value is not None:
+            raise AttributeError("road: the env's road mirrors its world; it cannot be replaced")
+
+    @property
+    def vehicle(self) -> Vehicle | None:
+        """The ego as a highway-env ``Vehicle`` of :attr:`road`, as it is now; None before a reset."""
+        return None if self.road is None else self._road_scene.ego
+
     # ----------------------------------------------------------------- episode
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         gym.Env.reset(self, seed=seed)
@@ -113,10 +136,9 @@ class LaneChangeEnv(AbstractEnv):
         controller = self._controller() if self.config["low_level"] == "mpc" else None
         self.world = World(self.scenario, self.config, controller)
         self.world.observer = self._after_low_level_step
+        self._road_scene = RoadScene(self.config["lane_width"], self.config["show_trajectories"])
         self._trace: list[dict] = []  # info["low_level"] of the step running
         self._mask_key: tuple | None = None  # (time, mode, lane, manoeuvre) of the cached action mask
-        if self._renderer is not None:
-            self._renderer.reset()
         obs = self._observe()
         info = self._info(hmdp_action=None, invalid=False)
         if self.render_mode == "human":
@@ -297,7 +319,7 @@ class LaneChangeEnv(AbstractEnv):
             return None
         if self._renderer is None:
             self._renderer = Renderer(self.config, self.render_mode)
-        return self._renderer.draw(self.world.snapshot())
+        return self._renderer.draw(self.world.snapshot(), self._road_scene)
 
     def close(self) -> None:
         if self._renderer is not None:

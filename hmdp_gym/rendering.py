@@ -1,14 +1,12 @@
 """Frames of ``hmdp-lane-change-v0``: highway-env's road view with what explains it around it.
 
-The simulation runs on arrays (:mod:`hmdp_gym.world`); the env hands the renderer a
-:class:`~hmdp_gym.snapshot.Snapshot` of one instant, and the :class:`Renderer` copies it into a highway-env ``Road``
-of two ``StraightLane`` s and ``Vehicle`` s of its own, which highway-env's ``EnvViewer`` draws
-(offscreen, into the road view). Around the road view the frame has a header (time, mode, the
-ego's speed, the gaps to Or, Og and Ob), role labels on those vehicles, an overview of the road
+The env hands the renderer a :class:`~hmdp_gym.snapshot.Snapshot` of one instant and its
+:class:`~hmdp_gym.road.RoadScene` (highway-env's ``Road`` of two ``StraightLane`` s and
+``Vehicle`` s), which the :class:`Renderer` syncs to the snapshot and highway-env's ``EnvViewer``
+draws (offscreen, into the road view). Around the road view the frame has a header (time, mode,
+the ego's speed, the gaps to Or, Og and Ob), role labels on those vehicles, an overview of the road
 from 50 m behind the ego to the perception distance ahead (so the obstacle is on every frame) and a
-legend (:mod:`hmdp_gym.frame_panels`). Nothing is written into the world. highway-env's world y axis
-points to the right of the driving direction, so the right (original) lane sits at y = lane width
-and the left (target) lane at y = 0.
+legend (:mod:`hmdp_gym.frame_panels`). Nothing is written into the world.
 
 ``render_mode="human"`` shows the frames in a window in real time (``render_speed`` simulated
 seconds per second; 0: as fast as they can be drawn); in the window, ``+`` or the right arrow
@@ -25,16 +23,14 @@ from dataclasses import dataclass
 import numpy as np
 import pygame
 from highway_env.envs.common.graphics import EnvViewer
-from highway_env.road.lane import LineType, StraightLane
-from highway_env.road.road import Road, RoadNetwork
+from highway_env.road.road import Road
 from highway_env.vehicle.kinematics import Vehicle
 
 from hmdp_gym import frame_panels as panels
+from hmdp_gym.road import RoadScene
 from hmdp_gym.roles import role_indices
 from hmdp_gym.snapshot import Snapshot
 
-ROAD_LENGTH = 10000.0  # [m]
-ROAD_START = -1000.0  # [m]
 FASTER_KEYS = (pygame.K_PLUS, pygame.K_EQUALS, pygame.K_KP_PLUS, pygame.K_RIGHT)
 SLOWER_KEYS = (pygame.K_MINUS, pygame.K_KP_MINUS, pygame.K_LEFT)
 MAX_LAG = 0.25  # a frame this late [s] (a slow decision) restarts the clock instead of rushing
@@ -110,8 +106,6 @@ class Renderer:
         self.render_mode = render_mode
         self.viewer: EnvViewer | None = None
         self._scene: _ViewerScene | None = None
-        self._others: list[Vehicle] = []
-        self._names: tuple[str, ...] = ()
         self._fonts: panels.Fonts | None = None
         self._frame: pygame.Surface | None = None
         self._window: pygame.Surface | None = None
@@ -122,42 +116,10 @@ class Renderer:
         road = panels.road_height(self.config["screen_height"])
         return {**self.config, "screen_height": road, "offscreen_rendering": True}
 
-    def _build(self, snapshot: Snapshot) -> _ViewerScene:
-        width = snapshot.lane_width
-        network = RoadNetwork()
-        lines = ((LineType.CONTINUOUS_LINE, LineType.STRIPED), (LineType.NONE, LineType.CONTINUOUS_LINE))
-        for lane_id, y in enumerate((0.0, width)):  # highway-env lane 0 = our left lane
-            lane = StraightLane(
-                [ROAD_START, y], [ROAD_START + ROAD_LENGTH, y], width=width, line_types=lines[lane_id]
-            )
-            network.add_lane("a", "b", lane)
-        road = Road(network=network, record_history=self.config["show_trajectories"])
-        ego = Vehicle(road, [0.0, 0.0])
-        ego.color = panels.EGO_COLOR
-        ego.WIDTH = snapshot.vehicle_width
-        road.vehicles.append(ego)
-        self._others = []
-        for name, length, width in zip(snapshot.names, snapshot.length, snapshot.width, strict=True):
-            vehicle = Vehicle(road, [0.0, 0.0])
-            vehicle.name = name
-            vehicle.LENGTH, vehicle.WIDTH = float(length), float(width)
-            road.vehicles.append(vehicle)
-            self._others.append(vehicle)
-        self._names = snapshot.names
-        return _ViewerScene(
-            config=self._viewer_config(), road=road, vehicle=ego, render_mode=self.render_mode
-        )
-
-    def _sync(self, snapshot: Snapshot, roles: dict[int, str]) -> None:
-        width = snapshot.lane_width
-        x, lat, heading, speed = snapshot.ego
-        ego = self._scene.vehicle
-        ego.position = np.array([x, width - lat])
-        ego.heading, ego.speed, ego.crashed = -heading, speed, snapshot.ego_crashed
-        for i, vehicle in enumerate(self._others):
-            vehicle.position = np.array([snapshot.x[i], width - snapshot.lane[i] * width])
-            vehicle.heading, vehicle.speed = 0.0, snapshot.speed[i]
-            vehicle.crashed = bool(snapshot.crashed[i])
+    def _colour(self, scene: RoadScene, roles: dict[int, str]) -> None:
+        """The ego's colour and each vehicle's by its role (``roles``: snapshot index -> role)."""
+        scene.ego.color = panels.EGO_COLOR
+        for i, vehicle in enumerate(scene.others):
             vehicle.color = panels.role_color(roles.get(i))
 
     def _start(self) -> None:
@@ -174,26 +136,30 @@ class Renderer:
             self._window = pygame.display.set_mode(size)
             pygame.display.set_caption("hmdp-lane-change-v0")
 
-    def draw(self, snapshot: Snapshot) -> np.ndarray | None:
-        """Render one instant; an RGB array ``(H, W, 3)`` in ``rgb_array`` mode, else None."""
-        if self._scene is None or self._names != snapshot.names:  # vehicles entered or left
-            self._scene = self._build(snapshot)
+    def draw(self, snapshot: Snapshot, scene: RoadScene) -> np.ndarray | None:
+        """Render one instant on ``scene`` (synced to it here); an RGB array ``(H, W, 3)`` in
+        ``rgb_array`` mode, else None."""
+        scene.sync(snapshot)
+        if self._scene is None or self._scene.road is not scene.road:  # a new episode's road
+            self._scene = _ViewerScene(
+                config=self._viewer_config(), road=scene.road, vehicle=scene.ego, render_mode=self.render_mode
+            )
             if self.viewer is not None:
                 self.viewer.env = self._scene
         ego_x = snapshot.ego[0]
         found = role_indices(snapshot.x - ego_x, snapshot.lane)
         roles = {index: role for role, index in found.items() if index is not None}
-        self._sync(snapshot, roles)
+        self._colour(scene, roles)
         if self.viewer is None:
             self._start()
         self.viewer.display()
-        self._compose(snapshot, roles)
+        self._compose(snapshot, scene, roles)
         if self.render_mode != "human":
             return np.moveaxis(pygame.surfarray.array3d(self._frame), 0, 1)
         self._show(snapshot.time)
         return None
 
-    def _compose(self, snapshot: Snapshot, roles: dict[int, str]) -> None:
+    def _compose(self, snapshot: Snapshot, scene: RoadScene, roles: dict[int, str]) -> None:
         """The frame: header, road view with role labels, overview, legend."""
         frame, fonts, road_view = self._frame, self._fonts, self.viewer.sim_surface
         top = panels.HEADER_HEIGHT
@@ -203,7 +169,7 @@ class Renderer:
         panels.draw_header(frame, fonts, lines, snapshot.status, snapshot.ego_crashed, human)
         anchors = {}
         for index, role in roles.items():
-            vehicle = self._others[index]
+            vehicle = scene.others[index]
             x, y = road_view.pos2pix(vehicle.position[0], vehicle.position[1] - vehicle.WIDTH / 2)
             if 0 <= x < road_view.get_width():
                 anchors[role] = (x, y + top)
@@ -222,7 +188,7 @@ class Renderer:
             top + road_view.get_height(),
             ego_x=snapshot.ego[0],
             ego_lat=snapshot.ego[1],
-            ego_length=self._scene.vehicle.LENGTH,
+            ego_length=scene.ego.LENGTH,
             vehicles=vehicles,
             ahead=float(self.config["perception_distance"]),
             view=view,
@@ -238,10 +204,6 @@ class Renderer:
         self.pacer.wait(sim_time)
         self._window.blit(self._frame, (0, 0))
         pygame.display.flip()
-
-    def reset(self) -> None:
-        """A new episode: the vehicles are rebuilt at the next frame."""
-        self._scene = None
 
     def close(self) -> None:
         if self.viewer is not None:

@@ -1,7 +1,8 @@
-"""One instant of the world, copied out of it: what a frame draws.
+"""One instant of the world, copied out of it: what a frame draws and the env's road mirrors.
 
-:meth:`hmdp_gym.world.World.snapshot` makes it; the :class:`~hmdp_gym.rendering.Renderer` reads
-it. Later steps do not change it.
+:meth:`hmdp_gym.world.World.snapshot` makes it; the :class:`~hmdp_gym.rendering.Renderer` and
+the env's highway-env road (:class:`~hmdp_gym.road.RoadScene`) read it. Later steps do not
+change it.
 """
 
 from __future__ import annotations

@@ -1,0 +1,99 @@
+"""The world the env owns, stepped on its own, and the env's highway-env road that mirrors it."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from highway_env.road.lane import StraightLane
+
+import hmdp_gym
+from hmdp_gym.config import parse_scenario_config
+from hmdp_gym.hmdp import Mode
+from hmdp_gym.world import World
+
+
+def _env(**config) -> gym.Env:
+    return gym.make(hmdp_gym.ENV_ID, config={"scenario": "paper", "low_level": "ideal", **config})
+
+
+def test_a_world_steps_on_its_own_and_calls_its_observer_every_step():
+    env = _env()
+    env.reset(seed=0)
+    config = env.unwrapped.config
+    world = World(parse_scenario_config("paper"), config, controller=None)
+    seen = []
+    world.observer = lambda w: seen.append((w.time, float(w.ego.state[0])))
+    world.ego.switch(Mode.QLC, world.time)
+    for _ in range(5):
+        world.step()
+    assert [t for t, _ in seen] == pytest.approx([0.1, 0.2, 0.3, 0.4, 0.5])
+    assert seen[-1][1] == pytest.approx(25.0 * 0.5)  # Cruise speed kept, 25 m/s
+    assert 0.0 < world.ego.state[1] < config["lane_width"]  # the QLC has begun
+    assert world.snapshot().mode == "QLC" and not world.crashed
+
+
+def test_the_env_and_a_world_of_its_own_give_the_same_steps():
+    env = _env(record_low_level=True)
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(int(Mode.QLC))
+    world = World(parse_scenario_config("paper"), env.unwrapped.config, controller=None)
+    world.ego.switch(Mode.QLC, 0.0)
+    records = []
+    world.observer = lambda w: records.append(w.record())
+    for _ in range(4):
+        world.step()
+    assert records == info["low_level"]
+
+
+def test_the_low_level_callback_runs_every_step_with_the_env():
+    env = _env()
+    env.reset(seed=0)
+    times = []
+    env.unwrapped.set_low_level_callback(lambda e: times.append(e.world.time))
+    env.step(int(Mode.CRUISE))
+    assert times == pytest.approx([0.1, 0.2, 0.3, 0.4])
+    with pytest.raises(ValueError, match="callback: expected a callable"):
+        env.unwrapped.set_low_level_callback(3)
+
+
+def test_the_road_is_highway_envs_with_the_vehicles_as_they_are_now():
+    env = gym.make(hmdp_gym.ENV_ID, config={"scenario": "random", "low_level": "ideal"})
+    _, info = env.reset(seed=4)
+    unwrapped = env.unwrapped
+    for action in (Mode.CRUISE, Mode.QLC, Mode.QLC):
+        _, _, _, _, info = env.step(int(action))
+    road, width = unwrapped.road, unwrapped.config["lane_width"]
+    lanes = road.network.lanes_list()
+    assert len(lanes) == 2 and all(isinstance(lane, StraightLane) for lane in lanes)
+    assert road.vehicles[0] is unwrapped.vehicle
+    ego = unwrapped.vehicle
+    assert ego.position == pytest.approx([info["ego"]["x"], width - info["ego"]["y"]])
+    assert ego.speed == info["ego"]["speed"]
+    traffic = unwrapped.world.traffic
+    present = traffic.active
+    assert len(road.vehicles) == 1 + len(present)
+    xs = np.array([v.position[0] for v in road.vehicles[1:]])
+    assert np.array_equal(xs, traffic.x[present])
+    ys = np.array([v.position[1] for v in road.vehicles[1:]])
+    assert np.array_equal(ys, width - traffic.lane[present] * width)
+    env.step(int(Mode.QLC))
+    assert unwrapped.vehicle.position[0] > ego.position[0] - 1e-9  # synced again when read
+
+
+def test_the_road_cannot_be_replaced():
+    env = _env()
+    env.reset(seed=0)
+    with pytest.raises(AttributeError, match="road: the env's road mirrors its world"):
+        env.unwrapped.road = env.unwrapped.road
+
+
+def test_agents_need_no_world_the_observation_does_not_change_when_the_road_is_read():
+    plain, reading = _env(scenario="random"), _env(scenario="random")
+    a, _ = plain.reset(seed=2)
+    b, _ = reading.reset(seed=2)
+    for action in (Mode.QLC, Mode.QLC, Mode.CRUISE):
+        assert reading.unwrapped.road is not None
+        a = plain.step(int(action))[0]
+        b = reading.step(int(action))[0]
+        assert np.array_equal(a, b)
