@@ -1,30 +1,21 @@
-"""The env's configuration: its default keys (highway-env style) and the checks of every value.
+"""The env's configuration: its keys and defaults (highway-env style) and the check of every value.
 
-Every key is checked when the env is made or reconfigured; a bad key or value raises a
-``ValueError`` whose message starts with ``config.<key>``.
+The keys are declared in :mod:`hmdp_gym.settings`. Every key is checked when the env is made or
+reconfigured; a bad key or value raises a ``ValueError`` whose message starts with
+``config.<key>``.
 """
 
 from __future__ import annotations
 
 import copy
-import math
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from hmdp_gym import frame_panels, hmdp, scenarios
-from hmdp_gym.constants import D_SAFE, EMERGENCY_DECELERATION, LANE_WIDTH, T_QLC, VEHICLE_WIDTH
-from hmdp_gym.mpc import MPC_DEFAULTS
-from hmdp_gym.mpc import validate_config as validate_mpc_config
-from hmdp_gym.replay import REPLAY_MODES
+from hmdp_gym import scenarios
 from hmdp_gym.scenarios.schema import Scenario, load_scenario_file, parse_scenario
-from hmdp_gym.validation import finite_number
+from hmdp_gym.settings import ENV_SETTINGS, SCENARIO_KINDS, VIEWER_SETTINGS
+from hmdp_gym.validation import check_all, defaults
 
-SCENARIO_KINDS = ("paper", "random", "nominal", "adversarial")
-LOW_LEVELS = ("mpc", "ideal")
-AFTER_GOAL = ("idm", "terminate", "agent")
-"""What follows the goal: a post-goal window with the ego on IDM, the end, or the agent deciding on."""
 REPLACED_KEYS = {
     "terminate_on_goal": 'replaced by config.after_goal: "terminate" (terminate_on_goal=True), '
     '"agent" (False) or "idm" (the default: a post-goal window, then the end)',
@@ -40,42 +31,15 @@ UNUSED_BASE_KEYS = (
     "real_time_rendering",
 )
 """highway-env's base keys that do not apply here: the observation, action and traffic are our own."""
-MERGED_KEYS = ("costs", "mpc")
+SETTINGS = ENV_SETTINGS + VIEWER_SETTINGS
+"""Every key of the env's config."""
+MERGED_KEYS = tuple(setting.name for setting in SETTINGS if setting.type is dict)
 """Keys whose dict value is merged into the current one rather than replacing it."""
 
 
 def env_defaults() -> dict:
-    """The env's own keys and their defaults (highway-env's viewer keys come from its base class)."""
-    return {
-        "scenario": "random",  # "paper" | "random" | "nominal" | "adversarial" | path to JSON | schema dict
-        "traffic_settings": None,  # random scenarios: None (all 18), a name or a list of names
-        "adversarial_kinds": None,  # adversarial scenarios: None (all 3), a kind or a list of kinds
-        "duration": None,  # episode length [s]; None takes the scenario's
-        "low_level": "mpc",  # "mpc" (the paper's MPC path planner) | "ideal" (exact reference)
-        "simulation_frequency": 10,  # low-level rate 1 / T_l [Hz]
-        "policy_frequency": 2.5,  # decision rate 1 / T_h [Hz]
-        "lane_width": LANE_WIDTH,  # [m]
-        "vehicle_width": VEHICLE_WIDTH,  # [m]
-        "t_qlc": T_QLC,  # duration of a full lane change [s]
-        "de": hmdp.DE,  # Braking acceleration [m/s²]
-        "ac": hmdp.AC,  # Acceleration acceleration [m/s²]
-        "emergency_deceleration": EMERGENCY_DECELERATION,  # hardest braking, when needed [m/s²]
-        "emergency_braking": True,  # Braking stops in time, any mode brakes at the limit as a last resort
-        "d_safe": D_SAFE,  # safety distance, bumper to bumper [m] (read by planners)
-        "costs": dict(hmdp.DEFAULT_COSTS),  # J per mode; c0 is Cruise before the goal
-        "collision_reward": -100.0,  # added to the reward on collision
-        "after_goal": "idm",  # at the goal: "idm" (window, then end) | "terminate" | "agent" (to duration)
-        "after_goal_duration": 5.0,  # length of the post-goal window of after_goal="idm" [s]
-        "replay": "reactive",  # recorded vehicles: "reactive" (IDM once the ego cuts in) | "log"
-        "vehicles_count": 8,  # K nearest vehicles in the observation
-        "perception_distance": 200.0,  # vehicles farther than this are not observed [m]
-        "record_low_level": False,  # add info["low_level"]: every T_l step of the decision period
-        "mpc": dict(MPC_DEFAULTS),  # low-level MPC settings, see hmdp_gym.mpc
-        "screen_width": 900,  # [px]
-        "screen_height": 240,  # the whole frame: header, road view, overview, legend [px]
-        "scaling": 5.0,  # road view [px/m]
-        "render_speed": 1.0,  # render_mode="human": simulated seconds per second (0: as fast as drawn)
-    }
+    """The env's keys and their defaults, in declaration order."""
+    return defaults(SETTINGS)
 
 
 def merge_config(current: dict, updates: dict) -> dict:
@@ -101,42 +65,17 @@ def merge_config(current: dict, updates: dict) -> dict:
     return merged
 
 
-def validate_config(config: dict) -> None:
+def validate_config(config: dict) -> Scenario | None:
     """Check every key of an env config; a bad value raises ValueError naming ``config.<key>``.
 
-    Normalises in place: ``vehicles_count`` to an int, ``costs`` and ``mpc`` to their full dicts.
+    Normalises in place: integers to ints, ``costs`` and ``mpc`` to their full dicts. Returns the
+    scenario ``config["scenario"]`` fixes (None for a kind drawn per episode).
     """
-
-    def number(key: str, positive: bool = False, nonnegative: bool = False) -> float:
-        return finite_number(
-            f"config.{key}",
-            config[key],
-            above=0.0 if positive else None,
-            at_least=0.0 if nonnegative else None,
-        )
-
-    for key in (
-        "simulation_frequency",
-        "policy_frequency",
-        "lane_width",
-        "vehicle_width",
-        "t_qlc",
-        "perception_distance",
-        "after_goal_duration",
-    ):
-        number(key, positive=True)
-    number("d_safe", nonnegative=True)
-    number("collision_reward")
-    if number("de") >= 0:
-        raise ValueError(f"config.de: Braking must decelerate (< 0), got {config['de']!r}")
-    if number("emergency_deceleration") > config["de"]:
+    config.update(check_all(SETTINGS, config, "config"))
+    if config["emergency_deceleration"] > config["de"]:
         raise ValueError(
             f"config.emergency_deceleration: must be <= de ({config['de']!r}), got {config['emergency_deceleration']!r}"
         )
-    if number("ac") <= 0:
-        raise ValueError(f"config.ac: Acceleration must accelerate (> 0), got {config['ac']!r}")
-    if config["duration"] is not None:
-        number("duration", positive=True)
     ratio = config["simulation_frequency"] / config["policy_frequency"]
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         raise ValueError(
@@ -146,37 +85,12 @@ def validate_config(config: dict) -> None:
         raise ValueError(
             f"config.vehicle_width: must be narrower than the lane ({config['lane_width']} m), got {config['vehicle_width']!r}"
         )
-    if config["low_level"] not in LOW_LEVELS:
-        raise ValueError(f"config.low_level: expected one of {list(LOW_LEVELS)}, got {config['low_level']!r}")
-    k = config["vehicles_count"]
-    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
-        raise ValueError(f"config.vehicles_count: expected an integer >= 1, got {k!r}")
-    config["vehicles_count"] = int(k)
-    if config["after_goal"] not in AFTER_GOAL:
-        raise ValueError(
-            f"config.after_goal: expected one of {list(AFTER_GOAL)}, got {config['after_goal']!r}"
-        )
-    if config["replay"] not in REPLAY_MODES:
-        raise ValueError(f"config.replay: expected one of {list(REPLAY_MODES)}, got {config['replay']!r}")
-    for key in ("record_low_level", "emergency_braking"):
-        if not isinstance(config[key], bool):
-            raise ValueError(f"config.{key}: expected true or false, got {config[key]!r}")
-    config["costs"] = (
-        hmdp.validate_costs(config["costs"])
-        if isinstance(config["costs"], dict)
-        else _bad("costs", config["costs"])
-    )
-    if not isinstance(config["mpc"], dict):
-        _bad("mpc", config["mpc"])
-    config["mpc"] = validate_mpc_config(config["mpc"])
     if abs(config["mpc"]["dt"] * config["simulation_frequency"] - 1.0) > 1e-9:
         raise ValueError(
             f"config.mpc.dt: the MPC plans on the simulation step 1 / simulation_frequency = "
             f"{1.0 / config['simulation_frequency']!r} s, got {config['mpc']['dt']!r}"
         )
-    scenarios.validate_settings(config["traffic_settings"], "config.traffic_settings")
-    scenarios.validate_kinds(config["adversarial_kinds"], "config.adversarial_kinds")
-    _validate_render_config(config)
+    return parse_scenario_config(config["scenario"])
 
 
 def parse_scenario_config(value: Any) -> Scenario | None:
@@ -196,51 +110,3 @@ def parse_scenario_config(value: Any) -> Scenario | None:
         f"config.scenario: unknown scenario {value!r}; expected one of {list(SCENARIO_KINDS)}, "
         "a path to a JSON file or a scenario dict"
     )
-
-
-def _validate_render_config(config: dict) -> None:
-    """Check the highway-env viewer keys; the error names ``config.<key>``."""
-    smallest = {"screen_width": frame_panels.MIN_WIDTH, "screen_height": frame_panels.MIN_HEIGHT}
-    for key, low in smallest.items():
-        value = config[key]
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-            raise ValueError(
-                f"config.{key}: expected an integer number of pixels >= {low} (the frame's road view and "
-                f"panels), got {value!r}"
-            )
-    speed = config["render_speed"]
-    if (
-        isinstance(speed, bool)
-        or not isinstance(speed, (int, float))
-        or not math.isfinite(speed)
-        or speed < 0
-    ):
-        raise ValueError(f"config.render_speed: expected a finite number >= 0 (1: real time), got {speed!r}")
-    scaling = config["scaling"]
-    if (
-        isinstance(scaling, bool)
-        or not isinstance(scaling, (int, float))
-        or not math.isfinite(scaling)
-        or scaling <= 0
-    ):
-        raise ValueError(f"config.scaling: expected a finite number of pixels per metre > 0, got {scaling!r}")
-    centering = config["centering_position"]
-    if (
-        not isinstance(centering, (list, tuple))
-        or len(centering) != 2
-        or any(
-            isinstance(c, bool) or not isinstance(c, (int, float)) or not math.isfinite(c) for c in centering
-        )
-    ):
-        raise ValueError(f"config.centering_position: expected two finite numbers, got {centering!r}")
-    for key in ("show_trajectories", "render_agent", "manual_control"):
-        if not isinstance(config[key], bool):
-            raise ValueError(f"config.{key}: expected true or false, got {config[key]!r}")
-    if config["offscreen_rendering"] is not None and not isinstance(config["offscreen_rendering"], bool):
-        raise ValueError(
-            f"config.offscreen_rendering: expected null, true or false, got {config['offscreen_rendering']!r}"
-        )
-
-
-def _bad(key: str, value: Any) -> None:
-    raise ValueError(f"config.{key}: expected a dict, got {value!r}")

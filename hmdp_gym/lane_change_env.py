@@ -21,13 +21,7 @@ from highway_env.road.road import Road
 from highway_env.vehicle.kinematics import Vehicle
 
 from hmdp_gym import hmdp, observation, scenarios
-from hmdp_gym.config import (
-    UNUSED_BASE_KEYS,
-    env_defaults,
-    merge_config,
-    parse_scenario_config,
-    validate_config,
-)
+from hmdp_gym.config import UNUSED_BASE_KEYS, env_defaults, merge_config, validate_config
 from hmdp_gym.hmdp import Mode
 from hmdp_gym.lateral import manoeuvre_time
 from hmdp_gym.mpc import MPCController
@@ -78,8 +72,7 @@ class LaneChangeEnv(AbstractEnv):
     def configure(self, config: dict | None) -> None:
         """Merge ``config`` into the current one; every key and value is checked first."""
         merged = merge_config(self.config, config) if config else self.config
-        validate_config(merged)
-        self._scenario_fixed = parse_scenario_config(merged["scenario"])
+        self._scenario_fixed = validate_config(merged)
         self.config = merged
         if self.config["offscreen_rendering"] is None:
             self.config["offscreen_rendering"] = self.render_mode != "human"

@@ -35,40 +35,13 @@ driven directly, with the data and settings its Python wrapper would pass.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import osqp
 import scipy.sparse as sp
 
 from hmdp_gym import elementary
 from hmdp_gym import mpc_kernels as kernels
-from hmdp_gym.constants import EMERGENCY_DECELERATION
-
-MPC_DEFAULTS: dict = {
-    "horizon": 3,  # N_l, prediction steps
-    "dt": 0.1,  # T_l, low-level step [s]
-    "weight_lat": 200.0,  # lateral position error [1/m²]
-    "weight_heading": 100.0,  # heading error [1/rad²]
-    "weight_speed": 10.0,  # speed error [s²/m²]
-    "weight_steering": 1.0,  # steering [1/rad²]
-    "weight_acceleration": 0.05,  # acceleration minus the reference's acceleration [s⁴/m²]
-    "weight_steering_rate": 100.0,  # steering change per step [1/rad²]
-    "weight_acceleration_rate": 0.01,  # acceleration change per step [s⁴/m²]
-    "max_steering": 0.5,  # front wheel angle bound [rad]
-    "max_lateral_acceleration": 8.0,  # tightens the steering bound at speed [m/s²]
-    "min_acceleration": EMERGENCY_DECELERATION,  # [m/s²]
-    "max_acceleration": 6.0,  # [m/s²]
-    "ellipse_longitudinal": 7.0,  # safety ellipse semi-axis A along the road [m]
-    "ellipse_lateral": 3.0,  # safety ellipse semi-axis B across the road [m]
-    "ellipse_range": 50.0,  # obstacles farther than this along the road are ignored [m]
-    "max_obstacles": 6,  # constraint slots; the nearest obstacles in range are kept
-    "slack_weight": 1.0e4,  # ρ, quadratic penalty on the ellipse slacks [1/m²]
-    "solver_eps": 1.0e-5,  # OSQP eps_abs = eps_rel
-    "solver_max_iter": 400,  # OSQP iteration cap
-    "solver_accept_residual": 0.05,  # largest primal residual of an iterate still applied when
-    # OSQP stops at the cap [rad, m/s², m]; a worse iterate is replaced by the fallback input
-}
+from hmdp_gym.settings import validate_mpc
 
 SAME_LANE_OFFSET = 1.0  # lateral offset below which an obstacle is treated as in line [m]
 OSQP_INFINITY = osqp.constant("OSQP_INFTY")  # OSQP's bound for "unbounded" [m, rad, m/s²]
@@ -78,63 +51,6 @@ ACCEPTED_STATUS = ("solved", "solved inaccurate")
 APPROXIMATE_STATUS = ("maximum iterations reached", "run time limit reached")
 """OSQP statuses whose last iterate is applied if its primal residual is small enough; its first
 input, clipped to the bounds, is then within a few mrad and cm/s² of the optimum."""
-
-_POSITIVE = (
-    "dt",
-    "max_steering",
-    "max_lateral_acceleration",
-    "ellipse_longitudinal",
-    "ellipse_lateral",
-    "slack_weight",
-    "solver_eps",
-    "solver_accept_residual",
-)
-_NONNEGATIVE = (
-    "weight_lat",
-    "weight_heading",
-    "weight_speed",
-    "weight_steering",
-    "weight_acceleration",
-    "weight_steering_rate",
-    "weight_acceleration_rate",
-    "ellipse_range",
-)
-_INTEGERS = {"horizon": 1, "max_obstacles": 0, "solver_max_iter": 1}  # key: minimum
-
-
-def validate_config(config: dict | None) -> dict:
-    """Merge ``config`` into :data:`MPC_DEFAULTS`; a bad entry raises ValueError naming ``mpc.key``."""
-    merged = dict(MPC_DEFAULTS)
-    for key, value in (config or {}).items():
-        if key not in MPC_DEFAULTS:
-            raise ValueError(f"mpc.{key}: unknown key, expected one of {sorted(MPC_DEFAULTS)}")
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-            raise ValueError(f"mpc.{key}: expected a number, got {value!r}")
-        if not math.isfinite(value):
-            raise ValueError(f"mpc.{key}: expected a finite number, got {value!r}")
-        merged[key] = value
-    for key, minimum in _INTEGERS.items():
-        if int(merged[key]) != merged[key] or merged[key] < minimum:
-            raise ValueError(f"mpc.{key}: expected an integer >= {minimum}, got {merged[key]!r}")
-        merged[key] = int(merged[key])
-    for key in _POSITIVE:
-        if merged[key] <= 0:
-            raise ValueError(f"mpc.{key}: must be > 0, got {merged[key]!r}")
-    for key in _NONNEGATIVE:
-        if merged[key] < 0:
-            raise ValueError(f"mpc.{key}: must be >= 0, got {merged[key]!r}")
-    if merged["max_steering"] >= math.pi / 2:
-        raise ValueError(f"mpc.max_steering: must be < pi/2 rad, got {merged['max_steering']!r}")
-    if merged["min_acceleration"] > 0:
-        raise ValueError(f"mpc.min_acceleration: must be <= 0, got {merged['min_acceleration']!r}")
-    if merged["max_acceleration"] < 0:
-        raise ValueError(f"mpc.max_acceleration: must be >= 0, got {merged['max_acceleration']!r}")
-    if merged["solver_eps"] >= 1:
-        raise ValueError(f"mpc.solver_eps: must be < 1, got {merged['solver_eps']!r}")
-    for key in merged:
-        if key not in _INTEGERS:
-            merged[key] = float(merged[key])
-    return merged
 
 
 def input_hessian(input_weights: np.ndarray, rate_weights: np.ndarray) -> np.ndarray:
@@ -204,7 +120,7 @@ def steering_bound(speed: float, max_steering: float, max_lateral_acceleration: 
 class MPCController:
     """Linear time-varying MPC on the bicycle model, one OSQP QP per low-level step.
 
-    :param config: entries overriding :data:`MPC_DEFAULTS`
+    :param config: entries overriding :data:`~hmdp_gym.settings.MPC_DEFAULTS`
 
     Diagnostics after each :meth:`control`: ``last_status`` (OSQP status, or ``"unsolved"``),
     ``last_iterations``, ``last_slack`` (largest ellipse slack of the solution [m]),
@@ -215,7 +131,7 @@ class MPCController:
     """
 
     def __init__(self, config: dict | None = None) -> None:
-        self.config = validate_config(config)
+        self.config = validate_mpc(config)
         self.horizon = self.config["horizon"]
         self.dt = self.config["dt"]
         self.n_inputs = 2 * self.horizon

@@ -18,8 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from hmdp_gym.scenarios.schema import VehicleSpec
-
-REPLAY_MODES = ("reactive", "log")
+from hmdp_gym.settings import REPLAY_MODES
 
 
 class Replay:

@@ -41,8 +41,8 @@ from agents.evaluation.terminal import print_summary
 from agents.evaluation.validation import Setup, check_arguments, check_timeline_episode, probe_agents
 from agents.evaluation.videos import write_videos
 from agents.evaluation.workers import Workers
-from hmdp_gym.config import AFTER_GOAL
 from hmdp_gym.scenarios import adversarial_kinds
+from hmdp_gym.settings import AFTER_GOAL
 
 LOW_LEVELS = ("mpc", "ideal")
 BACKENDS = ("process", "ray")

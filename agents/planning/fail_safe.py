@@ -25,11 +25,12 @@ from agents.planning.abstract_model import (
     parameters_from_config,
 )
 from agents.planning.ego_kernels import from_scene
-from agents.planning.fallback import AFTER_GOAL, Ending, driver_constants
+from agents.planning.fallback import Ending, driver_constants
 from agents.planning.safety import SafetyAssumptions, WorstCase
 from hmdp_gym.constants import MAX_SPEED
 from hmdp_gym.hmdp import N_MODES
 from hmdp_gym.observation import Scene, decode
+from hmdp_gym.settings import AFTER_GOAL
 
 
 def ending_from_config(config: dict) -> Ending:

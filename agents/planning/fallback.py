@@ -25,7 +25,6 @@ from hmdp_gym.constants import IDM_MAX_ACCELERATION, MAX_SPEED
 from hmdp_gym.models import LEADER_MAX_DECELERATION, STOP_MARGIN
 
 FALLBACKS = ("stop", "complete")
-AFTER_GOAL = ("idm", "terminate", "agent")
 
 
 @dataclass(frozen=True)

@@ -11,13 +11,13 @@ from hmdp_gym import bicycle
 from hmdp_gym.ego import LateralManoeuvre
 from hmdp_gym.lateral import manoeuvre_duration
 from hmdp_gym.mpc import (
-    MPC_DEFAULTS,
     MPCController,
     condense,
     linearised_rollout,
     predict_obstacles,
     steering_bound,
 )
+from hmdp_gym.settings import MPC_DEFAULTS
 
 LANE_WIDTH = 3.8  # [m]
 T_QLC = 2.4  # [s]
