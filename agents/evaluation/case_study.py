@@ -31,6 +31,7 @@ from agents.evaluation.rollout import run_episode  # noqa: E402
 from hmdp_gym.constants import D_SAFE, LANE_WIDTH, VEHICLE_LENGTH  # noqa: E402
 from hmdp_gym.frame_panels import LEGEND_HEIGHT  # noqa: E402
 from hmdp_gym.hmdp import Action, Mode  # noqa: E402
+from hmdp_gym.settings import LOW_LEVELS  # noqa: E402
 
 AGENTS = {"hmdp-mpc": "HMDP-MPC", "rule-based": "Rule-based"}
 FRAME_TIMES = (0.0, 0.8, 1.6, 2.4, 3.2, 4.4)  # [s]
@@ -234,7 +235,7 @@ def reproduce(out: Path, low_level: str = "mpc") -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("results/paper"), help="output folder")
-    parser.add_argument("--low-level", choices=("mpc", "ideal"), default="mpc")
+    parser.add_argument("--low-level", choices=LOW_LEVELS, default="mpc")
     args = parser.parse_args(argv)
     try:
         args.out.mkdir(parents=True, exist_ok=True)

@@ -42,9 +42,8 @@ from agents.evaluation.validation import Setup, check_arguments, check_timeline_
 from agents.evaluation.videos import write_videos
 from agents.evaluation.workers import Workers
 from hmdp_gym.scenarios import adversarial_kinds
-from hmdp_gym.settings import AFTER_GOAL
+from hmdp_gym.settings import AFTER_GOAL, LOW_LEVELS
 
-LOW_LEVELS = ("mpc", "ideal")
 BACKENDS = ("process", "ray")
 DEFAULT_SUITES = ("random",)
 DEFAULT_EPISODES = 3  # per agent x setting: the default command finishes in a few minutes

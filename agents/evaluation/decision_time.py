@@ -29,6 +29,7 @@ from tqdm import tqdm
 import hmdp_gym
 from agents import REGISTRY, make_agent
 from agents.evaluation.rollout import run_episode
+from hmdp_gym.settings import LOW_LEVELS
 
 PLANNERS = tuple(name for name, spec in REGISTRY.items() if not spec.needs_model)
 MS = 1e3  # [ms/s]
@@ -82,7 +83,7 @@ def table(rows: list[tuple[str, ...]], header: tuple[str, ...]) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--episodes", type=int, default=200, help="random episodes per agent (seeds 0..N-1)")
-    parser.add_argument("--low-level", default="ideal", choices=("ideal", "mpc"), help="the env's low level")
+    parser.add_argument("--low-level", default="ideal", choices=LOW_LEVELS, help="the env's low level")
     parser.add_argument("--repetitions", type=int, default=200, help="highway-fast-v0 node expansions timed")
     args = parser.parse_args(argv)
 

@@ -28,6 +28,7 @@ import numpy as np
 import hmdp_gym
 from hmdp_gym import scenarios
 from hmdp_gym.mpc import MPCController
+from hmdp_gym.settings import LOW_LEVELS
 
 DENSE_SETTINGS = [name for name in scenarios.traffic_settings() if not name.startswith("sparse")]
 
@@ -122,7 +123,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seconds", type=float, default=4.0, help="wall time per environment [s]")
     parser.add_argument("--round", type=float, default=0.5, help="length of one alternating round [s]")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--low-level", default="mpc", choices=["mpc", "ideal"], help="our low level")
+    parser.add_argument("--low-level", default="mpc", choices=LOW_LEVELS, help="our low level")
     parser.add_argument("--profile", action="store_true", help="also print a cProfile of our env")
     parser.add_argument("--top", type=int, default=25, help="profile entries to print")
     args = parser.parse_args(argv)

@@ -21,6 +21,7 @@ from agents.evaluation.catalogue import training_catalogue
 from agents.rl.loading import ALGOS
 from agents.training.files import list_checkpoints
 from agents.training.hyperparams import RUN_DEFAULTS, VEC_ENVS, hyperparams
+from hmdp_gym.settings import LOW_LEVELS
 
 RESUMABLE = (
     "algo",
@@ -95,7 +96,7 @@ def _env_arguments(parser: argparse.ArgumentParser) -> None:
         "calm|moderate|sudden, obstacle stopped|slow, e.g. dense-sudden-stopped (default: all 18; see --list)",
     )
     group.add_argument(
-        "--low-level", choices=("mpc", "ideal"), default=None, help='the env\'s low level (default "mpc")'
+        "--low-level", choices=LOW_LEVELS, default=None, help='the env\'s low level (default "mpc")'
     )
     group.add_argument(
         "--env-config",

@@ -1,5 +1,5 @@
-"""The declaration of every setting: the env's defaults are its defaults, and every bound and choice
-it declares is checked with an error naming the key."""
+"""The declaration of every setting: the env's defaults are its defaults, every bound and choice it
+declares is checked with an error naming the key, and the commands offer its choices."""
 
 from __future__ import annotations
 
@@ -11,10 +11,13 @@ import numpy as np
 import pytest
 
 import hmdp_gym
+from agents.evaluation import case_study, decision_time, env_throughput
+from agents.evaluation import cli as benchmark
+from agents.training import cli as training
 from hmdp_gym.config import SETTINGS, UNUSED_BASE_KEYS
 from hmdp_gym.lane_change_env import LaneChangeEnv
 from hmdp_gym.mpc import MPCController
-from hmdp_gym.settings import MPC_DEFAULTS, MPC_SETTINGS
+from hmdp_gym.settings import AFTER_GOAL, LOW_LEVELS, MPC_DEFAULTS, MPC_SETTINGS
 from hmdp_gym.validation import Setting, finite_number
 
 
@@ -74,3 +77,17 @@ def test_numbers_are_any_finite_real_but_a_bool():
 def test_the_env_stores_its_integers_as_ints():
     env = gym.make(hmdp_gym.ENV_ID, config={"scenario": "paper", "vehicles_count": np.int64(5)})
     assert type(env.unwrapped.config["vehicles_count"]) is int
+
+
+@pytest.mark.parametrize(
+    "command",
+    [benchmark.main, training.main, decision_time.main, case_study.main, env_throughput.main],
+    ids=["hmdp-benchmark", "hmdp-train", "decision_time", "case_study", "env_throughput"],
+)
+def test_the_commands_offer_the_declared_choices(command, capsys):
+    with pytest.raises(SystemExit):
+        command(["--help"])
+    text = capsys.readouterr().out
+    assert f"--low-level {{{','.join(LOW_LEVELS)}}}" in text
+    if command is benchmark.main:
+        assert f"--after-goal {{{','.join(AFTER_GOAL)}}}" in text
