@@ -40,6 +40,7 @@ markdown_extensions:
 
 hooks:
   - docs/hooks/repo_files.py
+  - docs/hooks/config_table.py
 
 watch:
   - hmdp_gym

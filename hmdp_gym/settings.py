@@ -3,8 +3,9 @@
 :data:`ENV_SETTINGS` are the env's own keys, :data:`VIEWER_SETTINGS` the frame's (highway-env's
 viewer keys among them), :data:`MPC_SETTINGS` the entries of the env's ``mpc`` dict and of
 :class:`~hmdp_gym.mpc.MPCController`'s config. The env's defaults, its checks
-(:mod:`hmdp_gym.config`) and the commands' ``choices=`` are made from them; the choices are the
-tuples below.
+(:mod:`hmdp_gym.config`), the commands' ``choices=`` and the manual's config tables
+(``docs/hooks/config_table.py``) are made from them; the choices the commands offer are the tuples
+below.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The check every setting goes through: a :class:`Setting` declares a config key, :func:`check_all`
-checks a dict of them, and an error names the key and the bad value (``config.d_safe: must be
->= 0, got -1.0``). The declarations are :mod:`hmdp_gym.settings`."""
+checks a dict of them, and an error names the key and the bad value, as in
+``config.d_safe: must be >= 0, got -1.0``. The declarations are :mod:`hmdp_gym.settings`."""
 
 from __future__ import annotations
 

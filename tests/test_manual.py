@@ -15,6 +15,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 ROLES_EXTENSION = DOCS / "hooks" / "griffe_roles.py"
+CONFIG_TABLES = DOCS / "hooks" / "config_table.py"
 LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")
 FENCE = re.compile(r"^(```|~~~).*?^\1", re.MULTILINE | re.DOTALL)
 INLINE_CODE = re.compile(r"(`+).+?\1", re.DOTALL)
@@ -110,6 +111,20 @@ def test_readme_test_command_is_what_ci_runs():
     assert command and install
     assert command[1] == install[1]
     assert "python -m pytest" in ci
+
+
+def test_the_config_tables_are_the_declaration():
+    """docs/environment.md holds the tables hmdp_gym/settings.py makes: one row per setting, none stale."""
+    spec = importlib.util.spec_from_file_location("config_table_under_test", CONFIG_TABLES)
+    tables = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tables)
+    page = (DOCS / "environment.md").read_text()
+    assert tables.rewrite(page) == page, "run python docs/hooks/config_table.py"
+    regions = {name: body for _, name, body, _ in tables.REGION.findall(page)}
+    assert set(regions) == set(tables.TABLES)
+    for name, settings in tables.TABLES.items():
+        keys = re.findall(r"^\| `(\w+)` \|", regions[name], re.MULTILINE)
+        assert keys == [setting.name for setting in settings], name
 
 
 # ---------------------------------------------------------------------------- the roles extension
