@@ -128,7 +128,7 @@ class LaneChangeEnv(AbstractEnv):
         self.ended: str | None = None  # how the episode ended, e.g. "terminated: a collision"; None while on
         controller = self._controller() if self.config["low_level"] == "mpc" else None
         self.world = World(self.scenario, self.config, controller)
-        self.world.observer = self._after_low_level_step
+        self._hook_observer()
         self._road_scene = RoadScene(self.config["lane_width"], self.config["show_trajectories"])
         self._trace: list[dict] = []  # info["low_level"] of the step running
         self._mask_key: tuple | None = None  # (time, mode, lane, manoeuvre) of the cached action mask
@@ -235,6 +235,16 @@ class LaneChangeEnv(AbstractEnv):
         if callback is not None and not callable(callback):
             raise ValueError(f"callback: expected a callable or None, got {callback!r}")
         self._low_level_callback = callback
+        self._hook_observer()
+
+    def _hook_observer(self) -> None:
+        """The world calls :meth:`_after_low_level_step` when something looks at every T_l step."""
+        looking = (
+            self.config["record_low_level"]
+            or self._low_level_callback is not None
+            or self.render_mode == "human"
+        )
+        self.world.observer = self._after_low_level_step if looking else None
 
     def _after_low_level_step(self, world: World) -> None:
         """The world's observer: ``info["low_level"]``'s record, the callback, the human window."""
