@@ -123,7 +123,7 @@ class LaneChangeEnv(AbstractEnv):
             self.configure(options["config"])
         self.define_spaces()
         self.scenario = self._draw_scenario()
-        self.time = 0.0
+        self.time = 0.0  # highway-env's: the time of the last decision [s] (the clock is world.time)
         self.steps = 0
         self.ended: str | None = None  # how the episode ended, e.g. "terminated: a collision"; None while on
         controller = self._controller() if self.config["low_level"] == "mpc" else None
