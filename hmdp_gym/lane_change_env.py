@@ -103,7 +103,7 @@ class LaneChangeEnv(AbstractEnv):
         (:mod:`hmdp_gym.road`; a copy of the world, synced when read); None before a reset."""
         if self.world is None:
             return None
-        return self._road_scene.sync(self.world.snapshot())
+        return self._scene().sync(self.world.snapshot())
 
     @road.setter
     def road(self, value: None) -> None:
@@ -114,7 +114,7 @@ class LaneChangeEnv(AbstractEnv):
     @property
     def vehicle(self) -> Vehicle | None:
         """The ego as a highway-env ``Vehicle`` of :attr:`road`, as it is now; None before a reset."""
-        return None if self.road is None else self._road_scene.ego
+        return None if self.road is None else self._scene().ego
 
     # ----------------------------------------------------------------- episode
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
@@ -129,7 +129,7 @@ class LaneChangeEnv(AbstractEnv):
         controller = self._controller() if self.config["low_level"] == "mpc" else None
         self.world = World(self.scenario, self.config, controller)
         self._hook_observer()
-        self._road_scene = RoadScene(self.config["lane_width"], self.config["show_trajectories"])
+        self._road_scene = None  # made when the road is first read or drawn
         self._trace: list[dict] = []  # info["low_level"] of the step running
         self._mask_key: tuple | None = None  # (time, mode, lane, manoeuvre) of the cached action mask
         obs = self._observe()
@@ -322,7 +322,13 @@ class LaneChangeEnv(AbstractEnv):
             return None
         if self._renderer is None:
             self._renderer = Renderer(self.config, self.render_mode)
-        return self._renderer.draw(self.world.snapshot(), self._road_scene)
+        return self._renderer.draw(self.world.snapshot(), self._scene())
+
+    def _scene(self) -> RoadScene:
+        """This episode's highway-env road, made at its first use (making one takes about 0.2 ms)."""
+        if self._road_scene is None:
+            self._road_scene = RoadScene(self.config["lane_width"], self.config["show_trajectories"])
+        return self._road_scene
 
     def close(self) -> None:
         if self._renderer is not None:
