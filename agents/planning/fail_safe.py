@@ -27,11 +27,12 @@ from agents.planning.abstract_model import (
 )
 from agents.planning.ego_kernels import from_scene
 from agents.planning.fail_safe_kernels import CheckParameters
-from agents.planning.fallback import AFTER_GOAL, AfterGoal, Ending, LowLevelModel, low_level_model
+from agents.planning.fallback import AfterGoal, Ending, LowLevelModel, low_level_model
 from agents.planning.safety import SafetyAssumptions, WorstCase, WorstCaseTables
 from hmdp_gym.constants import MAX_SPEED
 from hmdp_gym.hmdp import N_MODES
 from hmdp_gym.observation import Scene, decode
+from hmdp_gym.settings import AFTER_GOAL
 
 
 def ending_from_config(config: dict) -> Ending:

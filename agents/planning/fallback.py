@@ -26,11 +26,11 @@ from agents.planning.abstract_model import ModelParameters
 from hmdp_gym.constants import IDM_MAX_ACCELERATION
 
 FALLBACKS = ("stop", "complete")
-AFTER_GOAL = ("idm", "terminate", "agent")
 
 
 class AfterGoal(IntEnum):
-    """What follows the goal, as the kernels take it: the value is its index in :data:`AFTER_GOAL`."""
+    """What follows the goal, as the kernels take it: the value is its index in
+    :data:`hmdp_gym.settings.AFTER_GOAL`."""
 
     IDM = 0
     """The env's post-goal window: the ego handed to an IDM car-follower."""
