@@ -1,8 +1,9 @@
 """Scenarios: the schema, the named generators and the adversarial families.
 
 * :mod:`hmdp_gym.scenarios.schema`: the scenario dict, checked field by field (errors name the path);
-* :mod:`hmdp_gym.scenarios.generators`: the paper's case study, seeded random traffic (18 named
-  settings) and nominal scenarios;
+* :mod:`hmdp_gym.scenarios.generators`: the paper's case study, seeded random two-lane traffic (18
+  named settings) and nominal scenarios; :mod:`hmdp_gym.scenarios.multilane`: random traffic on
+  three- and four-lane roads (8 settings); :mod:`hmdp_gym.scenarios.random_traffic`: all of them by name;
 * :mod:`hmdp_gym.scenarios.adversarial`: seeded families of scripted traffic that turns against a
   lane change;
 * :mod:`hmdp_gym.scenarios.commonroad`: recorded traffic, a scenario per lane change of a
@@ -22,10 +23,9 @@ from hmdp_gym.scenarios.adversarial import (
     validate_kinds,
 )
 from hmdp_gym.scenarios.commonroad import NoLaneChangeError, from_commonroad, real_situations, shipped_files
-from hmdp_gym.scenarios.generators import (
+from hmdp_gym.scenarios.generators import nominal_scenario, paper_scenario
+from hmdp_gym.scenarios.random_traffic import (
     describe_setting,
-    nominal_scenario,
-    paper_scenario,
     random_scenario,
     traffic_settings,
     validate_settings,

@@ -4,8 +4,9 @@ Every generator returns a schema dict (see :mod:`hmdp_gym.scenarios.schema`), so
 package draws can be written to a JSON file and replayed. Randomness comes only from the
 ``numpy.random.Generator`` passed in, which the env seeds from ``reset(seed=...)``.
 
-Random traffic settings are named ``"<density>-<surge>-<obstacle>"`` (18 in all, see
-:func:`traffic_settings` and :func:`describe_setting`):
+Two-lane random traffic settings are named ``"<density>-<surge>-<obstacle>"`` (18 in all, see
+:func:`two_lane_settings` and :func:`describe_two_lane_setting`; :mod:`hmdp_gym.scenarios.random_traffic`
+lists them with the multi-lane ones):
 
 * density of the target lane: ``sparse`` (bumper gaps 55–90 m), ``medium`` (35–55 m),
   ``dense`` (22–35 m);
@@ -40,13 +41,13 @@ BRAKING = 4.0  # deceleration the obstacle's distance allows for, |de| [m/s²]
 STOP_GAP = 20.0  # bumper gap left after such a stop: d_safe (15 m) plus 5 m [m]
 
 
-def traffic_settings() -> list[str]:
-    """The names of the 18 random traffic settings, density x surge x obstacle."""
+def two_lane_settings() -> list[str]:
+    """The names of the 18 two-lane random traffic settings, density x surge x obstacle."""
     return ["-".join(parts) for parts in itertools.product(DENSITIES, SURGES, OBSTACLES)]
 
 
-def describe_setting(name: str) -> str:
-    """One line describing a traffic setting."""
+def describe_two_lane_setting(name: str) -> str:
+    """One line describing a two-lane traffic setting."""
     density, surge, obstacle = _split_setting(name, "traffic_setting")
     low, high = DENSITIES[density]
     text = f"target-lane gaps {low:.0f}-{high:.0f} m; "
@@ -62,20 +63,8 @@ def describe_setting(name: str) -> str:
 def _split_setting(name: object, path: str) -> tuple[str, str, str]:
     parts = name.split("-") if isinstance(name, str) else []
     if len(parts) != 3 or parts[0] not in DENSITIES or parts[1] not in SURGES or parts[2] not in OBSTACLES:
-        raise ValueError(f"{path}: unknown traffic setting {name!r}; expected one of {traffic_settings()}")
+        raise ValueError(f"{path}: unknown traffic setting {name!r}; expected one of {two_lane_settings()}")
     return parts[0], parts[1], parts[2]
-
-
-def validate_settings(value: object, path: str = "traffic_settings") -> list[str]:
-    """None (all), one name or a list of names -> list of names; errors name the bad entry."""
-    if value is None:
-        return traffic_settings()
-    names = [value] if isinstance(value, str) else value
-    if not isinstance(names, (list, tuple)) or len(names) == 0:
-        raise ValueError(f"{path}: expected a setting name or a non-empty list, got {value!r}")
-    for i, name in enumerate(names):
-        _split_setting(name, f"{path}[{i}]" if not isinstance(value, str) else path)
-    return list(names)
 
 
 def paper_scenario() -> dict:
@@ -104,14 +93,14 @@ def paper_scenario() -> dict:
     }
 
 
-def random_scenario(rng: np.random.Generator, setting: str) -> dict:
-    """Seeded random traffic of one setting: an obstacle ahead, a platoon in the target lane."""
+def two_lane_scenario(rng: np.random.Generator, setting: str) -> dict:
+    """Seeded random traffic of one two-lane setting: an obstacle ahead, a platoon in the target lane."""
     density, surge, obstacle = _split_setting(setting, "traffic_setting")
     ego_speed = float(rng.uniform(20.0, 28.0))
     vehicles = []
     if obstacle == "stopped":
         or_speed = 0.0
-        or_x = _obstacle_position(float(rng.uniform(90, 160)), ego_speed, or_speed)
+        or_x = obstacle_position(float(rng.uniform(90, 160)), ego_speed, or_speed)
         vehicles.append({"name": "Or", "lane": "right", "x": or_x, "speed": or_speed, "behavior": "profile"})
     else:
         draw = float(rng.uniform(50, 100))
@@ -120,7 +109,7 @@ def random_scenario(rng: np.random.Generator, setting: str) -> dict:
             {
                 "name": "Or",
                 "lane": "right",
-                "x": _obstacle_position(draw, ego_speed, or_speed),
+                "x": obstacle_position(draw, ego_speed, or_speed),
                 "speed": or_speed,
             }
         )
@@ -160,7 +149,7 @@ def random_scenario(rng: np.random.Generator, setting: str) -> dict:
     }
 
 
-def _obstacle_position(drawn: float, ego_speed: float, obstacle_speed: float) -> float:
+def obstacle_position(drawn: float, ego_speed: float, obstacle_speed: float) -> float:
     """The obstacle's centre [m]: as drawn, but never closer than the ego can stop behind it.
 
     Braking at BRAKING (the HMDP's de) from the start must leave STOP_GAP bumper to bumper, so

@@ -32,16 +32,19 @@ import pytest
 import hmdp_gym
 from hmdp_gym.hmdp import Mode
 from hmdp_gym.observation import decode
+from hmdp_gym.scenarios.generators import two_lane_settings
 
 GOLDEN = Path(__file__).resolve().parents[1] / "data" / "env_golden.npz"
 REAL_SITUATIONS = {"USA_US101-3_1_T-1/394": 0, "USA_US101-3_1_T-1/397": 1}
 """The recorded situations replayed, with the seed of their script (a change that reaches the goal
 on the reactive replay); their scenario dicts are stored in the record."""
+RANDOM = {"scenario": "random", "traffic_settings": two_lane_settings()}
+"""The random scenarios of the two-lane world (the record was made before the multi-lane settings)."""
 CASES = (
-    [("default", {"scenario": "random"}, seed, policy) for seed in range(8) for policy in ("script", "hold")]
-    + [("ideal", {"scenario": "random", "low_level": "ideal"}, seed, "script") for seed in range(3)]
+    [("default", RANDOM, seed, policy) for seed in range(8) for policy in ("script", "hold")]
+    + [("ideal", {**RANDOM, "low_level": "ideal"}, seed, "script") for seed in range(3)]
     + [("adversarial", {"scenario": "adversarial"}, seed, policy) for seed in range(4) for policy in ("script", "hold")]
-    + [("after-goal-agent", {"scenario": "random", "after_goal": "agent"}, seed, "script") for seed in (1, 5)]
+    + [("after-goal-agent", {**RANDOM, "after_goal": "agent"}, seed, "script") for seed in (1, 5)]
     + [("paper", {"scenario": "paper", "record_low_level": True}, 0, "script")]
     + [(f"real:{name}", {"replay": replay}, seed, "script") for name, seed in REAL_SITUATIONS.items() for replay in ("reactive", "log")]
 )  # fmt: skip

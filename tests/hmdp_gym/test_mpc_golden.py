@@ -23,6 +23,7 @@ import pytest
 
 import hmdp_gym
 from hmdp_gym.mpc import MPCController
+from hmdp_gym.scenarios.generators import two_lane_settings
 
 GOLDEN = Path(__file__).resolve().parents[1] / "data" / "mpc_golden.npz"
 DT = 0.1  # T_l [s]
@@ -95,6 +96,7 @@ def golden_env(mpc: dict) -> gym.Env:
     # before the low level had its emergency brake: the golden pins the MPC, not those rules.
     config = {
         "scenario": "random",
+        "traffic_settings": two_lane_settings(),  # the record was made in the two-lane world
         "record_low_level": True,
         "mpc": mpc,
         "after_goal": "terminate",

@@ -20,12 +20,14 @@ import pytest
 import hmdp_gym
 from agents import make_agent
 from agents.evaluation.rollout import run_episode
+from hmdp_gym.scenarios.generators import two_lane_settings
 
 GOLDEN = Path(__file__).resolve().parents[2] / "data" / "planner_golden.json"
 PLANNERS = ("hmdp-mpc", "hmdp-mpc-interval", "hmdp-mpc-safe")
+RANDOM = {"scenario": "random", "traffic_settings": two_lane_settings()}  # the two-lane world's settings
 EPISODES = [  # (label, env config, seed)
-    *((f"random-{seed}", {"scenario": "random"}, seed) for seed in range(6)),
-    *((f"random-ideal-{seed}", {"scenario": "random", "low_level": "ideal"}, seed) for seed in range(6, 9)),
+    *((f"random-{seed}", RANDOM, seed) for seed in range(6)),
+    *((f"random-ideal-{seed}", {**RANDOM, "low_level": "ideal"}, seed) for seed in range(6, 9)),
     *((kind, {"scenario": "adversarial", "adversarial_kinds": kind}, 3) for kind in ("emerging-rear", "braking-lead", "closing-gap")),
     ("paper", {"scenario": "paper", "after_goal": "agent"}, 0),
 ]  # fmt: skip

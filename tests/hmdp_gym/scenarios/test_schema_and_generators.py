@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from hmdp_gym import scenarios
 from hmdp_gym.constants import MAX_SPEED, VEHICLE_LENGTH
-from hmdp_gym.scenarios import generators
+from hmdp_gym.scenarios import generators, multilane
 from hmdp_gym.scenarios.schema import load_scenario_file, parse_scenario, scenario_to_dict
 from hmdp_gym.scenarios.vehicle_schema import SpeedProfile, parse_profile
 
@@ -348,7 +348,7 @@ def test_scenario_files(tmp_path):
 # ----------------------------------------------------------------------------- generators
 
 
-@pytest.mark.parametrize("setting", scenarios.traffic_settings())
+@pytest.mark.parametrize("setting", generators.two_lane_settings())
 def test_random_scenarios_are_valid_and_seeded(setting):
     data = scenarios.random_scenario(np.random.default_rng(3), setting)
     again = scenarios.random_scenario(np.random.default_rng(3), setting)
@@ -376,7 +376,8 @@ def test_random_scenarios_differ_between_seeds():
 
 def test_traffic_settings():
     names = scenarios.traffic_settings()
-    assert len(names) == len(set(names)) == 18
+    assert len(names) == len(set(names)) == 26
+    assert names[:18] == generators.two_lane_settings()  # the old ones first, in their order
     assert scenarios.validate_settings(None) == names
     assert scenarios.validate_settings("sparse-calm-slow") == ["sparse-calm-slow"]
     for name in names:
@@ -400,3 +401,45 @@ def test_nominal_scenarios_have_constant_accelerations(seed):
         assert len(p.times) <= 2  # one linear piece: constant acceleration over the episode
         assert p.acceleration(0.0) == p.acceleration(scenario.duration / 2)
         assert min(p.speeds) >= (0.0 if vehicle.name == "Or" else 1.0)
+
+
+@pytest.mark.parametrize("setting", multilane.multilane_settings())
+def test_multilane_scenarios_are_valid_and_seeded(setting):
+    road, density, traffic, obstacle = setting.split("-")
+    for seed in range(6):
+        data = scenarios.random_scenario(np.random.default_rng(seed), setting)
+        assert data == scenarios.random_scenario(np.random.default_rng(seed), setting)
+        scenario = parse_scenario(data, name=setting)
+        assert (
+            scenario.lanes_count == multilane.ROADS[road]
+            and abs(scenario.target_lane - scenario.ego_lane) == 1
+        )
+        obstacle_spec = scenario.vehicles[0]
+        assert obstacle_spec.name == "Or" and obstacle_spec.lane == scenario.ego_lane and obstacle_spec.x > 0
+        assert (obstacle_spec.initial_speed == 0.0) == (obstacle == "stopped")
+        others = scenario.vehicles[1:]
+        assert all((v.behavior == "mobil") == (traffic == "mobil") for v in others if v.name != "C")
+        assert {v.lane for v in others} == set(range(scenario.lanes_count))  # traffic in every lane
+        cut_ins = [v for v in others if v.lane_changes]
+        far = scenario.target_lane + scenario.direction
+        if traffic == "cutin" and 0 <= far < scenario.lanes_count:
+            assert (
+                len(cut_ins) == 1
+                and cut_ins[0].lane == far
+                and cut_ins[0].lane_changes[0].lane == scenario.target_lane
+            )
+        else:
+            assert not cut_ins
+        low, high = generators.DENSITIES[density]
+        target = sorted(v.x for v in others if v.lane == scenario.target_lane)
+        assert np.all(np.diff(target) - VEHICLE_LENGTH >= low - 1e-9)
+
+
+def test_multilane_scenarios_change_lanes_to_both_sides():
+    directions = {
+        parse_scenario(
+            scenarios.random_scenario(np.random.default_rng(seed), "3lane-medium-cutin-stopped")
+        ).direction
+        for seed in range(20)
+    }
+    assert directions == {-1, 1}
