@@ -25,11 +25,21 @@ def _projections_apart(ax, ay, ego_corners, other_corners) -> bool:
 
 
 @njit(cache=True)
-def rectangles_intersect(
-    dx: float, dy: float, heading: float, ego_length: float, ego_width: float, length: float, width: float
-) -> bool:
+def _corners(cx, cy, c, s, half_l, half_w):
+    """The corners of a rectangle centred at (cx, cy), rotated by the angle of cosine c and sine s."""
+    return (
+        (cx + (c * half_l - s * half_w), cy + (s * half_l + c * half_w)),
+        (cx + (c * half_l - s * -half_w), cy + (s * half_l + c * -half_w)),
+        (cx + (c * -half_l - s * half_w), cy + (s * -half_l + c * half_w)),
+        (cx + (c * -half_l - s * -half_w), cy + (s * -half_l + c * -half_w)),
+    )
+
+
+@njit(cache=True)
+def rectangles_intersect(dx, dy, heading, ego_length, ego_width, length, width, other_heading=0.0) -> bool:
     """Separating-axis test: the ego's rectangle at the origin rotated by ``heading`` [rad], the
-    other's axis-aligned with its centre at (dx, dy) [m]; sizes [m]. Touching is no intersection."""
+    other's centred at (dx, dy) [m] and rotated by ``other_heading`` [rad]; sizes [m]. Touching is
+    no intersection."""
     c, s = elementary.cos(heading), elementary.sin(heading)
     half_l, half_w = 0.5 * ego_length, 0.5 * ego_width
     ego_corners = (
@@ -39,34 +49,38 @@ def rectangles_intersect(
         (c * -half_l - s * -half_w, s * -half_l + c * -half_w),
     )
     half_l, half_w = 0.5 * length, 0.5 * width
-    other_corners = (
-        (dx + half_l, dy + half_w),
-        (dx + half_l, dy + -half_w),
-        (dx + -half_l, dy + half_w),
-        (dx + -half_l, dy + -half_w),
-    )
-    for ax, ay in ((1.0, 0.0), (0.0, 1.0), (c, s), (-s, c)):
+    if other_heading == 0.0:  # along the road: its own axes are the road's
+        oc, os = 1.0, 0.0
+        other_corners = (
+            (dx + half_l, dy + half_w),
+            (dx + half_l, dy + -half_w),
+            (dx + -half_l, dy + half_w),
+            (dx + -half_l, dy + -half_w),
+        )
+    else:
+        oc, os = elementary.cos(other_heading), elementary.sin(other_heading)
+        other_corners = _corners(dx, dy, oc, os, half_l, half_w)
+    for ax, ay in ((oc, os), (-os, oc), (c, s), (-s, c)):
         if _projections_apart(ax, ay, ego_corners, other_corners):
             return False
     return True
 
 
 @njit(cache=True)
-def first_hit(ego, ego_length, ego_width, index, x, lat, length, width) -> int:
+def first_hit(ego, ego_length, ego_width, index, x, lat, heading, length, width) -> int:
     """The first vehicle (its ``index`` entry) whose body intersects the ego's, or -1.
 
     :param ego: ``[x, lat, heading, speed]`` [m, m, rad, m/s]; ``ego_length``, ``ego_width`` [m]
-    :param x, lat, length, width: the vehicles' centres and sizes [m], shape ``(n,)``
+    :param x, lat, heading, length, width: the vehicles' centres [m], headings [rad] and sizes [m],
+        shape ``(n,)``
     """
     for k in range(x.shape[0]):
         dx, dy = x[k] - ego[0], lat[k] - ego[1]
-        reach = 0.5 * (
-            ego_length + ego_width + length[k] + width[k]
-        )  # no intersection beyond it on an axis [m]
+        reach = 0.5 * (ego_length + ego_width + length[k] + width[k])  # no intersection beyond it [m]
         if (
             abs(dx) < reach
             and abs(dy) < reach
-            and rectangles_intersect(dx, dy, ego[2], ego_length, ego_width, length[k], width[k])
+            and rectangles_intersect(dx, dy, ego[2], ego_length, ego_width, length[k], width[k], heading[k])
         ):
             return index[k]
     return -1

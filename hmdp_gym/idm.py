@@ -28,6 +28,14 @@ MIN_GAP = 1e-2
 
 
 @njit(cache=True)
+def desired_gap(speed, leader_speed, max_acceleration):
+    """The IDM's desired bumper gap s* = s0 + vT + v(v - v_leader) / (2 sqrt(a_max b)) [m]."""
+    v = np_max(speed, 0.0)
+    denominator = 2.0 * math.sqrt(max_acceleration * COMFORT_DECELERATION)
+    return JAM_DISTANCE + v * TIME_HEADWAY + v * (v - leader_speed) / denominator
+
+
+@njit(cache=True)
 def idm_acceleration(speed, desired_speed, gap, leader_speed, max_acceleration, brake_limit):
     """IDM acceleration [m/s²], bounded to [-brake_limit, max_acceleration].
 
@@ -40,8 +48,6 @@ def idm_acceleration(speed, desired_speed, gap, leader_speed, max_acceleration, 
     v = np_max(speed, 0.0)
     ratio = v / np_max(desired_speed, MIN_DESIRED_SPEED)
     acc = max_acceleration * (1.0 - (ratio * ratio) * (ratio * ratio))  # δ = 4
-    denominator = 2.0 * math.sqrt(max_acceleration * COMFORT_DECELERATION)
-    desired_gap = JAM_DISTANCE + v * TIME_HEADWAY + v * (v - leader_speed) / denominator
-    interaction = desired_gap / np_max(gap, MIN_GAP)
+    interaction = desired_gap(v, leader_speed, max_acceleration) / np_max(gap, MIN_GAP)
     acc = acc - max_acceleration * (interaction * interaction)
     return np_min(np_max(acc, -brake_limit), max_acceleration)

@@ -27,7 +27,6 @@ from hmdp_gym.mpc import MPCController
 from hmdp_gym.rendering import Renderer
 from hmdp_gym.road import RoadScene
 from hmdp_gym.scenarios.schema import Scenario, parse_scenario
-from hmdp_gym.scenarios.vehicle_schema import LANE_NAMES
 from hmdp_gym.snapshot import Snapshot
 from hmdp_gym.world import World
 
@@ -275,10 +274,14 @@ class LaneChangeEnv(AbstractEnv):
             near.length,
             self.config["vehicles_count"],
             self.config["perception_distance"],
+            near.lateral_speed,
+            near.width,
+            self.world.lanes_around(),
+            self.config["lane_width"],
         )
 
     def _info(self, hmdp_action: hmdp.Action | None, invalid: bool) -> dict:
-        world, lane_w = self.world, self.config["lane_width"]
+        world = self.world
         state = world.ego.state
         gaps = world.surroundings().gaps(float(state[0]))
         return {
@@ -291,9 +294,10 @@ class LaneChangeEnv(AbstractEnv):
             "time": round(world.time, 10),
             "ego": {
                 "x": float(state[0]),
-                "y": float(state[1]),
+                "y": world.road_lateral(float(state[1])),
+                "lat": float(state[1]),
                 "speed": float(state[3]),
-                "lane": LANE_NAMES[int(state[1] > 0.5 * lane_w)],
+                "lane": world.ego_lane(),
             },
             "gaps": gaps,
             "scenario": self.scenario.name,

@@ -84,10 +84,10 @@ class Ego:
         acc = self.follower.acceleration(
             float(self.state[0]),
             float(self.state[3]),
-            near.table[:, 0].tolist(),
-            near.table[:, 2].tolist(),
+            near.lane_table[:, 0].tolist(),
+            near.lane_table[:, 2].tolist(),
             near.lane.tolist(),
-            near.length.tolist(),
+            near.lane_length.tolist(),
         )
         acc = self._commanded_acceleration(near, acc)
         if self.controller is None:

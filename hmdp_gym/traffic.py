@@ -1,200 +1,215 @@
-"""Surrounding traffic: vehicles that keep their lanes, simulated together with numpy.
+"""Surrounding traffic on a straight road of 2 to 5 lanes: IDM and MOBIL drivers, scripted and
+recorded vehicles, changing lanes with continuous lateral motion.
 
-Three behaviours (README, The environment): ``"idm"`` vehicles follow the Intelligent Driver Model
-towards a desired speed (which may follow a profile) and react to their leader, the ego included
-once its body overlaps their lane; ``"profile"`` vehicles follow their speed profile exactly and
-react to nothing; ``"replay"`` vehicles follow their recording (:mod:`hmdp_gym.replay`). Vehicles
-never change lane, so the leader search is a sort per lane, not highway-env's all-pairs neighbour
-search (compiled, :mod:`hmdp_gym.traffic_kernels`). A vehicle exists from its ``enter`` to its
-``exit`` time; gaps are bumper to bumper with each vehicle's own length.
+Four behaviours (the manual's Environment page): ``"idm"`` vehicles follow the Intelligent Driver
+Model towards a desired speed (which may follow a profile) and react to their leader, the ego
+included once its body overlaps their lane; ``"mobil"`` ones also change lanes by MOBIL
+(:mod:`hmdp_gym.lane_changes`); ``"profile"`` vehicles follow their speed profile exactly and react
+to nothing; ``"replay"`` vehicles follow their recording (:mod:`hmdp_gym.replay`). ``"idm"`` and
+``"profile"`` vehicles change lanes where their scenario scripts it. A vehicle occupies every lane
+its body overlaps, for leaders, followers and collisions alike (:mod:`hmdp_gym.traffic_kernels`).
+A vehicle exists from its ``enter`` to its ``exit`` time; gaps are bumper to bumper with each
+vehicle's own length.
 """
 
 from __future__ import annotations
 
+import math
+from typing import NamedTuple
+
 import numpy as np
 
+from hmdp_gym import lane_changes
 from hmdp_gym import traffic_kernels as kernels
-from hmdp_gym.constants import VEHICLE_LENGTH
-from hmdp_gym.idm import BRAKE_LIMIT, idm_acceleration
+from hmdp_gym.constants import LANE_WIDTH, VEHICLE_LENGTH, VEHICLE_WIDTH
+from hmdp_gym.elementary import atan2
+from hmdp_gym.idm import BRAKE_LIMIT
 from hmdp_gym.replay import Replay
 from hmdp_gym.scenarios.schema import Scenario
 
-EGO_HALF_LENGTH = 0.5 * VEHICLE_LENGTH  # the ego's half length [m]
-EgoOccupancy = tuple[float, float, "tuple[bool, bool] | np.ndarray"]
-"""``(x [m], speed [m/s], lanes_occupied)`` of the ego; lanes_occupied indexable by lane (0, 1)."""
+CHANGING_SPEED = 0.2
+"""A vehicle moving sideways faster than this is changing lanes (a recorded one) [m/s]."""
 
 
-def _check_two_lane_world(scenario: Scenario) -> None:
-    """Until the traffic simulates lateral motion: a scenario beyond the two-lane world is refused."""
-    beyond = (
-        scenario.lanes_count != 2
-        or scenario.target_lane != 1
-        or any(
-            v.behavior == "mobil"
-            or v.lane_changes
-            or (v.trajectory is not None and v.trajectory.y is not None)
-            for v in scenario.vehicles
-        )
-    )
-    if beyond:
-        raise NotImplementedError(
-            f"scenario {scenario.name!r}: more lanes and lane-changing traffic are not simulated yet"
-        )
+class EgoPose(NamedTuple):
+    """The ego as the traffic sees it, in road coordinates (lane k's centre at k lane widths)."""
+
+    x: float
+    """[m]"""
+    y: float
+    """[m]"""
+    speed: float
+    """[m/s]"""
+    target_lane: int
+    """The lane its lane change heads for while one is in progress, else -1."""
 
 
 class Traffic:
-    """State of the surrounding vehicles, arrays of shape ``(n,)``.
+    """State of the surrounding vehicles, arrays of shape ``(n,)``, in road coordinates.
 
-    ``x`` [m], ``speed`` [m/s], ``sensed_acceleration`` [m/s²] and ``present`` (in its lane now)
-    are updated in place by :meth:`step`; ``lane`` (0 right, 1 left), ``length`` and ``width``
-    [m] never change. ``active`` indexes the present vehicles.
+    ``x`` [m], ``y`` [m] (lateral, lane k's centre at k lane widths), ``speed`` [m/s],
+    ``lateral_speed`` and ``sensed_acceleration`` (looking back over the last step) [m/s, m/s²],
+    ``present`` (on the road now), ``crashed`` are updated in place by :meth:`step`; ``lane`` is
+    the lane of each centre now; ``length`` and ``width`` [m] never change. ``active`` indexes the
+    present vehicles.
 
     :param scenario: the validated scenario
     :param replay: how recorded vehicles are replayed, ``"reactive"`` or ``"log"``
+    :param lane_width: [m]; ``ego_width``: the ego's width [m]
     """
 
-    def __init__(self, scenario: Scenario, replay: str = "reactive") -> None:
-        _check_two_lane_world(scenario)
+    def __init__(
+        self,
+        scenario: Scenario,
+        replay: str = "reactive",
+        lane_width: float = LANE_WIDTH,
+        ego_width: float = VEHICLE_WIDTH,
+    ) -> None:
         specs = scenario.vehicles
         self.n = len(specs)
+        self.lane_width = lane_width
+        self._ego_half_width = 0.5 * ego_width  # [m]
+        self.road = kernels.Road(scenario.lanes_count, float(lane_width))
         self.names = [v.name for v in specs]
-        self.lane = np.array([v.lane for v in specs], dtype=np.int64)
         self.x = np.array([v.x for v in specs], dtype=float)
         self.speed = np.array([v.initial_speed for v in specs], dtype=float)
         self.length = np.array([v.length for v in specs], dtype=float)  # [m]
         self.width = np.array([v.width for v in specs], dtype=float)  # [m]
-        self.half = 0.5 * self.length  # [m]
         self.enter = np.array([v.enter for v in specs], dtype=float)  # [s]
         self.exit = np.array([v.exit for v in specs], dtype=float)  # [s]
-        self.replay = Replay(specs, replay)
-        # Presence changes only where a vehicle enters late or leaves: else every vehicle, always.
+        self.replay = Replay(specs, replay, lane_width, scenario.lanes_count)
+        self.y = np.array([self.replay.lateral(i, v.enter, v.lane) for i, v in enumerate(specs)], dtype=float)
+        self.lane = np.array([v.lane for v in specs], dtype=np.int64)
+        self.lateral_speed = np.zeros(self.n)
         self._varying = bool(np.any(self.enter > 0.0) or np.any(np.isfinite(self.exit)))
         self.present = np.array([v.present(0.0) for v in specs], dtype=bool)
         self.active = np.flatnonzero(self.present)
         self.profiles = [v.profile for v in specs]
-        self.is_profile = np.array([v.behavior == "profile" for v in specs], dtype=bool)
-        self.acc_max = np.array([v.max_acceleration for v in specs], dtype=float)
         self.crashed = np.zeros(self.n, dtype=bool)
         self.time = 0.0
         self._x0 = self.x.copy()
         self._setup_kernels(specs)
-        # The sensed acceleration at t = 0 is each vehicle's acceleration at that instant.
+        self._setup_lane_changes(specs)
         self.sensed_acceleration = self._initial_acceleration()
         self.acceleration = self.sensed_acceleration.copy()
 
+    # ------------------------------------------------------------------ set-up
     def _setup_kernels(self, specs) -> None:
-        """Static index sets (vehicles never change lane or behaviour) and the kernels' buffers."""
-        self._order = np.arange(self.n)  # (lane, x, index) order, kept sorted by the kernels
-        self._gap = np.empty(self.n)  # bumper gap to each vehicle's leader [m]
-        self._lead_speed = np.empty(self.n)  # its speed [m/s]
-        # The kernels' view of the vehicles (arrays updated in place, never rebound).
-        self._vehicles = kernels.Vehicles(self._order, self.lane, self.present, self.x, self.speed, self.half)
-        self._previous_speed = np.empty(self.n)
-        self._idm_index = np.flatnonzero([v.behavior == "idm" for v in specs])
-        self._idm_acc_max = self.acc_max[self._idm_index]
-        self._idm_target = np.array([self.profiles[i].speed(0.0) for i in self._idm_index], dtype=float)
-        # IDM vehicles whose desired speed varies: (position in the IDM subset, profile).
-        self._idm_dynamic = [
-            (k, self.profiles[i])
-            for k, i in enumerate(self._idm_index.tolist())
-            if not self.profiles[i].is_constant
-        ]
-        profile_index = np.flatnonzero(self.is_profile)
-        # Profile vehicles: constant ones move at their speed; the others integrate the profile.
-        self._profile_constant = np.array(
-            [i for i in profile_index.tolist() if self.profiles[i].is_constant], dtype=np.int64
+        """The kernels' views of the vehicles (arrays updated in place, never rebound) and buffers."""
+        self.bodies = kernels.Bodies(
+            self.x, self.y, self.speed, 0.5 * self.length, 0.5 * self.width, self.present
         )
-        self._profile_dynamic = [int(i) for i in profile_index if not self.profiles[i].is_constant]
-        constant = self._profile_constant
-        self._constant = kernels.ConstantSpeed(
-            constant, self._x0[constant], self.enter[constant], self.speed[constant]
+        lanes = self.road.lanes
+        self.slots = kernels.Slots(np.full(2 * self.n, kernels.NO_LANE, dtype=np.int64),
+                                   np.arange(2 * self.n, dtype=np.int64), np.zeros(lanes + 1, dtype=np.int64))  # fmt: skip
+        self.leader = np.full(self.n, kernels.NOBODY, dtype=np.int64)  # each IDM driver's leader
+        self._previous_speed, self._previous_y = np.empty(self.n), np.empty(self.n)
+        drivers = [i for i, v in enumerate(specs) if v.behavior in ("idm", "mobil")]
+        self._drivers = np.array(drivers, dtype=np.int64)
+        self.max_acceleration = np.array([v.max_acceleration for v in specs], dtype=float)
+        self._dynamic_targets = [i for i in drivers if not self.profiles[i].is_constant]
+        self.target_speed = np.array([p.speed(0.0) for p in self.profiles], dtype=float)
+        self.profile_index = [i for i, v in enumerate(specs) if v.behavior == "profile"]
+
+    def _setup_lane_changes(self, specs) -> None:
+        n = self.n
+        self.manoeuvres = lane_changes.Manoeuvres(np.full(n, kernels.NO_LANE, dtype=np.int64),
+                                                   np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n))  # fmt: skip
+        self._scripts = {i: list(v.lane_changes) for i, v in enumerate(specs) if v.lane_changes}
+        mobil = [i for i, v in enumerate(specs) if v.behavior == "mobil"]
+        self.mobil = lane_changes.MobilDrivers(
+            np.array(mobil, dtype=np.int64),
+            np.array([specs[i].mobil.politeness for i in mobil], dtype=float),
+            np.array([specs[i].mobil.gain for i in mobil], dtype=float),
+            np.array([specs[i].mobil.max_braking for i in mobil], dtype=float),
+            np.array([specs[i].lane_change_duration for i in mobil], dtype=float),
         )
-        self._initial_index = np.array([*profile_index.tolist(), *self.replay.index], dtype=np.int64)
+        # highway-env starts each driver's decision timer at a phase of its own, from its position.
+        self._mobil_timer = np.array([(self.x[i] + self.y[i]) * math.pi % 1.0 for i in mobil], dtype=float)
 
     def _initial_acceleration(self) -> np.ndarray:
+        """Each vehicle's acceleration at t = 0 [m/s²]: the IDM's now, a profile's or recording's."""
         acc = np.zeros(self.n)
-        for i in self._initial_index.tolist():
+        for i in self.profile_index + self.replay.index:
             acc[i] = self.profiles[i].acceleration(0.0)
-        if len(self._idm_index):
-            self._leaders(None)
-            kernels.idm_step(
-                self._idm_arguments(acc, 1.0, apply=False), self._gap, self._lead_speed, self.x, self.speed
-            )
+        if len(self._drivers):
+            kernels.occupy(self.bodies, self.road, self.slots)
+            ego = self._ego_view(None)
+            kernels.idm_step(self._idm_drivers(), self.bodies, self.slots, ego, self.road, BRAKE_LIMIT,
+                             1.0, False, acc, self.leader)  # fmt: skip
         return acc
 
-    def _idm_targets(self) -> np.ndarray:
-        """Desired speed of the IDM vehicles now [m/s], shape ``(n_idm,)``."""
-        if not self._idm_dynamic:
-            return self._idm_target
-        target = self._idm_target.copy()
-        for k, profile in self._idm_dynamic:
-            target[k] = profile.speed(self.time)
-        return target
+    # ------------------------------------------------------------------ views
+    def _ego_view(self, ego: EgoPose | None) -> kernels.Ego:
+        if ego is None:  # before the first step: nobody reacts to the ego
+            return kernels.Ego(
+                False, 0.0, 0.0, 0.0, 0.5 * VEHICLE_LENGTH, self._ego_half_width, kernels.NO_LANE
+            )
+        return kernels.Ego(True, float(ego.x), float(ego.y), float(ego.speed), 0.5 * VEHICLE_LENGTH,
+                           self._ego_half_width, int(ego.target_lane))  # fmt: skip
 
-    def _idm_arguments(self, acceleration: np.ndarray, dt: float, apply: bool) -> kernels.IDMVehicles:
-        """The IDM vehicles as :func:`~hmdp_gym.traffic_kernels.idm_step` takes them, the
-        accelerations written to ``acceleration``, a step of ``dt`` [s] applied or not."""
-        step = kernels.IDMStep(BRAKE_LIMIT, float(dt), bool(apply), bool(apply))
-        return kernels.IDMVehicles(
-            self._idm_index, self._idm_targets(), self._idm_acc_max, self.crashed, step, acceleration
+    def _idm_drivers(self) -> kernels.IDMDrivers:
+        index = np.array([*self._drivers.tolist(), *self.replay.switched], dtype=np.int64)
+        for i in self._dynamic_targets:
+            self.target_speed[i] = self.profiles[i].speed(self.time)
+        for i in self.replay.switched:
+            self.target_speed[i] = self.replay.desired_speed(i, self.time)
+        return kernels.IDMDrivers(index, self.target_speed[index], self.max_acceleration[index],
+                                  self.manoeuvres.target_lane, self.crashed)  # fmt: skip
+
+    @property
+    def changing(self) -> np.ndarray:
+        """Which vehicles are changing lanes now: a lane change in progress, or moving sideways."""
+        return (self.manoeuvres.target_lane != kernels.NO_LANE) | (
+            np.abs(self.lateral_speed) > CHANGING_SPEED
         )
 
-    def _occupancy(self, ego: EgoOccupancy | None) -> kernels.Ego:
-        """The ego as the leader search takes it."""
-        if ego is None:
-            return kernels.Ego(0.0, 0.0, EGO_HALF_LENGTH, False, False)
-        return kernels.Ego(float(ego[0]), float(ego[1]), EGO_HALF_LENGTH, bool(ego[2][0]), bool(ego[2][1]))
+    @property
+    def heading(self) -> np.ndarray:
+        """Each vehicle's heading as its path gives it [rad] (positive towards the left)."""
+        return np.array([atan2(vy, max(v, 1e-6)) for vy, v in zip(self.lateral_speed.tolist(), self.speed.tolist(), strict=True)])  # fmt: skip
 
-    def _leaders(self, ego: EgoOccupancy | None) -> None:
-        """Fill ``_gap`` and ``_lead_speed``: each vehicle's leader now (inf gap if none)."""
-        kernels.leaders(self._vehicles, self._occupancy(ego), self._gap, self._lead_speed)
-
-    def _leader_gaps(self, ego: EgoOccupancy | None) -> tuple[np.ndarray, np.ndarray]:
-        """Bumper-to-bumper gap [m] and speed [m/s] of each vehicle's leader (inf gap if none).
-
-        :param ego: ``(x, speed, lanes_occupied)`` of the ego, lanes_occupied a bool pair
-        """
-        self._leaders(ego)
-        return self._gap.copy(), self._lead_speed.copy()
-
-    def step(self, dt: float, ego: EgoOccupancy | None = None) -> None:
-        """Advance all vehicles by ``dt`` [s]; ``ego`` as in :meth:`_leader_gaps`."""
-        replay = self.replay
-        if replay:
-            replay.react(self.x.tolist(), self.lane.tolist(), self.present.tolist(), ego)
-        t1 = self.time + dt
-        idm = self._idm_arguments(self.acceleration, dt, apply=True)
-        leader = (self._gap, self._lead_speed)
-        kernels.advance(
-            self._vehicles, self._occupancy(ego), *leader, idm, self._constant, t1, self._previous_speed
-        )
-        if replay.switched:
-            self._switched_step(dt)
-        for i in self._profile_dynamic:
+    # ------------------------------------------------------------------ the step
+    def step(self, dt: float, ego: EgoPose | None = None) -> None:
+        """Advance all vehicles by ``dt`` [s]; they react to the ``ego`` now (None: to nothing)."""
+        t, t1 = self.time, self.time + dt
+        view = self._ego_view(ego)
+        self._previous_speed[:] = self.speed
+        self._previous_y[:] = self.y
+        kernels.occupy(self.bodies, self.road, self.slots)
+        if self.replay:
+            self.replay.react(self.bodies, self.slots, view, self.road)
+        self._lane_change_decisions(t, dt, view)
+        kernels.idm_step(self._idm_drivers(), self.bodies, self.slots, view, self.road, BRAKE_LIMIT, dt,
+                         True, self.acceleration, self.leader)  # fmt: skip
+        for i in self.profile_index:
             self.x[i] = self._x0[i] + self.profiles[i].distance(self.enter[i], t1)
             self.speed[i] = self.profiles[i].speed(t1)
-        for i in replay.on_log:
-            self.x[i], self.speed[i] = replay.position(i, t1)
+        self.replay.move(t1, self.x, self.y, self.speed, self.manoeuvres)
+        lane_changes.advance_lateral(self.manoeuvres, t1, self.y)
         if self._varying:
-            self._update_presence(self.time, t1)
+            self._update_presence(t, t1)
         self.time = t1
-        kernels.sensed_acceleration(self.speed, self._previous_speed, dt, self.sensed_acceleration)
+        kernels.sensed_rates(self.speed, self._previous_speed, dt, self.sensed_acceleration)
+        kernels.sensed_rates(self.y, self._previous_y, dt, self.lateral_speed)
+        np.rint(self.y / self.lane_width, out=self._previous_y)
+        self.lane[:] = np.clip(self._previous_y, 0, self.road.lanes - 1).astype(np.int64)
 
-    def _switched_step(self, dt: float) -> None:
-        """Recorded vehicles that left their recording: one IDM (Euler) step towards their recorded speed."""
-        for i in self.replay.switched:
-            speed = max(float(self.speed[i]), 0.0)
-            target = self.replay.desired_speed(i, self.time)
-            acc = idm_acceleration(
-                speed, target, self._gap[i], self._lead_speed[i], self.acc_max[i], BRAKE_LIMIT
-            )
-            acc = -speed / dt if self.crashed[i] else acc
-            self.acceleration[i] = acc
-            self.x[i] = self.x[i] + speed * dt
-            self.speed[i] = max(speed + acc * dt, 0.0)
+    def _lane_change_decisions(self, t: float, dt: float, view: kernels.Ego) -> None:
+        """Scripted lane changes that begin now, and MOBIL's decisions."""
+        for i, script in self._scripts.items():
+            if script and script[0].time <= t + 1e-9 and self.present[i] and not self.crashed[i]:
+                change = script.pop(0)
+                lane_changes.begin(
+                    i, change.lane, change.time, change.duration, self.manoeuvres, self.y, self.lane_width
+                )
+        if len(self.mobil.index):
+            drivers = lane_changes.Drivers(self.target_speed, self.max_acceleration)
+            lane_changes.mobil_step(self.mobil, self._mobil_timer, dt, t, drivers, self.bodies, self.slots,
+                                    view, self.road, self.manoeuvres, self.crashed)  # fmt: skip
 
     def _update_presence(self, t0: float, t1: float) -> None:
-        """Who is in a lane at t1 [s] after a step from t0; a vehicle waits at its entry state
+        """Who is on the road at t1 [s] after a step from t0; a vehicle waits at its entry state
         (``x`` at ``enter``) until the step after it entered."""
         waiting = t0 < self.enter - 1e-9
         if waiting.any():
@@ -204,5 +219,6 @@ class Traffic:
         self.active = np.flatnonzero(self.present)
 
     def mark_same_lane_collisions(self) -> None:
-        """Vehicles whose bodies overlap in a lane are crashed (they stop)."""
-        kernels.mark_collisions(self._vehicles, self.crashed)
+        """Vehicles whose bodies overlap in a lane they share are crashed (they stop)."""
+        kernels.occupy(self.bodies, self.road, self.slots)
+        kernels.mark_collisions(self.bodies, self.slots, self.crashed)

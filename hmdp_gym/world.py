@@ -17,12 +17,12 @@ from hmdp_gym.collision import at_fault
 from hmdp_gym.constants import VEHICLE_LENGTH
 from hmdp_gym.hmdp import Mode
 from hmdp_gym.low_level import Ego
-from hmdp_gym.metrics import EpisodeMetrics, collision_phase, lanes_overlapped
+from hmdp_gym.metrics import EpisodeMetrics, collision_phase
 from hmdp_gym.mpc import MPCController
 from hmdp_gym.scenarios.schema import Scenario
 from hmdp_gym.snapshot import Snapshot
 from hmdp_gym.surroundings import Surroundings
-from hmdp_gym.traffic import Traffic
+from hmdp_gym.traffic import EgoPose, Traffic
 
 
 class World:
@@ -43,12 +43,14 @@ class World:
         self.dt = 1.0 / config["simulation_frequency"]  # T_l [s]
         self.time = 0.0
         self.ego = Ego(scenario, config, controller)
-        self.traffic = Traffic(scenario, config["replay"])
+        self.traffic = Traffic(scenario, config["replay"], config["lane_width"], config["vehicle_width"])
+        self.origin_lane, self.direction = scenario.ego_lane, scenario.direction
+        """The ego's original lane (road number) and the side of its target lane (+1 left, -1 right)."""
+        self._origin_y = scenario.ego_lane * config["lane_width"]  # [m]
         self.metrics = EpisodeMetrics(config["lane_width"], VEHICLE_LENGTH, config["vehicle_width"], self.dt)
         self.crashed = False
         self.goal_reached = False
         self.observer: Callable[[World], None] | None = None
-        self._lane_lat = self.traffic.lane * config["lane_width"]  # lanes never change [m]
         self._surroundings: Surroundings | None = None
         self._last_hit: int | None = None  # traffic index of the ego's collision partner
         self._window_end = scenario.duration if scenario.recorded else math.inf  # [s]
@@ -58,17 +60,16 @@ class World:
         at t), then the metrics and the collision test read the state at t + T_l."""
         cfg = self.config
         t1 = self.time + self.dt
-        ego_x, ego_lat, _, ego_speed = self.ego.state.tolist()
-        overlapped = lanes_overlapped(ego_lat, cfg["lane_width"], cfg["vehicle_width"])
+        pose = self.ego_pose()
         self.ego.step(self.time, t1, self.surroundings())
-        self.traffic.step(self.dt, ego=(ego_x, ego_speed, overlapped))
+        self.traffic.step(self.dt, ego=pose)
         self._surroundings = None
         self.traffic.mark_same_lane_collisions()
         self.time = t1
         self.ego.reference.update(t1)
         near = self.surroundings()
         self.metrics.update_low_level(
-            t1, self.ego.state, self.ego.acceleration, near.table, near.lane, near.length
+            t1, self.ego.state, self.ego.acceleration, near.lane_table, near.lane, near.lane_length
         )
         hit = near.first_hit(self.ego.state, cfg["vehicle_width"])
         if hit is not None:
@@ -97,10 +98,26 @@ class World:
                 break
 
     def surroundings(self) -> Surroundings:
-        """The vehicles present now, built once per step (the MPC, metrics, observation, ...)."""
+        """The vehicles present now in the ego's lane-change frame, built once per step (the MPC,
+        metrics, observation, ...)."""
         if self._surroundings is None:
-            self._surroundings = Surroundings(self.traffic, self._lane_lat)
+            self._surroundings = Surroundings(self.traffic, self._origin_y, self.direction)
         return self._surroundings
+
+    def road_lateral(self, lat: float) -> float:
+        """A lateral position of the ego's lane-change frame in road coordinates [m]."""
+        return self._origin_y + self.direction * lat
+
+    def ego_pose(self) -> EgoPose:
+        """The ego as the traffic sees it, in road coordinates: a lane change in progress heads for
+        the target lane (a QLC) or back to the original one (a Return)."""
+        ego = self.ego
+        x, lat, _, speed = ego.state.tolist()
+        changing = ego.mode in (Mode.QLC, Mode.RETURN) and not ego.reference.lateral_complete(self.time)
+        target = -1
+        if changing:
+            target = self.origin_lane + (self.direction if ego.mode == Mode.QLC else 0)
+        return EgoPose(x, self.road_lateral(lat), speed, target)
 
     def snapshot(self) -> Snapshot:
         """This instant as a frame shows it (a copy: later steps do not change it)."""
@@ -128,15 +145,17 @@ class World:
         )
 
     def record(self) -> dict:
-        """This step for plots: time [s], whether the post-goal window runs, the ego's state and
-        every present vehicle's x [m], speed [m/s] and lane."""
+        """This step for plots: time [s], whether the post-goal window runs, the ego's state (``y`` in
+        road coordinates, ``lat`` in its lane-change frame) and every present vehicle's x, y [m],
+        speed [m/s] and lane (:meth:`~hmdp_gym.surroundings.Surroundings.record`)."""
         x, lat, heading, speed = (float(v) for v in self.ego.state)
         return {
             "time": round(self.time, 10),
             "after_goal": self.ego.follower is not None,
             "ego": {
                 "x": x,
-                "y": lat,
+                "y": self.road_lateral(lat),
+                "lat": lat,
                 "heading": heading,
                 "speed": speed,
                 "acceleration": float(self.ego.acceleration),
@@ -153,18 +172,37 @@ class World:
         )
 
     def _at_fault(self, index: int) -> bool:
-        """The ego is not at fault when rear-ended while its body lies wholly in the hitter's lane, nor
-        when the hitter entered its lane in this very step (a recorded lane change into the ego)."""
+        """The ego is not at fault when rear-ended while its body lies wholly in the hitter's lane,
+        when the hitter entered the road into it in this very step (a recorded vehicle), nor when
+        the hitter was changing lanes while the ego was not (nuPlan's rule for a cut-in)."""
         traffic = self.traffic
         entered = traffic.enter[index]
         if entered > 0.0 and entered > self.time - self.dt + 1e-9:
             return False
-        ego_x, ego_lat = float(self.ego.state[0]), float(self.ego.state[1])
+        ego = self.ego
+        ego_changing = ego.mode in (Mode.QLC, Mode.RETURN) and not ego.reference.lateral_complete(self.time)
+        if traffic.changing[index] and not ego_changing:
+            return False
+        lane_y = traffic.lane[index] * self.config["lane_width"]  # the centre of the hitter's lane
         return at_fault(
-            ego_x,
-            ego_lat,
+            float(ego.state[0]),
+            float(ego.state[1]),
             float(traffic.x[index]),
-            float(self._lane_lat[index]),
+            float((lane_y - self._origin_y) * self.direction),
             self.config["lane_width"],
             self.config["vehicle_width"],
         )
+
+    def ego_lane(self) -> int:
+        """The road lane the ego's centre is in."""
+        y = self.road_lateral(float(self.ego.state[1]))
+        lanes = self.traffic.road.lanes
+        return int(min(max(round(y / self.config["lane_width"]), 0), lanes - 1))
+
+    def lanes_around(self) -> tuple[int, int]:
+        """How many lanes the road has beyond the target lane, and on the original lane's other side."""
+        lanes, origin, direction = self.traffic.road.lanes, self.origin_lane, self.direction
+        target = origin + direction
+        beyond_target = lanes - 1 - target if direction > 0 else target
+        beyond_origin = origin if direction > 0 else lanes - 1 - origin
+        return beyond_target, beyond_origin

@@ -11,7 +11,13 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from agents.rl.observation import OLDER_VEHICLE_FEATURES, ModelInput, ObservationLayout, check_env_space
+from agents.rl.observation import (
+    OLDER_EGO_FEATURES,
+    OLDER_VEHICLE_FEATURES,
+    ModelInput,
+    ObservationLayout,
+    check_env_space,
+)
 
 ALGOS = ("dqn", "ppo", "maskable-ppo")
 SHIELDED = "maskable-ppo-shielded"  # MaskablePPO behind the shield (agents.rl.shield), a model of its own
@@ -126,7 +132,7 @@ def model_layout(path: Path, config: dict | None, saved_size: int, env_k: int) -
     """
     current = ObservationLayout.current(env_k)
     if config is None:
-        k, rest = divmod(saved_size - len(current.ego_features), len(OLDER_VEHICLE_FEATURES))
+        k, rest = divmod(saved_size - len(OLDER_EGO_FEATURES), len(OLDER_VEHICLE_FEATURES))
         if current.vehicles_count_of(saved_size) is None and not rest and k > 0:
             raise ModelLoadError(f"model file {path}: {older_observation(saved_size)}")
         return current

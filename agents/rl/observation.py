@@ -20,6 +20,8 @@ from hmdp_gym import hmdp, observation
 from hmdp_gym.constants import COMPLETE_TOLERANCE
 from hmdp_gym.hmdp import Mode
 
+OLDER_EGO_FEATURES = observation.EGO_FEATURES[:12]
+"""The ego features before the observation gained the lanes around the ego."""
 OLDER_VEHICLE_FEATURES = ("presence", "dx", "dy", "dv", "acceleration")
 """The vehicle rows before the observation gained ``length``; models trained on them are refused."""
 

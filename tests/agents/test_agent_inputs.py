@@ -8,9 +8,11 @@ import pytest
 
 from agents import MODEL_AGENTS, make_agent
 from agents.rl.shield import Shield, ShieldedEnv
+from hmdp_gym import observation
 
 PLANNERS = ("hmdp-mpc", "hmdp-mpc-safe", "rule-based", "idm-mobil")
-K = 8  # vehicles_count of the default env: observations of 12 + 6 K = 60 values
+K = 8  # vehicles_count of the default env
+OBS_SIZE = observation.observation_size(K)
 
 
 @pytest.fixture(scope="module")
@@ -20,14 +22,14 @@ def first(env):
 
 
 @pytest.mark.parametrize("name", [*PLANNERS, "dqn", "maskable-ppo-shielded"])
-@pytest.mark.parametrize("size", [54, 66])
+@pytest.mark.parametrize("size", [OBS_SIZE - 6, OBS_SIZE + 6])
 def test_every_agent_refuses_an_observation_of_another_length(name, size, env, first):
     if name in MODEL_AGENTS:
         pytest.importorskip("stable_baselines3")
     agent = make_agent(name, env)
     agent.reset(seed=0)
     obs = np.zeros(size)
-    with pytest.raises(ValueError, match=rf"^obs: expected shape \(60,\), got \({size},\)$"):
+    with pytest.raises(ValueError, match=rf"^obs: expected shape \({OBS_SIZE},\), got \({size},\)$"):
         agent.act(obs, first[1])
 
 
@@ -78,7 +80,7 @@ def test_the_shield_refuses_a_mask_that_is_not_one_boolean_per_mode(env, first):
     ):
         shield.decide(obs, np.array([2, 0, 0, 0, 0]))
     with pytest.raises(ValueError, match="^obs: expected shape"):
-        shield.decide(obs[:54], info["action_mask"])
+        shield.decide(obs[: OBS_SIZE - 6], info["action_mask"])
 
 
 @pytest.mark.parametrize("request_", [7, -1, 2.5, "x"])

@@ -9,6 +9,7 @@ import pytest
 
 from agents import AGENT_NAMES, MODEL_AGENTS, REGISTRY, AgentKeywordError, AgentSpec, make_agent
 from agents.base import Agent
+from hmdp_gym import observation
 
 
 def test_an_unknown_keyword_lists_every_keyword_the_planner_accepts(env):
@@ -86,10 +87,13 @@ def test_rl_agents_reject_a_nan_or_a_wrongly_shaped_observation(name, env):
     agent = make_agent(name, env)
     obs, info = env.reset(seed=0)
     bad = obs.copy()
-    bad[13] = np.nan  # the first vehicle's dx
-    with pytest.raises(ValueError, match=r"^obs\[13\] \(vehicle 0 dx\): expected a finite number, got nan$"):
+    dx = observation.N_EGO + observation.VEHICLE_FEATURES.index("dx")  # the first vehicle's dx
+    bad[dx] = np.nan
+    with pytest.raises(
+        ValueError, match=rf"^obs\[{dx}\] \(vehicle 0 dx\): expected a finite number, got nan$"
+    ):
         agent.act(bad, info)
-    bad[13], bad[1] = obs[13], np.inf
+    bad[dx], bad[1] = obs[dx], np.inf
     with pytest.raises(ValueError, match=r"^obs\[1\] \(speed\): expected a finite number, got inf$"):
         agent.act(bad, info)
     (size,) = env.observation_space.shape

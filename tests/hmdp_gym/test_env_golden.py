@@ -11,7 +11,8 @@ Return, QLC again, Recover) and one that holds random valid modes. For every epi
   BLAKE2b digest of every traffic vehicle's position, speed, sensed acceleration, presence and
   crash flag (the full traffic would be 2/3 of the file; the observations hold the nearest);
 * every decision: the observation, reward, terminated, truncated and the whole ``info`` (as
-  JSON, whose floats are written with ``repr`` and so keep every bit).
+  JSON, whose floats are written with ``repr`` and so keep every bit; the env's ``info`` may have
+  gained keys since, and lanes are numbers now: :func:`holds_the_record`).
 
 ``test_episodes_reproduce_the_record`` replays the recorded actions and compares all of it bit
 for bit; ``tests/test_portability.py`` replays the record with the CPU's run-time choices taken
@@ -31,8 +32,9 @@ import pytest
 
 import hmdp_gym
 from hmdp_gym.hmdp import Mode
-from hmdp_gym.observation import decode
+from hmdp_gym.observation import EGO_FEATURES, N_EGO, N_VEHICLE, VEHICLE_FEATURES, decode
 from hmdp_gym.scenarios.generators import two_lane_settings
+from hmdp_gym.scenarios.vehicle_schema import LANE_NAMES
 
 GOLDEN = Path(__file__).resolve().parents[1] / "data" / "env_golden.npz"
 REAL_SITUATIONS = {"USA_US101-3_1_T-1/394": 0, "USA_US101-3_1_T-1/397": 1}
@@ -227,6 +229,35 @@ def record() -> dict[str, np.ndarray]:
     }
 
 
+RECORDED_EGO = EGO_FEATURES[:12]
+"""The ego features of the record (the observation has gained more since)."""
+RECORDED_VEHICLE = ("presence", "dx", "dy", "dv", "acceleration", "length")
+"""The vehicle features of the record."""
+
+
+def recorded_columns(size: int) -> np.ndarray:
+    """Where the record's features sit in an observation of ``size`` values today."""
+    count = (size - N_EGO) // N_VEHICLE
+    ego = [EGO_FEATURES.index(f) for f in RECORDED_EGO]
+    row = [VEHICLE_FEATURES.index(f) for f in RECORDED_VEHICLE]
+    return np.array(ego + [N_EGO + k * N_VEHICLE + j for k in range(count) for j in row])
+
+
+def holds_the_record(got, want) -> bool:
+    """Whether ``got`` holds everything the record ``want`` does, to the bit (JSON floats are written
+    with ``repr``). The info may have gained keys since (a vehicle's lateral position, ``lat``);
+    the record names lanes as it did then, ``"right"`` and ``"left"`` for lanes 0 and 1."""
+    if isinstance(want, dict):
+        return isinstance(got, dict) and all(
+            key in got and (LANE_NAMES.index(value) == got[key] if key == "lane" and isinstance(value, str)
+                            else holds_the_record(got[key], value))
+            for key, value in want.items()
+        )  # fmt: skip
+    if isinstance(want, list):
+        return isinstance(got, list) and len(got) == len(want) and all(map(holds_the_record, got, want))
+    return type(got) is type(want) and (got == want or (got != got and want != want))
+
+
 def split(flat: np.ndarray, counts) -> list[np.ndarray]:
     return np.split(flat, np.cumsum(counts)[:-1])
 
@@ -288,13 +319,14 @@ def test_episodes_reproduce_the_record(golden, index):
     assert run["traffic"].shape == expected["traffic"].shape
     steps = np.flatnonzero(run["traffic"] != expected["traffic"])
     assert not steps.size, f"traffic differs at T_l steps {steps}"
-    assert same_bits(run["observations"], expected["observations"])
+    assert same_bits(
+        run["observations"][:, recorded_columns(run["observations"].shape[1])], expected["observations"]
+    )
     assert same_bits(run["steps"], expected["steps"])
     for step, (got, want) in enumerate(
         zip(json.loads(run["infos"]), json.loads(expected["infos"]), strict=True)
     ):
-        assert got == want, f"info of step {step}"
-    assert run["infos"] == expected["infos"]  # the JSON text too: float reprs keep every bit
+        assert holds_the_record(got, want), f"info of step {step}"
 
 
 if __name__ == "__main__":

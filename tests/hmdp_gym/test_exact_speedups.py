@@ -29,7 +29,7 @@ from hmdp_gym.ego import LateralManoeuvre
 from hmdp_gym.idm import COMFORT_DECELERATION, JAM_DISTANCE, TIME_HEADWAY, idm_acceleration
 from hmdp_gym.lateral import manoeuvre_time
 from hmdp_gym.longitudinal import longitudinal_step
-from hmdp_gym.observation import encode
+from hmdp_gym.observation import N_EGO, N_VEHICLE, encode
 
 
 def same_bits(a, b) -> bool:
@@ -122,10 +122,10 @@ def idm_reference(speed, target, gap, lead_speed, acc_max, brake):
 def observed_reference(dx, lat, perception_distance, count):
     in_range = np.flatnonzero(np.abs(dx) <= perception_distance)
     by_distance = in_range[np.argsort(np.abs(dx[in_range]), kind="stable")]
-    left = lat[by_distance] > 0.0
+    lane = np.rint(lat[by_distance] / 3.8)
     ahead = dx[by_distance] >= 0.0
     chosen: list[int] = []
-    for lane_mask in (~left, left):
+    for lane_mask in (lane == 0, lane == 1):
         for side in (ahead, ~ahead):
             first = np.flatnonzero(lane_mask & side)
             if first.size:
@@ -260,7 +260,7 @@ def test_the_observed_vehicles(rows, ego_x, count):
     others = np.array([row[:4] for row in rows]).reshape(-1, 4)
     lengths = np.array([row[4] for row in rows])
     obs = encode(np.array([ego_x, 0.4, 0.0, 20.0]), 0, (0.0, 0.0, 0.0), 0, 0.0, others, lengths, count, 200.0)
-    rows_got = obs[12:].reshape(count, 6)
+    rows_got = obs[N_EGO:].reshape(count, N_VEHICLE)
     near = observed_reference(others[:, 0] - ego_x, others[:, 1], 200.0, count) if len(others) else []
     assert int(rows_got[:, 0].sum()) == len(near)
     for k, j in enumerate(near):
@@ -271,6 +271,8 @@ def test_the_observed_vehicles(rows, ego_x, count):
             others[j, 2] - 20.0,
             others[j, 3],
             lengths[j],
+            0.0,  # lateral speed (none given)
+            2.5,  # width (the default)
         ]
         assert same_bits(rows_got[k], expected)
 
@@ -289,5 +291,16 @@ def test_first_hit(ego, others):
     rows = [(i, x, lat, length, width) for i, (x, lat, length, width) in enumerate(others)]
     expected = first_hit_reference((*ego, 20.0), (VEHICLE_LENGTH, 2.5), rows)
     columns = np.array([row[1:] for row in rows]).reshape(-1, 4).T
-    got = first_hit(np.array([*ego, 20.0]), VEHICLE_LENGTH, 2.5, np.arange(len(rows)), *columns)
+    x, lat, length, width = columns
+    got = first_hit(
+        np.array([*ego, 20.0]),
+        VEHICLE_LENGTH,
+        2.5,
+        np.arange(len(rows)),
+        x,
+        lat,
+        np.zeros(len(rows)),
+        length,
+        width,
+    )
     assert (None if got < 0 else got) == expected

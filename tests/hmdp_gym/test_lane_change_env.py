@@ -147,7 +147,7 @@ def test_info_keys():
         "gaps",
     ):
         assert key in info
-    assert set(info["ego"]) >= {"x", "y", "speed", "lane"} and info["ego"]["lane"] == "right"
+    assert set(info["ego"]) >= {"x", "y", "lat", "speed", "lane"} and info["ego"]["lane"] == 0
     assert set(info["gaps"]) == {"Or", "Og", "Ob"}
     # Paper scenario at t = 0.4 s in Cruise: gaps bumper to bumper from the vehicles' positions.
     traffic, ego_x = env.unwrapped.world.traffic, info["ego"]["x"]
@@ -181,7 +181,7 @@ def test_the_mask_is_honoured_over_random_episodes():
         while not done:
             mask = env.unwrapped.action_masks()
             np.testing.assert_array_equal(mask, info["action_mask"])
-            before, lat = BY_LABEL[info["mode"]], info["ego"]["y"]
+            before, lat = BY_LABEL[info["mode"]], info["ego"]["lat"]
             # The hybrid guards, checked against the continuous state (ideal low level: lat exact).
             if before == Mode.QLC:
                 assert mask[Mode.CRUISE] == (abs(lat - LANE) < 1e-9)

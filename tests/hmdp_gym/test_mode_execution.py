@@ -64,7 +64,7 @@ def test_ideal_qlc_follows_the_quintic():
     np.testing.assert_allclose(lat, LANE * quintic(t / T_QLC), atol=1e-6)
     np.testing.assert_allclose(v, 25.0, atol=1e-12)
     np.testing.assert_allclose(x, 25.0 * t, atol=1e-9)
-    assert [i["ego"]["lane"] for i in infos][-1] == "left"
+    assert [i["ego"]["lane"] for i in infos][-1] == 1
 
 
 def test_ideal_return_midway_follows_a_quintic_from_where_it_began():

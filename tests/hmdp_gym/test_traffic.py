@@ -10,10 +10,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import hmdp_gym
+from hmdp_gym import traffic_kernels as kernels
 from hmdp_gym.hmdp import Mode
 from hmdp_gym.idm import JAM_DISTANCE
 from hmdp_gym.scenarios.schema import parse_scenario
-from hmdp_gym.traffic import Traffic
+from hmdp_gym.traffic import EgoPose, Traffic
 
 DT = 0.1
 LENGTH = 5.0
@@ -41,7 +42,7 @@ def test_profile_vehicles_follow_their_profile_exactly_and_react_to_nothing():
     times, speeds = zip(*surge, strict=True)
     for k in range(1, 41):
         # The ego sits in both lanes just ahead of everybody: a profile vehicle ignores it.
-        traffic.step(DT, ego=(-10.0, 0.0, (True, True)))
+        traffic.step(DT, ego=EgoPose(-10.0, 1.9, 0.0, -1))
         traffic.mark_same_lane_collisions()
         t = k * DT
         assert traffic.speed[0] == pytest.approx(np.interp(t, times, speeds), abs=1e-12)
@@ -139,7 +140,14 @@ def test_leader_gaps_match_a_brute_force_search(cars, ego_x, occupied):
         {"lane": ("right", "left")[lane], "x": k * 10.0, "speed": float(abs(k) % 30)} for lane, k in cars
     ]
     traffic = Traffic(parse_scenario({"ego": {"x": 1e5, "speed": 0.0}, "vehicles": vehicles}))
-    gap, lead_speed = traffic._leader_gaps((ego_x, 33.0, occupied))
+    kernels.occupy(traffic.bodies, traffic.road, traffic.slots)
+    ego_y = {(True, False): 0.0, (False, True): 3.8, (True, True): 1.9, (False, False): 0.0}[occupied]
+    ego = kernels.Ego(any(occupied), ego_x, ego_y, 33.0, 2.5, 1.25, kernels.NO_LANE)
+    found = [
+        kernels.leader_in_lane(i, lane, traffic.bodies, traffic.slots, ego, traffic.road)
+        for i, (lane, _) in enumerate(cars)
+    ]
+    gap, lead_speed = [f[1] for f in found], [f[2] for f in found]
     for i, (lane, k) in enumerate(cars):
         x = k * 10.0
         ahead = [(xj * 10.0, abs(xj) % 30) for lj, xj in cars if lj == lane and xj * 10.0 > x]

@@ -441,9 +441,6 @@ def test_scenario_files_and_the_paper_suite_run_once_per_agent(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True, reason="multi-lane traffic lands next (its episodes fail with NotImplementedError)"
-)
 def test_the_real_suite_and_commonroad_files_put_the_recorded_driver_next_to_the_agents(tmp_path):
     pytest.importorskip("commonroad")
     out = tmp_path / "out"

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 import hmdp_gym  # noqa: F401  (registers the env)
 from agents import make_agent
 from agents.evaluation.rollout import run_episode
-from hmdp_gym import hmdp
+from hmdp_gym import hmdp, observation
 from hmdp_gym.hmdp import Mode
 from hmdp_gym.observation import decode
 from hmdp_gym.scenarios import nominal_scenario, traffic_settings
@@ -184,11 +184,12 @@ def test_nan_observation_raises_a_clear_error():
     env = gym.make("hmdp-lane-change-v0", config={"scenario": "paper"})
     obs, info = env.reset(seed=0)
     obs = obs.copy()
-    obs[14] = np.nan
+    dy = observation.N_EGO + observation.VEHICLE_FEATURES.index("dy")
+    obs[dy] = np.nan
     for name in ("hmdp-mpc", "rule-based"):  # the one input check of every agent
         agent = make_agent(name, env)
         with pytest.raises(
-            ValueError, match=r"^obs\[14\] \(vehicle 0 dy\): expected a finite number, got nan$"
+            ValueError, match=rf"^obs\[{dy}\] \(vehicle 0 dy\): expected a finite number, got nan$"
         ):
             agent.act(obs, info)
 

@@ -19,6 +19,7 @@ from agents import MODEL_AGENTS, make_agent  # noqa: E402
 from agents.evaluation.rollout import run_episode  # noqa: E402
 from agents.rl.loading import ModelLoadError, default_model_path  # noqa: E402
 from agents.rl.observation import (  # noqa: E402
+    OLDER_EGO_FEATURES,
     OLDER_VEHICLE_FEATURES,
     ModelInput,
     ObservationLayout,
@@ -87,11 +88,15 @@ RECORDED = json.loads(RECORDED_FILE.read_text())
 
 @pytest.mark.parametrize("algo", MODEL_AGENTS)
 def test_shipped_models_act_as_recorded(algo):
-    """The shipped models take every feature the env observes (their configs record the layout)
-    and act as they did when they were shipped (recorded then, on the random scenario's seeds)."""
+    """The shipped models take the features their configs record (every one the env observed when
+    they were trained, which the env still observes) and act as they did when they were shipped
+    (recorded then, on the random scenario's seeds)."""
     env = gym.make(hmdp_gym.ENV_ID, config=RECORDED["config"])
     agent = make_agent(algo, env)
-    assert agent.model_input.layout == ObservationLayout.current(8)
+    layout, current = agent.model_input.layout, ObservationLayout.current(8)
+    assert layout == ObservationLayout.from_config(agent.training_config)
+    assert set(layout.ego_features) <= set(current.ego_features)
+    assert set(layout.vehicle_features) <= set(current.vehicle_features)
     assert [_actions(agent, env, seed) for seed in RECORDED["seeds"]] == RECORDED["actions"][algo]
 
 
@@ -109,7 +114,7 @@ def test_a_model_trained_on_an_older_observation_is_refused(env, tmp_path):
     from stable_baselines3 import DQN
 
     class OldRows(gym.Env):
-        size = observation.N_EGO + len(OLDER_VEHICLE_FEATURES) * 8
+        size = len(OLDER_EGO_FEATURES) + len(OLDER_VEHICLE_FEATURES) * 8
         observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float32)
         action_space = gym.spaces.Discrete(5)
 

@@ -362,9 +362,6 @@ def test_real_situations_notes_the_shipped_files_without_one(monkeypatch):
     ]
 
 
-@pytest.mark.xfail(
-    strict=True, reason="multi-lane traffic lands next (its episodes fail with NotImplementedError)"
-)
 def test_the_benchmark_writes_the_notes_into_run_json(tmp_path):
     from agents.evaluation.cli import main
 
@@ -376,7 +373,6 @@ def test_the_benchmark_writes_the_notes_into_run_json(tmp_path):
     assert any("vehicle 302: its state at time step 1 is not finite" in n for n in run["import_notes"])
 
 
-@pytest.mark.xfail(raises=NotImplementedError, strict=True, reason="multi-lane traffic lands next")
 def test_a_recorded_situation_runs_in_the_env(found):
     import gymnasium as gym
 

@@ -82,7 +82,6 @@ def test_an_episode_is_read_back_with_every_trajectory_and_drawn(tmp_path):
     )  # drawn, not blank
 
 
-@pytest.mark.xfail(raises=NotImplementedError, strict=True, reason="multi-lane traffic lands next")
 @pytest.mark.parametrize("name", ["USA_US101-3_1_T-1/394", "USA_US101-3_1_T-1/396"])
 def test_a_recorded_situation_keeps_its_road_ids_and_time_steps(name, tmp_path):
     source = shipped_file(name.partition("/")[0])
