@@ -98,17 +98,16 @@ class Scene:
     def in_lanes(self, lane_width: float, lanes: tuple[int, ...] = (0, 1)) -> Scene:
         """The vehicles as they occupy ``lanes``: a row per vehicle and lane of ``lanes`` its body
         overlaps (a vehicle changing lanes is in both), the others left out; :meth:`lanes` then
-        gives each row's lane."""
+        gives each row's lane. A scene already split by lanes is returned as it is."""
+        if self.others_lane is not None:
+            return self
         widths = np.full(len(self.dx), VEHICLE_WIDTH) if self.others_width is None else self.others_width
         lat = self.lat + self.dy
-        rows, row_lanes = [], []
-        for j in range(len(self.dx)):
-            for lane in lanes:
-                centre = lane * lane_width
-                if lat[j] - 0.5 * widths[j] < centre + 0.5 * lane_width and lat[j] + 0.5 * widths[j] > centre - 0.5 * lane_width:  # fmt: skip
-                    rows.append(j)
-                    row_lanes.append(lane)
-        index = np.array(rows, dtype=np.int64)
+        centres = np.asarray(lanes, dtype=float) * lane_width
+        overlaps = (lat[:, None] - 0.5 * widths[:, None] < centres + 0.5 * lane_width) & (
+            lat[:, None] + 0.5 * widths[:, None] > centres - 0.5 * lane_width
+        )  # (n, len(lanes)), row-major: a vehicle's lanes in the order given
+        index, lane_index = np.nonzero(overlaps)
 
         def pick(values):
             return None if values is None else values[index]
@@ -122,7 +121,7 @@ class Scene:
             others_length=self.others_length[index],
             others_lateral_speed=pick(self.others_lateral_speed),
             others_width=pick(self.others_width),
-            others_lane=np.array(row_lanes, dtype=np.int64),
+            others_lane=np.asarray(lanes, dtype=np.int64)[lane_index],
         )
 
 

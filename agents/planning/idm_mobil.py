@@ -128,7 +128,9 @@ def mobil(
 
 def neighbours(scene: Scene, lane: int, lane_width: float) -> Neighbours:
     """The nearest observed vehicles ahead and behind the ego in ``lane`` (highway-env's
-    ``Road.neighbour_vehicles``: ahead at or ahead of the ego, the last of equals; behind strictly)."""
+    ``Road.neighbour_vehicles``: ahead at or ahead of the ego, the last of equals; behind strictly).
+    A vehicle is in every lane its body overlaps (:meth:`Scene.in_lanes`), one changing lanes in both."""
+    scene = scene.in_lanes(lane_width)
     lanes = scene.lanes(lane_width)
     speeds = scene.others_speed
     # centre distances as between 5 m vehicles: bumper gap + VEHICLE_LENGTH (the ego is VEHICLE_LENGTH long)

@@ -47,9 +47,11 @@ class PredictionTables(NamedTuple):
 class OthersPrediction:
     """Predicted longitudinal positions of the surrounding vehicles on the T_l grid.
 
-    ``low[k, j]`` and ``high[k, j]`` bound vehicle j's centre at time k·T_l [m]; they coincide for
-    the constant-acceleration model. ``lane`` (n,) and ``ahead`` (n,) (ahead of the ego now) are
-    fixed: vehicles keep their lanes. Bumpers touch at the centre distance ``reach`` (n,), (ego
+    The vehicles are taken as they occupy the ego's two lanes (:meth:`Scene.in_lanes`): one row per
+    vehicle and lane its body overlaps, so one changing lanes is in both and those in other lanes
+    are left out. ``low[k, j]`` and ``high[k, j]`` bound row j's centre at time k·T_l [m]; they
+    coincide for the constant-acceleration model. ``lane`` (n,) and ``ahead`` (n,) (ahead of the
+    ego now) are fixed: vehicles keep the lanes they occupy. Bumpers touch at the centre distance ``reach`` (n,), (ego
     length + vehicle j's length) / 2 [m]. The compiled planners read them through :meth:`tables`.
     """
 
@@ -65,6 +67,7 @@ class OthersPrediction:
     ) -> None:
         """:param hold: constant-acceleration: how long the sensed acceleration is held, then the
         speed [s] (the paper's model: for ever)"""
+        scene = scene.in_lanes(p.lane_width)
         self.lane = scene.lanes(p.lane_width)
         self.ahead = scene.dx >= 0.0
         self.n = len(scene.dx)

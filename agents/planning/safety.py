@@ -98,7 +98,8 @@ class SafetyAssumptions:
 
 
 class WorstCase:
-    """Position bounds of the observed vehicles on the grid k = 0..steps (k·T_l after the decision).
+    """Position bounds of the observed vehicles on the grid k = 0..steps (k·T_l after the decision),
+    one row per vehicle and lane of the ego's two it occupies (:meth:`Scene.in_lanes`).
 
     ``low[j, k]`` / ``high[j, k]``: lowest / highest centre position of vehicle j [m];
     ``low_speed[j, k]``: its speed on the lowest path [m/s]. For a vehicle behind the ego,
@@ -116,6 +117,7 @@ class WorstCase:
     def __init__(self, scene: Scene, p: ModelParameters, steps: int, assumptions: SafetyAssumptions) -> None:
         s = assumptions
         self.p, self.assumptions, self.steps = p, s, steps
+        scene = scene.in_lanes(p.lane_width)
         self.n = len(scene.dx)
         self.lane = np.ascontiguousarray(scene.lanes(p.lane_width), dtype=np.int64)
         self.reach = np.ascontiguousarray(
