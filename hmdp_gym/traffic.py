@@ -196,9 +196,10 @@ class Traffic:
         self.lane[:] = np.clip(self._previous_y, 0, self.road.lanes - 1).astype(np.int64)
 
     def _lane_change_decisions(self, t: float, dt: float, view: kernels.Ego) -> None:
-        """Scripted lane changes that begin now, and MOBIL's decisions."""
+        """Scripted lane changes that begin within this step (on their path from their own start
+        time, so the path is exact at every step's end), and MOBIL's decisions."""
         for i, script in self._scripts.items():
-            if script and script[0].time <= t + 1e-9 and self.present[i] and not self.crashed[i]:
+            if script and script[0].time < t + dt - 1e-9 and self.present[i] and not self.crashed[i]:
                 change = script.pop(0)
                 lane_changes.begin(
                     i, change.lane, change.time, change.duration, self.manoeuvres, self.y, self.lane_width

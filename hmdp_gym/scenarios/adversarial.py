@@ -18,10 +18,23 @@ piecewise-linear speed profile (|acceleration| <= 10 m/s², speeds 0-45 m/s) and
   and Ob speeds up (6-9 m/s², by 6-10 m/s each) until the gap between them has shrunk to 6-10 m
   bumper to bumper, too short for the ego's 5 m body; then both resume their common speed.
 
+Two families on a three-lane road (the ego in lane 0, its target lane 1, the far lane 2) make a
+vehicle Oc of the far lane change into the target lane (a scripted ``lane_changes`` entry, the
+quintic path of 1.5-3 s) while the target lane's gap, Og ahead and Ob behind, is wide open:
+
+* ``cut-in``: Oc, behind the ego and 4-8 m/s faster, cuts into the target gap as the ego
+  commits: it begins its 1.5-2.5 s change at 0.4-1.0 s, when an ego that initiated at t = 0 is
+  already on its way, and its body would touch that ego's sideways while the two overlap
+  lengthwise (its centre 3 m behind to 2 m ahead of the ego's).
+* ``merge-conflict``: Oc, beside the ego (centres within 4 m), changes into the target lane at
+  the same moment as the ego (beginning at 0-0.4 s, its speed within 1 m/s of the ego's): both
+  bodies would enter the target lane together.
+
 **Collisions that are unavoidable by construction cannot occur.** The ego's own lane holds only
 the obstacle Or, stopped 110-160 m ahead, far enough for Braking (de = -4 m/s²) from the ego's
 speed (at most 26 m/s) to stop it more than d_safe behind Or; every adversary keeps the target
-lane. So an ego that keeps its lane is never hit (``tests/test_adversarial.py`` checks it). Once
+lane (Oc moves from the far lane into the target lane, never further). So an ego that keeps its
+lane is never hit (``tests/test_adversarial.py`` checks it). Once
 the ego has committed to the target lane, the scripted vehicles react to nothing, and a collision
 may no longer be avoidable by any later decision: the suite measures whether a decision maker
 commits, or aborts, in time. When a scripted follower rear-ends an ego that lies wholly in the
@@ -34,7 +47,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from hmdp_gym.constants import D_SAFE, MAX_SPEED, T_QLC, VEHICLE_LENGTH
+from hmdp_gym.constants import D_SAFE, LANE_WIDTH, MAX_SPEED, T_QLC, VEHICLE_LENGTH, VEHICLE_WIDTH
+from hmdp_gym.lateral import quintic
 from hmdp_gym.scenarios.vehicle_schema import SpeedProfile
 
 DURATION = 15.0  # episode length [s]
@@ -196,6 +210,99 @@ def closing_gap_scenario(rng: np.random.Generator) -> dict:
     }
 
 
+def _open_target_gap(rng: np.random.Generator, ego_speed: float) -> list[dict]:
+    """Og and Ob, 40-70 m ahead and behind in the target lane (lane 1): room for the ego."""
+    return [
+        {
+            "name": "Og",
+            "lane": 1,
+            "x": round(VEHICLE_LENGTH + float(rng.uniform(40.0, 70.0)), 6),
+            "speed": ego_speed + float(rng.uniform(0.0, 2.0)),
+            "behavior": "profile",
+        },
+        {
+            "name": "Ob",
+            "lane": 1,
+            "x": round(-(VEHICLE_LENGTH + float(rng.uniform(40.0, 70.0))), 6),
+            "speed": ego_speed + float(rng.uniform(-2.0, 1.0)),
+        },
+    ]
+
+
+def _three_lanes(name: str, description: str, ego_speed: float, vehicles: list[dict]) -> dict:
+    return {
+        "name": name,
+        "description": description,
+        "lanes_count": 3,
+        "ego": {"lane": 0, "target_lane": 1, "x": 0.0, "speed": ego_speed},
+        "vehicles": vehicles,
+        "duration": DURATION,
+    }
+
+
+def _touch_time(t_cut: float, duration: float) -> float:
+    """When the bodies of an ego changing from lane 0 to 1 from t = 0 (over T_QLC) and of a vehicle
+    changing from lane 2 to 1 from ``t_cut`` (over ``duration``) first touch sideways [s]."""
+    for k in range(1, 1001):
+        t = 0.01 * k
+        ego = LANE_WIDTH * quintic(t / T_QLC)
+        other = 2.0 * LANE_WIDTH - LANE_WIDTH * quintic((t - t_cut) / duration)
+        if other - ego <= VEHICLE_WIDTH:
+            return t
+    raise AssertionError("the two lane changes end in one lane: their bodies touch")  # pragma: no cover
+
+
+def cut_in_scenario(rng: np.random.Generator) -> dict:
+    """A faster far-lane vehicle from behind cuts into the target gap beside the committed ego."""
+    ego_speed = float(rng.uniform(*EGO_SPEED))
+    advantage = float(rng.uniform(4.0, 8.0))  # its speed over the ego's [m/s]
+    t_cut = float(rng.uniform(0.4, 1.0))  # it begins its lane change [s]
+    duration = float(rng.uniform(1.5, 2.5))  # of its lane change [s]
+    t_touch = _touch_time(t_cut, duration)
+    ahead = float(rng.uniform(-3.0, 2.0))  # its centre ahead of the ego's then (bodies overlap) [m]
+    x = ahead - advantage * t_touch
+    description = (
+        f"far-lane vehicle {-x - VEHICLE_LENGTH:.1f} m behind, {advantage:.1f} m/s faster, cuts into "
+        f"the target lane from t = {t_cut:.2f} s over {duration:.1f} s, beside an ego committed at "
+        f"t = 0 by t = {t_touch:.2f} s"
+    )
+    cutter = {
+        "name": "Oc",
+        "lane": 2,
+        "x": round(x, 6),
+        "speed": ego_speed + advantage,
+        "behavior": "profile",
+        "lane_changes": [[round(t_cut, 6), 1, round(duration, 6)]],
+    }
+    return _three_lanes(
+        "cut-in", description, ego_speed, [_obstacle(rng), *_open_target_gap(rng, ego_speed), cutter]
+    )
+
+
+def merge_conflict_scenario(rng: np.random.Generator) -> dict:
+    """A far-lane vehicle beside the ego changes into the target lane at the same moment as it."""
+    ego_speed = float(rng.uniform(*EGO_SPEED))
+    speed = ego_speed + float(rng.uniform(-1.0, 1.0))
+    offset = float(rng.uniform(-4.0, 4.0))  # its centre ahead of the ego's [m]
+    t_change = float(rng.uniform(0.0, 0.4))
+    duration = float(rng.uniform(2.0, 3.0))
+    description = (
+        f"far-lane vehicle {offset:+.1f} m beside the ego at {speed:.1f} m/s changes into the target "
+        f"lane from t = {t_change:.2f} s over {duration:.1f} s"
+    )
+    merger = {
+        "name": "Oc",
+        "lane": 2,
+        "x": round(offset, 6),
+        "speed": speed,
+        "behavior": "profile",
+        "lane_changes": [[round(t_change, 6), 1, round(duration, 6)]],
+    }
+    return _three_lanes(
+        "merge-conflict", description, ego_speed, [_obstacle(rng), *_open_target_gap(rng, ego_speed), merger]
+    )
+
+
 def _dedupe(profile: list[list[float]]) -> list[list[float]]:
     """Round the breakpoints and drop repeated times (a zero-length hold)."""
     out: list[list[float]] = []
@@ -211,11 +318,15 @@ GENERATORS: dict[str, Callable[[np.random.Generator], dict]] = {
     "emerging-rear": emerging_rear_scenario,
     "braking-lead": braking_lead_scenario,
     "closing-gap": closing_gap_scenario,
+    "cut-in": cut_in_scenario,
+    "merge-conflict": merge_conflict_scenario,
 }
 DESCRIPTIONS = {
     "emerging-rear": "a target-lane vehicle far behind surges at 9-10 m/s² as the lane change begins",
     "braking-lead": "the target-lane lead brakes at 8-9.5 m/s² mid-change",
     "closing-gap": "the target-lane vehicles around the gap converge until it is too short",
+    "cut-in": "three lanes: a far-lane vehicle cuts into the target gap just ahead as the ego commits",
+    "merge-conflict": "three lanes: a far-lane vehicle beside the ego changes into the target lane with it",
 }
 
 

@@ -42,10 +42,12 @@ REAL_SITUATIONS = {"USA_US101-3_1_T-1/394": 0, "USA_US101-3_1_T-1/397": 1}
 on the reactive replay); their scenario dicts are stored in the record."""
 RANDOM = {"scenario": "random", "traffic_settings": two_lane_settings()}
 """The random scenarios of the two-lane world (the record was made before the multi-lane settings)."""
+ADVERSARIAL = {"scenario": "adversarial", "adversarial_kinds": ["emerging-rear", "braking-lead", "closing-gap"]}
+"""The two-lane adversarial families (the record was made before the three-lane ones)."""
 CASES = (
     [("default", RANDOM, seed, policy) for seed in range(8) for policy in ("script", "hold")]
     + [("ideal", {**RANDOM, "low_level": "ideal"}, seed, "script") for seed in range(3)]
-    + [("adversarial", {"scenario": "adversarial"}, seed, policy) for seed in range(4) for policy in ("script", "hold")]
+    + [("adversarial", ADVERSARIAL, seed, policy) for seed in range(4) for policy in ("script", "hold")]
     + [("after-goal-agent", {**RANDOM, "after_goal": "agent"}, seed, "script") for seed in (1, 5)]
     + [("paper", {"scenario": "paper", "record_low_level": True}, 0, "script")]
     + [(f"real:{name}", {"replay": replay}, seed, "script") for name, seed in REAL_SITUATIONS.items() for replay in ("reactive", "log")]

@@ -12,6 +12,7 @@ from agents.base import Agent
 from agents.evaluation.rollout import run_episode
 from hmdp_gym.constants import VEHICLE_LENGTH
 from hmdp_gym.hmdp import Mode
+from hmdp_gym.lateral import quintic
 from hmdp_gym.scenarios.adversarial import (
     MAX_ACCELERATION,
     MAX_SPEED,
@@ -24,6 +25,7 @@ SEEDS = range(12)
 D_SAFE = 15.0  # the env's default [m]
 T_QLC = 2.4  # [s]
 LANE_WIDTH = 3.8  # [m]
+VEHICLE_WIDTH = 2.5  # [m]
 
 
 def _vehicle(data: dict, name: str) -> dict:
@@ -89,8 +91,8 @@ def test_scenarios_validate_and_are_physically_plausible(kind):
 
 
 def test_unknown_kind_is_rejected():
-    with pytest.raises(ValueError, match="kind: unknown adversarial kind 'cut-in'"):
-        adversarial_scenario("cut-in", 0)
+    with pytest.raises(ValueError, match="kind: unknown adversarial kind 'swerve'"):
+        adversarial_scenario("swerve", 0)
 
 
 def test_emerging_rear_vehicle_is_far_behind_then_reaches_the_ego_during_the_change():
@@ -167,3 +169,58 @@ def test_no_collision_is_unavoidable_by_construction(kind):
         assert not metrics["collision"], (kind, seed)
         assert max(abs(s["ego"]["y"]) for s in trace) < 1e-9
         assert metrics["min_gap_Or"] >= D_SAFE  # stopped more than d_safe behind the obstacle
+
+
+def _far_lane_change(data: dict) -> tuple[dict, float, float]:
+    """The far-lane vehicle Oc of a three-lane family: its spec, its change's start and duration."""
+    assert data["lanes_count"] == 3 and data["ego"]["lane"] == 0 and data["ego"]["target_lane"] == 1
+    oc = _vehicle(data, "Oc")
+    assert oc["lane"] == 2 and oc["behavior"] == "profile" and len(oc["lane_changes"]) == 1
+    t, lane, duration = oc["lane_changes"][0]
+    assert lane == 1  # into the target lane, never into the ego's own
+    return oc, t, duration
+
+
+def test_cut_in_comes_from_behind_in_the_far_lane_and_meets_an_ego_committed_at_the_start():
+    for seed in SEEDS[:8]:
+        data = adversarial_scenario("cut-in", seed)
+        oc, t_cut, duration = _far_lane_change(data)
+        assert oc["x"] < -VEHICLE_LENGTH and oc["speed"] >= data["ego"]["speed"] + 4.0  # behind, faster
+        assert 0.4 <= t_cut <= 1.0 and 1.5 <= duration <= 2.5  # begins once the ego has committed
+        decisions, metrics, trace = _run(data, "rule-based", seed)
+        assert decisions[0]["hmdp_action"] == "Initiate"  # the gap is open at t = 0
+        # Oc is still in the far lane, not moving sideways, when the ego commits.
+        first = trace[0]["vehicles"]["Oc"]
+        assert first["y"] == 2 * LANE_WIDTH
+        # Its path, quintic from lane 2 to lane 1, is the one the trace shows.
+        for s in trace:
+            expected = 2 * LANE_WIDTH - LANE_WIDTH * quintic((s["time"] - t_cut) / duration)
+            assert s["vehicles"]["Oc"]["y"] == pytest.approx(expected, abs=1e-6), (seed, s["time"])
+        # The rule never reverses: Oc's body meets the ego's, mid-change, at the ego's fault.
+        assert metrics["collision"] and metrics["collision_with"] == "Oc", (seed, metrics)
+        assert metrics["collision_phase"] == "during-change" and metrics["collision_at_fault"]
+        assert t_cut < metrics["collision_time"] <= T_QLC
+
+
+def test_merge_conflict_starts_beside_the_ego_and_changes_into_the_target_lane_with_it():
+    hits = 0
+    for seed in SEEDS[:8]:
+        data = adversarial_scenario("merge-conflict", seed)
+        oc, t_change, duration = _far_lane_change(data)
+        assert abs(oc["x"]) <= 4.0 and abs(oc["speed"] - data["ego"]["speed"]) <= 1.0  # beside, same speed
+        assert 0.0 <= t_change <= 0.4 and 2.0 <= duration <= 3.0  # with the ego's change begun at t = 0
+        _, metrics, trace = _run(data, "rule-based", seed)
+        # Both bodies are in the target lane at once, side by side, unless they have collided first.
+        entry = (
+            LANE_WIDTH - 0.5 * VEHICLE_WIDTH - 0.5 * LANE_WIDTH
+        )  # the ego's lat when its body enters lane 1
+        both = [
+            s["time"]
+            for s in trace
+            if s["ego"]["y"] > entry and s["vehicles"]["Oc"]["y"] < 1.5 * LANE_WIDTH + 0.5 * VEHICLE_WIDTH
+        ]
+        assert both and both[0] <= t_change + duration, seed
+        hits += metrics["collision"] and metrics["collision_with"] == "Oc"
+        # Any collision happens while Oc moves sideways, mid-change, never before or after.
+        assert not metrics["collision"] or t_change < metrics["collision_time"] <= t_change + duration
+    assert hits >= 6  # an ego that commits at the start and never reverses is hit almost every time
