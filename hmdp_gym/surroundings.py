@@ -6,9 +6,9 @@ records. Lateral quantities are in the ego's lane-change frame: measured from th
 ego's original lane towards its target lane (so lane 0 is the original lane, lane 1 the target
 lane, -1 the lane on the original lane's other side, 2 the one beyond the target). Two views:
 
-* the vehicles, one row each (:attr:`table`, with ``length``, ``width``, ``heading``,
+* the vehicles, one row each (``table``, with ``length``, ``width``, ``heading``,
   ``lateral_speed``, ``changing``, ``index``): the MPC, the collision test, the observation;
-* the lanes they occupy, a row per vehicle and lane its body overlaps (:attr:`lane_table`,
+* the lanes they occupy, a row per vehicle and lane its body overlaps (``lane_table``,
   ``lane``, ``lane_length``): a vehicle changing lanes is in both, for the roles, the leaders and
   the metrics.
 

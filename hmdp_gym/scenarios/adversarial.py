@@ -34,7 +34,7 @@ quintic path of 1.5-3 s) while the target lane's gap, Og ahead and Ob behind, is
 the obstacle Or, stopped 110-160 m ahead, far enough for Braking (de = -4 m/s²) from the ego's
 speed (at most 26 m/s) to stop it more than d_safe behind Or; every adversary keeps the target
 lane (Oc moves from the far lane into the target lane, never further). So an ego that keeps its
-lane is never hit (``tests/test_adversarial.py`` checks it). Once
+lane is never hit (``tests/hmdp_gym/scenarios/test_adversarial.py`` checks it). Once
 the ego has committed to the target lane, the scripted vehicles react to nothing, and a collision
 may no longer be avoidable by any later decision: the suite measures whether a decision maker
 commits, or aborts, in time. When a scripted follower rear-ends an ego that lies wholly in the
@@ -325,7 +325,7 @@ DESCRIPTIONS = {
     "emerging-rear": "a target-lane vehicle far behind surges at 9-10 m/s² as the lane change begins",
     "braking-lead": "the target-lane lead brakes at 8-9.5 m/s² mid-change",
     "closing-gap": "the target-lane vehicles around the gap converge until it is too short",
-    "cut-in": "three lanes: a far-lane vehicle cuts into the target gap just ahead as the ego commits",
+    "cut-in": "three lanes: a faster far-lane vehicle from behind cuts into the target gap as the ego commits",
     "merge-conflict": "three lanes: a far-lane vehicle beside the ego changes into the target lane with it",
 }
 

@@ -42,7 +42,10 @@ REAL_SITUATIONS = {"USA_US101-3_1_T-1/394": 0, "USA_US101-3_1_T-1/397": 1}
 on the reactive replay); their scenario dicts are stored in the record."""
 RANDOM = {"scenario": "random", "traffic_settings": two_lane_settings()}
 """The random scenarios of the two-lane world (the record was made before the multi-lane settings)."""
-ADVERSARIAL = {"scenario": "adversarial", "adversarial_kinds": ["emerging-rear", "braking-lead", "closing-gap"]}
+ADVERSARIAL = {
+    "scenario": "adversarial",
+    "adversarial_kinds": ["emerging-rear", "braking-lead", "closing-gap"],
+}
 """The two-lane adversarial families (the record was made before the three-lane ones)."""
 CASES = (
     [("default", RANDOM, seed, policy) for seed in range(8) for policy in ("script", "hold")]

@@ -372,7 +372,7 @@ BAD_CONFIGS = [
     ),
     ({"scenario": "highway"}, r"config\.scenario: unknown scenario 'highway'"),
     ({"traffic_settings": "dense-calm-parked"}, r"config\.traffic_settings: unknown traffic setting"),
-    ({"adversarial_kinds": "cut-in"}, r"config\.adversarial_kinds: unknown adversarial kind 'cut-in'"),
+    ({"adversarial_kinds": "swerve"}, r"config\.adversarial_kinds: unknown adversarial kind 'swerve'"),
     (
         {"adversarial_kinds": ["closing-gap", 3]},
         r"config\.adversarial_kinds\[1\]: unknown adversarial kind 3",
