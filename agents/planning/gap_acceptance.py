@@ -232,7 +232,7 @@ def must_brake(k, x, v, others, model, policy):
     return v * v / (2.0 * abs(model.de)) > room
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def gap_mode(h, k, others, model, policy):
     """π̄ of ``hmdp-mpc-safe`` for hypothesis h at grid index k (settles h).
 

@@ -63,7 +63,7 @@ def crossing_time(start_lat, model, policy):
     return np.interp(fraction, policy.quintic_fraction, policy.quintic_progress) * duration
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def rule_mode(h, k, others, model, policy):
     """The rule's mode for hypothesis h at grid index k (settles h).
 

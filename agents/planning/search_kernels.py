@@ -174,11 +174,12 @@ def baseline_mode(h, k, others, model, policy):
     :class:`agents.planning.gap_acceptance.GapAcceptancePolicy` runs
     :func:`agents.planning.gap_acceptance.gap_mode`, a
     :class:`agents.planning.rule_based.RulePolicy` :func:`agents.planning.rule_based.rule_mode`
-    (compiled code only)."""
+    (compiled code only). Both are inlined into the rollouts' loop with it: a call of a compiled
+    function increfs and decrefs every array of its arguments (15 here) on entry and exit."""
     raise NotImplementedError("baseline_mode is compiled into the kernels that call it")
 
 
-@overload(baseline_mode)
+@overload(baseline_mode, inline="always")
 def _baseline_mode(h, k, others, model, policy):
     if policy.instance_class is GapAcceptancePolicy:
         return lambda h, k, others, model, policy: gap_mode(h, k, others, model, policy)
