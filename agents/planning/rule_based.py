@@ -60,7 +60,37 @@ def crossing_time(start_lat, model, policy):
     span = max(model.lane_width - start_lat, 1e-9)
     fraction = min(max((line - start_lat) / span, 0.0), 1.0)
     duration = model.t_qlc * span / model.lane_width
-    return np.interp(fraction, policy.quintic_fraction, policy.quintic_progress) * duration
+    return interpolate(fraction, policy.quintic_fraction, policy.quintic_progress) * duration
+
+
+@njit(cache=True)
+def interpolate(x, xp, fp):
+    """``np.interp(x, xp, fp)`` for one number x, to the bit, without the arrays numba's
+    ``np.interp`` allocates: xp ``(n,)`` increasing, n >= 2."""
+    n = len(xp)
+    if np.isnan(x):
+        return x
+    if x > xp[n - 1]:
+        return fp[n - 1]
+    if x < xp[0]:
+        return fp[0]
+    low, high = 0, n  # bisection for the last j with xp[j] <= x
+    while low < high:
+        middle = low + ((high - low) >> 1)
+        if x >= xp[middle]:
+            low = middle + 1
+        else:
+            high = middle
+    j = low - 1
+    if j == n - 1 or xp[j] == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    value = slope * (x - xp[j]) + fp[j]
+    if np.isnan(value):  # as numpy: try the other side, then the flat value
+        value = slope * (x - xp[j + 1]) + fp[j + 1]
+        if np.isnan(value) and fp[j] == fp[j + 1]:
+            value = fp[j]
+    return value
 
 
 @njit(cache=True, inline="always")
