@@ -52,15 +52,24 @@ EGO_STATE = np.dtype(
 ``target_lat`` [m], its ``elapsed`` time and its ``duration`` [s]."""
 
 
-def from_scene(scene: Scene, p: ModelParameters) -> np.void:
-    """The ego's hypothesis now (an :data:`EGO_STATE` record), from a decoded observation."""
+def ego_row(scene: Scene, p: ModelParameters, out: np.ndarray | None = None) -> np.ndarray:
+    """The ego's hypothesis now, from a decoded observation, as a ``(1,)`` :data:`EGO_STATE`
+    array (``out``, overwritten, if given): what the kernels' entries take from Python
+    (``*_entry`` in the kernel modules)."""
     mode = int(scene.mode)
     if mode in (Mode.QLC, Mode.RETURN) and scene.lc_duration > 0.0:  # a manoeuvre in progress
         target = p.lane_width if mode == Mode.QLC else 0.0
         manoeuvre = (True, scene.lc_start_lat, target, scene.lc_elapsed, scene.lc_duration)
     else:
         manoeuvre = (False, 0.0, 0.0, 0.0, 0.0)
-    return np.array((0.0, scene.speed, mode, scene.ref_lane, *manoeuvre), dtype=EGO_STATE)[()]
+    row = np.empty(1, dtype=EGO_STATE) if out is None else out
+    row[0] = (0.0, scene.speed, mode, scene.ref_lane, *manoeuvre)
+    return row
+
+
+def from_scene(scene: Scene, p: ModelParameters) -> np.void:
+    """The ego's hypothesis now (an :data:`EGO_STATE` record), from a decoded observation."""
+    return ego_row(scene, p)[0]
 
 
 @njit(cache=True)

@@ -25,7 +25,7 @@ from agents.planning.abstract_model import (
     ModelParameters,
     parameters_from_config,
 )
-from agents.planning.ego_kernels import from_scene
+from agents.planning.ego_kernels import ego_row
 from agents.planning.fail_safe_kernels import CheckParameters
 from agents.planning.fallback import AFTER_GOAL, AfterGoal, Ending, LowLevelModel, low_level_model
 from agents.planning.safety import SafetyAssumptions, WorstCase, WorstCaseTables
@@ -57,6 +57,10 @@ class FailSafeInputs(NamedTuple):
     """The check's constants."""
     driver: LowLevelModel
     """The env's low level, replayed."""
+
+    def fields(self) -> tuple[tuple, tuple, tuple]:
+        """Each input as the plain tuple of its fields, as the kernels' entries take them."""
+        return tuple(self.worst), tuple(self.check), tuple(self.driver)
 
 
 class FailSafeCheck:
@@ -120,6 +124,6 @@ class FailSafeCheck:
         and per mode that fallback's modes (empty where there is none)."""
         scene = decode(obs)
         self.prepare(scene)
-        root = from_scene(scene, self.p)
-        safe, found, counts = kernels.safe_modes(root, *self.inputs, ALLOWED, RECOVER_GUARDED)
+        root = ego_row(scene, self.p)
+        safe, found, counts = kernels.safe_modes_entry(root, *self.inputs.fields(), ALLOWED, RECOVER_GUARDED)
         return safe, [found[m, : counts[m]].tolist() for m in range(N_MODES)]

@@ -16,7 +16,9 @@ import numpy as np
 from numba import njit
 
 from agents.planning.ego_kernels import EGO_STATE, allowed, complete, lat, settle, switch
+from agents.planning.fallback import LowLevelModel
 from agents.planning.fallback_kernels import FallbackRun, begin_period, drive_period, fallback_step
+from agents.planning.safety import WorstCaseTables
 from hmdp_gym.hmdp import N_MODES, Mode
 
 
@@ -208,3 +210,11 @@ def safe_modes(root, worst, check, driver, transitions, recover_guarded):
             e, n, xs, lats, lat0, starting, worst, check, driver, found[mode]
         )
     return safe, found, counts
+
+
+@njit(cache=True)
+def safe_modes_entry(ego, worst, check, driver, transitions, recover_guarded):
+    """:func:`safe_modes` as Python calls it (:mod:`agents.planning.search_kernels`):
+    from ``ego[0]``, with the fields of a WorstCaseTables, a CheckParameters and a LowLevelModel."""
+    bounds, low_level = WorstCaseTables(*worst), LowLevelModel(*driver)
+    return safe_modes(ego[0], bounds, CheckParameters(*check), low_level, transitions, recover_guarded)

@@ -32,7 +32,7 @@ import numpy as np
 from agents.base import Agent
 from agents.planning import search_kernels as kernels
 from agents.planning.abstract_model import ModelParameters, action_labels, parameters_from_config
-from agents.planning.ego_kernels import from_scene
+from agents.planning.ego_kernels import EGO_STATE, ego_row
 from agents.planning.prediction import PREDICTIONS, OthersPrediction
 from agents.planning.rule_based import rule_policy
 from hmdp_gym import hmdp
@@ -109,8 +109,11 @@ class HMDPMPCAgent(Agent):
         self.costs = hmdp.validate_costs(costs if costs is not None else self.config["costs"])
         self._cost = hmdp.cost_vector(self.costs)  # pre-goal cost per mode
         self._goal_cost = self.costs["c1"]
-        self._model = self.params.search_model(self._cost, self._goal_cost)  # for the compiled search
-        self._policy = rule_policy(respect_d_safe=True)  # π̄ of the rollouts
+        # The abstract models and π̄ of the rollouts as the fields the kernels' entries take
+        self._model = tuple(self.params.search_model(self._cost, self._goal_cost))
+        self._policy = tuple(rule_policy(respect_d_safe=True))
+        self._rollouts = kernels.rule_rollouts_entry
+        self._ego = np.empty(1, dtype=EGO_STATE)  # the root, rewritten at each decision
 
     # ------------------------------------------------------------------ policy
     def act(self, obs: np.ndarray, info: dict | None = None) -> int:
@@ -138,9 +141,9 @@ class HMDPMPCAgent(Agent):
         others = OthersPrediction(
             scene, p, steps, self.prediction, self.acceleration_range, self.interval_duration
         )
-        vehicles = others.tables()
-        root = from_scene(scene, p)
-        leaves, sequences, running, goal_step, _, _ = kernels.expand(
+        vehicles = tuple(others.tables())  # the kernels' entries take named data as its fields
+        root = ego_row(scene, p, self._ego)
+        leaves, sequences, running, goal_step, _, _ = kernels.expand_entry(
             root, self.horizon, True, vehicles, self._model
         )
         if len(leaves):
@@ -158,7 +161,7 @@ class HMDPMPCAgent(Agent):
         :param leaves: the leaves ``(L,)`` :data:`agents.planning.ego_kernels.EGO_STATE`
             (:func:`agents.planning.search_kernels.expand`)
         """
-        values, goal_at, pruned = kernels.rollouts(
+        values, goal_at, pruned = self._rollouts(
             leaves, running, self.horizon, self.rollout_steps, vehicles, self._model, self._policy
         )
         if not np.count_nonzero(np.isfinite(values)):
@@ -183,15 +186,15 @@ class HMDPMPCAgent(Agent):
         change in progress); the leaf is kept if that rollout keeps C1 and C3. The first safe
         leaf in order of running cost is taken.
         """
-        safe = kernels.safe_stops(leaves, self.horizon, self.rollout_steps, vehicles, self._model)
+        safe = kernels.safe_stops_entry(leaves, self.horizon, self.rollout_steps, vehicles, self._model)
         if not np.count_nonzero(safe):
             return None
         order = np.lexsort((np.arange(len(running)), running))
         return _fallback_plan(sequences[order[safe[order]][0]], leaves=len(leaves))
 
-    def _fallback(self, root: np.void, vehicles) -> Plan:
+    def _fallback(self, root: np.ndarray, vehicles: tuple) -> Plan:
         """No feasible sequence: the allowed first mode with the largest predicted clearance."""
-        _, sequences, _, _, first_bad, clearance = kernels.expand(
+        _, sequences, _, _, first_bad, clearance = kernels.expand_entry(
             root, self.horizon, False, vehicles, self._model
         )
         # Latest first violation, then the largest clearance, then the gentlest first mode.

@@ -33,8 +33,9 @@ import numpy as np
 
 from agents.planning import ego_kernels
 from agents.planning import safe_search_kernels as safe_kernels
+from agents.planning import search_kernels as kernels
 from agents.planning.abstract_model import ALLOWED, RECOVER_GUARDED
-from agents.planning.ego_kernels import from_scene
+from agents.planning.ego_kernels import ego_row, from_scene
 from agents.planning.fail_safe import FailSafeCheck, ending_from_config
 from agents.planning.gap_acceptance import GapAcceptance
 from agents.planning.hmdp_mpc import HMDPMPCAgent, Plan, _fallback_plan
@@ -76,7 +77,8 @@ class HMDPMPCSafeAgent(HMDPMPCAgent):
         self._verified, self._source = False, None
         self._gaps = GapAcceptance(self.params, self.assumptions, self.ending)
         # π̄ of the rollouts: begin a lane change only into a gap that survives the worst case
-        self._policy = self._gaps.kernel_policy(hold=self.horizon * self.params.period)
+        self._policy = tuple(self._gaps.kernel_policy(hold=self.horizon * self.params.period))
+        self._rollouts = kernels.gap_rollouts_entry
         self._stored: list[int] = []  # the verified fallback's modes for the coming periods
 
     def reset(self, seed: int | None = None) -> None:
@@ -94,11 +96,14 @@ class HMDPMPCSafeAgent(HMDPMPCAgent):
         p = self.params
         self.check.prepare(scene)
         steps = (self.horizon + self.rollout_steps) * p.substeps
-        vehicles = OthersPrediction(scene, p, steps, hold=self.horizon * p.period).tables()
-        root = from_scene(scene, p)
+        vehicles = tuple(OthersPrediction(scene, p, steps, hold=self.horizon * p.period).tables())
+        root = ego_row(scene, p, self._ego)
         handover = self.ending.after_goal != "agent"
-        leaves, sequences, running, goal_step, fallbacks, counts, viable, easy = safe_kernels.expand_safe(
-            root, self.horizon, handover, vehicles, self._model, *self.check.inputs
+        worst, check, driver = self.check.inputs.fields()
+        leaves, sequences, running, goal_step, fallbacks, counts, viable, easy = (
+            safe_kernels.expand_safe_entry(
+                root, self.horizon, handover, vehicles, self._model, worst, check, driver
+            )
         )
         plan = None
         if len(leaves):
@@ -112,7 +117,7 @@ class HMDPMPCSafeAgent(HMDPMPCAgent):
         if self._stored:
             mode = self._stored.pop(0)
             mask = np.zeros(5, dtype=bool)
-            ego_kernels.allowed(root.copy(), ALLOWED, RECOVER_GUARDED, p.lane_width, mask)
+            ego_kernels.allowed(from_scene(scene, p), ALLOWED, RECOVER_GUARDED, p.lane_width, mask)
             if mask[mode]:
                 self._source = "stored"
                 return _fallback_plan(np.array([mode]), leaves=0)

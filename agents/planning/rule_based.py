@@ -17,9 +17,9 @@ import numpy as np
 from numba import njit
 
 from agents.base import Agent
-from agents.planning.abstract_model import parameters_from_config
-from agents.planning.ego_kernels import at_target, complete, from_scene, lat, settle
-from agents.planning.prediction import OthersPrediction, nearest, within
+from agents.planning.abstract_model import SearchModel, parameters_from_config
+from agents.planning.ego_kernels import EGO_STATE, at_target, complete, ego_row, lat, settle
+from agents.planning.prediction import OthersPrediction, PredictionTables, nearest, within
 from hmdp_gym.hmdp import Mode
 from hmdp_gym.models import quintic
 from hmdp_gym.observation import decode
@@ -134,6 +134,13 @@ def rule_mode(h, k, others, model, policy):
     return Mode.BRAKING if can_stop(v, lead, gap_or, v_or, a_or, model) else Mode.ACCELERATION
 
 
+@njit(cache=True)
+def rule_mode_entry(ego, k, others, model, policy):
+    """:func:`rule_mode` as Python calls it (:mod:`agents.planning.search_kernels`):
+    for ``ego[0]``, with the fields of a PredictionTables, a SearchModel and a :class:`RulePolicy`."""
+    return rule_mode(ego[0], k, PredictionTables(*others), SearchModel(*model), RulePolicy(*policy))
+
+
 @njit(cache=True, inline="always")
 def can_stop(v, lead, gap_or, v_or, a_j, model):
     """The ego (speed v [m/s]) can brake to a stop d_safe behind Or (gap [m], speed [m/s] and
@@ -164,15 +171,16 @@ class RuleBasedAgent(Agent):
         super().__init__(env)
         overrides = {key: value for key, value in (("t_qlc", t_qlc), ("d_safe", d_safe)) if value is not None}
         self.params = parameters_from_config(self.config, **overrides)
-        self._model = self.params.search_model()
-        self._policy = rule_policy(respect_d_safe=False)
+        self._model = tuple(self.params.search_model())  # the fields rule_mode_entry takes
+        self._policy = tuple(rule_policy(respect_d_safe=False))
+        self._ego = np.empty(1, dtype=EGO_STATE)  # the ego, rewritten at each decision
 
     def act(self, obs: np.ndarray, info: dict | None = None) -> int:
         start = time.perf_counter()
         scene = decode(self.checked(obs))
-        ego = from_scene(scene, self.params)
+        ego = ego_row(scene, self.params, self._ego)
         others = OthersPrediction(scene, self.params, steps=0).tables()
-        mode = int(rule_mode(ego, 0, others, self._model, self._policy))
+        mode = int(rule_mode_entry(ego, 0, tuple(others), self._model, self._policy))
         self.diagnostics = {"decision_time_s": time.perf_counter() - start, "mode": Mode(mode).label}
         return mode
 

@@ -12,10 +12,14 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from agents.planning.abstract_model import SearchModel
 from agents.planning.ego_kernels import EGO_STATE, advance, allowed, at_goal, lat, switch
-from agents.planning.fail_safe_kernels import check_node
+from agents.planning.fail_safe_kernels import CheckParameters, check_node
+from agents.planning.fallback import LowLevelModel
 from agents.planning.fallback_kernels import drive_period
 from agents.planning.gap_acceptance import comfortable
+from agents.planning.prediction import PredictionTables
+from agents.planning.safety import WorstCaseTables
 from agents.planning.search_kernels import stage_cost, violated
 from hmdp_gym.hmdp import N_MODES, Mode
 
@@ -112,3 +116,15 @@ def expand_safe(root, horizon, handover, others, model, worst, check, driver):
         if count == 0:
             break
     return level, sequences, running, goal, fallbacks, counts, viable, easy
+
+
+@njit(cache=True)
+def expand_safe_entry(ego, horizon, handover, others, model, worst, check, driver):
+    """:func:`expand_safe` as Python calls it (:mod:`agents.planning.search_kernels`):
+    from ``ego[0]``, with the fields of a PredictionTables, a SearchModel, a
+    :class:`~agents.planning.safety.WorstCaseTables`, a
+    :class:`~agents.planning.fail_safe_kernels.CheckParameters` and a
+    :class:`~agents.planning.fallback.LowLevelModel`."""
+    tables, search = PredictionTables(*others), SearchModel(*model)
+    bounds, parameters, low_level = WorstCaseTables(*worst), CheckParameters(*check), LowLevelModel(*driver)
+    return expand_safe(ego[0], horizon, handover, tables, search, bounds, parameters, low_level)

@@ -4,6 +4,13 @@ the last resort. :mod:`agents.planning.hmdp_mpc` documents what they compute; he
 (an :data:`agents.planning.ego_kernels.EGO_STATE` record) is stepped on its own against the
 vehicles' :class:`agents.planning.prediction.PredictionTables` (``others``), with the abstract
 models' :class:`agents.planning.abstract_model.SearchModel` (``model``).
+
+Python calls the kernels through entries (``*_entry``, here and in the other kernel modules):
+numba's dispatcher types a NamedTuple or a record argument in Python, field by field (about 0.5
+µs plus 0.15 µs a field, per call), but plain tuples, arrays and numbers in C. An entry takes the
+ego as a ``(1,)`` :data:`EGO_STATE` array (:func:`agents.planning.ego_kernels.ego_row`) and each
+named structure as the plain tuple of its fields (``tuple(model)``), names them again in compiled
+code and calls its kernel.
 """
 
 from __future__ import annotations
@@ -12,6 +19,7 @@ import numpy as np
 from numba import njit
 from numba.extending import overload
 
+from agents.planning.abstract_model import SearchModel
 from agents.planning.ego_kernels import (
     EGO_STATE,
     advance,
@@ -23,7 +31,8 @@ from agents.planning.ego_kernels import (
     switch,
 )
 from agents.planning.gap_acceptance import GapAcceptancePolicy, gap_mode
-from agents.planning.rule_based import rule_mode
+from agents.planning.prediction import PredictionTables
+from agents.planning.rule_based import RulePolicy, rule_mode
 from hmdp_gym.hmdp import N_MODES, Mode
 
 
@@ -250,3 +259,36 @@ def safe_stops(leaves, horizon, steps, others, model):
                 break
             k += n
     return safe
+
+
+# ---------------------------------------------------------------------------- entries from Python
+
+
+@njit(cache=True)
+def expand_entry(ego, horizon, prune, others, model):
+    """:func:`expand` from ``ego[0]``; ``others`` and ``model``: the fields of a
+    :class:`~agents.planning.prediction.PredictionTables` and a
+    :class:`~agents.planning.abstract_model.SearchModel`."""
+    return expand(ego[0], horizon, prune, PredictionTables(*others), SearchModel(*model))
+
+
+@njit(cache=True)
+def rule_rollouts_entry(leaves, running, horizon, steps, others, model, policy):
+    """:func:`rollouts` with the fields of a :class:`~agents.planning.rule_based.RulePolicy`
+    (``others``, ``model`` as :func:`expand_entry`'s)."""
+    tables, search = PredictionTables(*others), SearchModel(*model)
+    return rollouts(leaves, running, horizon, steps, tables, search, RulePolicy(*policy))
+
+
+@njit(cache=True)
+def gap_rollouts_entry(leaves, running, horizon, steps, others, model, policy):
+    """:func:`rollouts` with the fields of a
+    :class:`~agents.planning.gap_acceptance.GapAcceptancePolicy`."""
+    tables, search = PredictionTables(*others), SearchModel(*model)
+    return rollouts(leaves, running, horizon, steps, tables, search, GapAcceptancePolicy(*policy))
+
+
+@njit(cache=True)
+def safe_stops_entry(leaves, horizon, steps, others, model):
+    """:func:`safe_stops` (``others``, ``model`` as :func:`expand_entry`'s)."""
+    return safe_stops(leaves, horizon, steps, PredictionTables(*others), SearchModel(*model))
