@@ -65,53 +65,56 @@ class OthersPrediction:
     ) -> None:
         """:param hold: constant-acceleration: how long the sensed acceleration is held, then the
         speed [s] (the paper's model: for ever)"""
-        self.lane = scene.lanes(p.lane_width)
+        f8 = np.float64
+        self.lane = np.ascontiguousarray(scene.lanes(p.lane_width), dtype=np.int64)
         self.ahead = scene.dx >= 0.0
         self.n = len(scene.dx)
-        self.reach = 0.5 * (VEHICLE_LENGTH + scene.others_length)
-        times = p.dt * np.arange(steps + 1)[:, None]
-        x0, v0, a = scene.dx[None, :], scene.others_speed[None, :], scene.others_acceleration[None, :]
+        self.reach = np.ascontiguousarray(0.5 * (VEHICLE_LENGTH + scene.others_length), dtype=f8)
+        x0, v0 = np.ascontiguousarray(scene.dx, dtype=f8), np.ascontiguousarray(scene.others_speed, dtype=f8)
+        a = np.ascontiguousarray(scene.others_acceleration, dtype=f8)
+        dt, limit = float(p.dt), int(steps)
         if prediction == "constant-acceleration":
-            self.a_low = self.a_high = a[0]
-            self.low, self.v_low = _double_integrator(x0, v0, a, times, hold)
-            self.high, self.v_high = self.low, self.v_low
+            self.a_low = self.a_high = a
+            low, low_speed = _double_integrator(x0, v0, a, dt, limit, float(hold))
+            high, high_speed = low, low_speed
         else:
-            a_low = np.minimum(a, acceleration_range[0])
-            a_high = np.maximum(a, acceleration_range[1])
-            self.a_low, self.a_high = a_low[0], a_high[0]
-            self.low, self.v_low = _double_integrator(x0, v0, a_low, times, interval_duration)
-            self.high, self.v_high = _double_integrator(x0, v0, a_high, times, interval_duration)
+            self.a_low = np.minimum(a, acceleration_range[0])
+            self.a_high = np.maximum(a, acceleration_range[1])
+            low, low_speed = _double_integrator(x0, v0, self.a_low, dt, limit, float(interval_duration))
+            high, high_speed = _double_integrator(x0, v0, self.a_high, dt, limit, float(interval_duration))
+        self._tables = PredictionTables(
+            low, high, low_speed, high_speed, self.a_low, self.a_high, self.lane, self.ahead, self.reach
+        )
+        self.low, self.high, self.v_low, self.v_high = low.T, high.T, low_speed.T, high_speed.T  # (K + 1, n)
 
     def tables(self) -> PredictionTables:
         """The prediction as the compiled kernels take it (:mod:`agents.planning.search_kernels`)."""
-        tables = self.__dict__.get("_tables")
-        if tables is None:
-            f8 = np.float64
-            tables = self._tables = PredictionTables(
-                low=np.ascontiguousarray(self.low.T, dtype=f8),
-                high=np.ascontiguousarray(self.high.T, dtype=f8),
-                low_speed=np.ascontiguousarray(self.v_low.T, dtype=f8),
-                high_speed=np.ascontiguousarray(self.v_high.T, dtype=f8),
-                low_acceleration=np.ascontiguousarray(self.a_low, dtype=f8),
-                high_acceleration=np.ascontiguousarray(self.a_high, dtype=f8),
-                lane=np.ascontiguousarray(self.lane, dtype=np.int64),
-                ahead=np.ascontiguousarray(self.ahead, dtype=np.bool_),
-                reach=np.ascontiguousarray(self.reach, dtype=f8),
-            )
-        return tables
+        return self._tables
 
 
-def _double_integrator(x0, v0, a, times, accelerate_for: float) -> tuple[np.ndarray, np.ndarray]:
-    """(x(t), v(t)) for acceleration ``a`` held ``accelerate_for`` seconds, then constant speed;
-    speed stays in [0, MAX_SPEED] (a vehicle that stops stays stopped)."""
-    t1 = np.minimum(times, accelerate_for)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t_limit = np.where(a < 0.0, v0 / -a, np.where(a > 0.0, (MAX_SPEED - v0) / a, np.inf))
-    t_limit = np.maximum(t_limit, 0.0)
-    t_move = np.minimum(t1, t_limit)
-    x = x0 + v0 * t_move + 0.5 * a * (t_move * t_move)
-    v_end = v0 + a * t_move
-    return x + v_end * (times - t_move), np.broadcast_to(v_end, x.shape).copy()
+@njit(cache=True)
+def _double_integrator(x0, v0, a, dt, steps, accelerate_for):
+    """Position [m] and speed [m/s] ``(n, steps + 1)`` of each vehicle at t = k·dt [s] for
+    acceleration ``a`` [m/s²] held ``accelerate_for`` [s], then constant speed, the speed kept in
+    [0, MAX_SPEED] (a vehicle that stops stays stopped): x0 + v0·t_m + a·t_m²/2 + v(t_m)·(t - t_m),
+    t_m [s] the time it accelerates."""
+    n = len(x0)
+    x, v = np.empty((n, steps + 1)), np.empty((n, steps + 1))
+    for j in range(n):
+        if a[j] < 0.0:
+            t_limit = v0[j] / -a[j]
+        elif a[j] > 0.0:
+            t_limit = (MAX_SPEED - v0[j]) / a[j]
+        else:
+            t_limit = np.inf
+        t_limit = np.maximum(t_limit, 0.0)
+        for k in range(steps + 1):
+            t = dt * k
+            t_move = np.minimum(np.minimum(t, accelerate_for), t_limit)
+            v_end = v0[j] + a[j] * t_move
+            x[j, k] = x0[j] + v0[j] * t_move + 0.5 * a[j] * (t_move * t_move) + v_end * (t - t_move)
+            v[j, k] = v_end
+    return x, v
 
 
 # ---------------------------------------------------------------------------- compiled queries
