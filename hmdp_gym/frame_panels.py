@@ -1,10 +1,12 @@
-"""What a frame says besides the road view: the header (time, mode, ego speed, gaps), role labels
-on the vehicles, an overview of the whole perceived road ahead (the obstacle is always on it) and
-a legend of the colours. Everything is drawn with pygame on the frame's surface, in pixels.
+"""What a frame says besides the road view: the header (time, mode, ego speed, gaps, the lane
+change on roads other than the paper's), role labels on the vehicles, an overview of the whole
+perceived road ahead (every lane; the obstacle is always on it) and a legend of the colours.
+Everything is drawn with pygame on the frame's surface, in pixels.
 
 Layout of a frame of ``screen_width`` x ``screen_height`` pixels, top to bottom:
-:data:`HEADER_HEIGHT` of text, the road view, :data:`OVERVIEW_HEIGHT` of overview,
-:data:`LEGEND_HEIGHT` of legend; the road view gets the rest (at least :data:`MIN_ROAD_HEIGHT`).
+:data:`HEADER_HEIGHT` of text, the road view, :func:`overview_height` of overview (52 px for two
+lanes, 65 px for five), :data:`LEGEND_HEIGHT` of legend; the road view gets the rest (at least
+:data:`MIN_ROAD_HEIGHT` on a road of five lanes).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import numpy as np
 import pygame
 
 from hmdp_gym.roles import ROLES
+from hmdp_gym.scenarios.schema import LANES_COUNTS
 
 EGO_COLOR = (50, 200, 0)
 ROLE_COLORS = {"Or": (200, 50, 50), "Og": (150, 150, 150), "Ob": (60, 90, 220)}
@@ -33,17 +36,27 @@ LEGEND = {
     "other": ("other vehicles", OTHER_COLOR),
 }
 HEADER_HEIGHT = 46  # [px]
-OVERVIEW_HEIGHT = 52  # [px]
+LANE_PIXELS = {2: 11, 3: 9, 4: 8, 5: 7}
+"""Height of a lane in the overview by the road's lane count [px]."""
 LEGEND_HEIGHT = 24  # [px]
 MIN_ROAD_HEIGHT = 60  # [px]
-MIN_HEIGHT = HEADER_HEIGHT + MIN_ROAD_HEIGHT + OVERVIEW_HEIGHT + LEGEND_HEIGHT  # of a frame [px]
 MIN_WIDTH = 480  # [px]
 OVERVIEW_BEHIND = 50.0  # the overview starts this far behind the ego [m]; it ends at the perception distance
 
 
-def road_height(screen_height: int) -> int:
-    """Height of the road view in a frame ``screen_height`` pixels high [px]."""
-    return screen_height - HEADER_HEIGHT - OVERVIEW_HEIGHT - LEGEND_HEIGHT
+def overview_height(lanes: int = 2) -> int:
+    """Height of the overview of a road of ``lanes`` lanes [px]: its lanes, the scale below them."""
+    return 30 + lanes * LANE_PIXELS[lanes]
+
+
+OVERVIEW_HEIGHT = overview_height(2)  # [px], two lanes
+MIN_HEIGHT = HEADER_HEIGHT + MIN_ROAD_HEIGHT + overview_height(LANES_COUNTS[1]) + LEGEND_HEIGHT
+"""Of a frame [px]: the road view keeps :data:`MIN_ROAD_HEIGHT` on the widest road."""
+
+
+def road_height(screen_height: int, lanes: int = 2) -> int:
+    """Height of the road view in a frame ``screen_height`` pixels high, of ``lanes`` lanes [px]."""
+    return screen_height - HEADER_HEIGHT - overview_height(lanes) - LEGEND_HEIGHT
 
 
 @dataclass
@@ -72,21 +85,41 @@ def draw_header(
     lines: tuple[str, str],
     status: str,
     alert: bool,
-    right: tuple[str, str],
+    right: tuple[str | tuple[str, ...], str | tuple[str, ...]],
 ) -> None:
     """Two lines of text at the top; ``status`` (the goal, or a collision if ``alert``) in colour
-    after the first line, ``right`` right-aligned on each line."""
+    after the first line, ``right`` right-aligned on each line: a text, or texts to choose from,
+    the first that fits (none if none does)."""
     pygame.draw.rect(surface, PANEL_COLOR, (0, 0, surface.get_width(), HEADER_HEIGHT))
     for row, (text, aside) in enumerate(zip(lines, right, strict=True)):
         y = 4 + 21 * row
         image = fonts.text.render(text, True, TEXT_COLOR)
         surface.blit(image, (8, y))
+        end = 8 + image.get_width()
         if row == 0 and status:
             color = ALERT_COLOR if alert else GOOD_COLOR
-            surface.blit(fonts.text.render(status, True, color), (8 + image.get_width() + 16, y))
-        if aside:
-            image = fonts.text.render(aside, True, TEXT_COLOR)
-            surface.blit(image, (surface.get_width() - image.get_width() - 8, y))
+            status_image = fonts.text.render(status, True, color)
+            surface.blit(status_image, (end + 16, y))
+            end += 16 + status_image.get_width()
+        for choice in (aside,) if isinstance(aside, str) else aside:
+            width = fonts.text.size(choice)[0]
+            if choice and surface.get_width() - width - 8 >= end + 16:
+                surface.blit(
+                    fonts.text.render(choice, True, TEXT_COLOR), (surface.get_width() - width - 8, y)
+                )
+                break
+
+
+def lane_change_text(lanes: int, origin: int, target: int) -> tuple[str, str]:
+    """The lane change the header names, a long and a short text (lanes numbered from 0, the
+    rightmost); none on the paper's road (two lanes, from the right one to the left one)."""
+    if lanes == 2 and (origin, target) == (0, 1):
+        return "", ""
+    side = "left" if target > origin else "right"
+    return (
+        f"{lanes} lanes: lane change from lane {origin} to lane {target} (to the {side})",
+        f"lane {origin} to {target} ({side}) of {lanes}",
+    )
 
 
 def header_lines(time: float, mode: str, speed: float, gaps: dict[str, float | None]) -> tuple[str, str]:
@@ -107,73 +140,67 @@ def draw_overview(
     surface: pygame.Surface,
     fonts: Fonts,
     top: int,
-    ego_x: float,
-    ego_lat: float,
-    ego_length: float,
-    vehicles: list[tuple[float, float, int, str | None]],
+    ego: tuple[float, float, float],
+    vehicles: list[tuple[float, float, float, str | None]],
     ahead: float,
     view: tuple[float, float],
-    lane_width: float,
+    road: tuple[int, float],
 ) -> None:
-    """A strip of the road from :data:`OVERVIEW_BEHIND` behind the ego to ``ahead`` metres ahead.
+    """A strip of every lane of the road from :data:`OVERVIEW_BEHIND` behind the ego to ``ahead``
+    metres ahead, the rightmost lane at the bottom; each vehicle at its lateral position.
 
-    :param vehicles: (x [m], length [m], lane (0 right, 1 left), role or None) of each other vehicle
+    :param ego: the ego's x [m], lateral position y [m] (road coordinates) and length [m]
+    :param vehicles: (x [m], y [m], length [m], role or None) of each other vehicle
     :param view: the stretch of road the road view shows, (start, end) [m]
+    :param road: (lanes, lane width [m])
     """
+    lanes, lane_width = road
+    ego_x = ego[0]
     width = surface.get_width()
-    pygame.draw.rect(surface, PANEL_COLOR, (0, top, width, OVERVIEW_HEIGHT))
+    pygame.draw.rect(surface, PANEL_COLOR, (0, top, width, overview_height(lanes)))
     left, right = 8, width - 8
     scale = (right - left) / (OVERVIEW_BEHIND + ahead)  # [px/m]
-    lane_px, road_top = 11, top + 6
+    lane_px, road_top = LANE_PIXELS[lanes], top + 6
+    road_bottom = road_top + lanes * lane_px
+    body = lane_px - 3  # a vehicle's height [px]
 
     def px(x: float) -> int:
         return int(round(left + (x - ego_x + OVERVIEW_BEHIND) * scale))
 
-    def lane_y(lat: float) -> int:  # lat 0: the right lane's centre, lane_width: the left lane's
-        return int(round(road_top + lane_px * (1.5 - lat / lane_width)))
-
-    pygame.draw.rect(surface, ROAD_COLOR, (left, road_top, right - left, 2 * lane_px))
-    for x in range(left, right, 12):
-        pygame.draw.line(
-            surface, LINE_COLOR, (x, road_top + lane_px), (min(x + 6, right), road_top + lane_px)
-        )
-    start, end = px(view[0]), px(view[1])
-    pygame.draw.rect(
-        surface,
-        TEXT_COLOR,
-        (max(start, left), road_top - 3, min(end, right) - max(start, left), 2 * lane_px + 6),
-        1,
-    )
+    def lane_y(y: float) -> int:  # y 0: the rightmost lane's centre (the strip's bottom lane)
+        return int(round(road_top + lane_px * (lanes - 0.5 - y / lane_width)))
 
     def half(length: float) -> int:  # half a body [px], at least 2
         return max(2, int(round(0.5 * length * scale)))
 
-    for x, length, lane, role in sorted(vehicles, key=lambda v: v[3] is not None):  # roles drawn on top
-        centre, y = px(x), lane_y(lane * lane_width)
-        if centre < left or centre > right:
-            if role is not None:  # a role out of range: an arrow at the edge with its distance
-                edge = left if centre < left else right
-                sign = -1 if centre < left else 1
-                points = [(edge, y), (edge - sign * 8, y - 5), (edge - sign * 8, y + 5)]
-                pygame.draw.polygon(surface, role_color(role), points)
-                label = fonts.small.render(f"{role} {x - ego_x:+.0f} m", True, TEXT_COLOR)
-                surface.blit(label, (edge - sign * 10 - (label.get_width() if sign > 0 else 0), y - 6))
-            continue
-        pygame.draw.rect(surface, role_color(role), (centre - half(length), y - 4, 2 * half(length), 8))
-    ego = px(ego_x)
-    pygame.draw.rect(
-        surface, EGO_COLOR, (ego - half(ego_length), lane_y(ego_lat) - 4, 2 * half(ego_length), 8)
-    )
+    pygame.draw.rect(surface, ROAD_COLOR, (left, road_top, right - left, lanes * lane_px))
+    for line in range(1, lanes):
+        for x in range(left, right, 12):
+            y = road_top + line * lane_px
+            pygame.draw.line(surface, LINE_COLOR, (x, y), (min(x + 6, right), y))
+    start, end = max(px(view[0]), left), min(px(view[1]), right)
+    pygame.draw.rect(surface, TEXT_COLOR, (start, road_top - 3, end - start, lanes * lane_px + 6), 1)
+    for x, y_road, length, role in sorted(vehicles, key=lambda v: v[3] is not None):  # roles on top
+        centre, y = px(x), lane_y(y_road)
+        if left <= centre <= right:
+            pygame.draw.rect(
+                surface, role_color(role), (centre - half(length), y - body // 2, 2 * half(length), body)
+            )
+        elif role is not None:  # a role out of range: an arrow at the edge with its distance
+            edge, sign = (left, -1) if centre < left else (right, 1)
+            pygame.draw.polygon(
+                surface, role_color(role), [(edge, y), (edge - sign * 8, y - 5), (edge - sign * 8, y + 5)]
+            )
+            label = fonts.small.render(f"{role} {x - ego_x:+.0f} m", True, TEXT_COLOR)
+            surface.blit(label, (edge - sign * 10 - (label.get_width() if sign > 0 else 0), y - 6))
+    y = lane_y(ego[1])
+    pygame.draw.rect(surface, EGO_COLOR, (px(ego_x) - half(ego[2]), y - body // 2, 2 * half(ego[2]), body))
     for metres in np.arange(-OVERVIEW_BEHIND, ahead + 1e-9, 50.0):
         x = px(ego_x + metres)
-        pygame.draw.line(surface, TEXT_COLOR, (x, road_top + 2 * lane_px), (x, road_top + 2 * lane_px + 4))
+        pygame.draw.line(surface, TEXT_COLOR, (x, road_bottom), (x, road_bottom + 4))
         label = fonts.small.render("ego" if metres == 0 else f"{metres:+.0f} m", True, TEXT_COLOR)
         surface.blit(
-            label,
-            (
-                min(max(x - label.get_width() // 2, left), right - label.get_width()),
-                road_top + 2 * lane_px + 6,
-            ),
+            label, (min(max(x - label.get_width() // 2, left), right - label.get_width()), road_bottom + 6)
         )
 
 

@@ -34,7 +34,7 @@ LowLevelCallback = Callable[["LaneChangeEnv"], None]
 
 
 class LaneChangeEnv(AbstractEnv):
-    """Two-lane road, an obstacle ahead, a lane change to make among moving traffic.
+    """A straight road of 2 to 5 lanes, an obstacle ahead, a lane change to make among moving traffic.
 
     Action space: ``Discrete(5)``, the mode requested next (0 Cruise, 1 Braking, 2 QLC,
     3 Acceleration, 4 Return). Observation: see :mod:`hmdp_gym.observation`.
@@ -98,7 +98,7 @@ class LaneChangeEnv(AbstractEnv):
 
     @property
     def road(self) -> Road | None:
-        """highway-env's ``Road`` of the scenario's two lanes and the vehicles as they are now
+        """highway-env's ``Road`` of the scenario's lanes and the vehicles as they are now
         (:mod:`hmdp_gym.road`; a copy of the world, synced when read); None before a reset."""
         if self.world is None:
             return None
@@ -331,7 +331,9 @@ class LaneChangeEnv(AbstractEnv):
     def _scene(self) -> RoadScene:
         """This episode's highway-env road, made at its first use (making one takes about 0.2 ms)."""
         if self._road_scene is None:
-            self._road_scene = RoadScene(self.config["lane_width"], self.config["show_trajectories"])
+            self._road_scene = RoadScene(
+                self.config["lane_width"], self.config["show_trajectories"], self.scenario.lanes_count
+            )
         return self._road_scene
 
     def close(self) -> None:

@@ -1,12 +1,15 @@
 """Frames of ``hmdp-lane-change-v0``: highway-env's road view with what explains it around it.
 
 The env hands the renderer a :class:`~hmdp_gym.snapshot.Snapshot` of one instant and its
-:class:`~hmdp_gym.road.RoadScene` (highway-env's ``Road`` of two ``StraightLane`` s and
-``Vehicle`` s), which the :class:`Renderer` syncs to the snapshot and highway-env's ``EnvViewer``
-draws (offscreen, into the road view). Around the road view the frame has a header (time, mode,
-the ego's speed, the gaps to Or, Og and Ob), role labels on those vehicles, an overview of the road
-from 50 m behind the ego to the perception distance ahead (so the obstacle is on every frame) and a
-legend (:mod:`hmdp_gym.frame_panels`). Nothing is written into the world.
+:class:`~hmdp_gym.road.RoadScene` (highway-env's ``Road`` of the scenario's ``StraightLane`` s and
+``Vehicle`` s at their lateral positions and headings), which the :class:`Renderer` syncs to the
+snapshot and highway-env's ``EnvViewer`` draws (offscreen, into the road view). The road view
+follows the ego along the road; across it, it follows the ego as far as the whole road stays in
+view (:class:`RoadViewer`). Around the road view the frame has a header (time, mode, the ego's
+speed, the gaps to Or, Og and Ob, the lane change on roads other than the paper's), role labels on
+those vehicles, an overview of every lane from 50 m behind the ego to the perception distance
+ahead (so the obstacle is on every frame) and a legend (:mod:`hmdp_gym.frame_panels`). Nothing is
+written into the world.
 
 ``render_mode="human"`` shows the frames in a window in real time (``render_speed`` simulated
 seconds per second; 0: as fast as they can be drawn); in the window, ``+`` or the right arrow
@@ -28,7 +31,6 @@ from highway_env.vehicle.kinematics import Vehicle
 
 from hmdp_gym import frame_panels as panels
 from hmdp_gym.road import RoadScene
-from hmdp_gym.roles import role_indices
 from hmdp_gym.snapshot import Snapshot
 
 FASTER_KEYS = (pygame.K_PLUS, pygame.K_EQUALS, pygame.K_KP_PLUS, pygame.K_RIGHT)
@@ -78,6 +80,22 @@ class Pacer:
         return f"{'real time' if self.speed == 1 else f'{self.speed:g}x real time'}  (+/- to change)"
 
 
+class RoadViewer(EnvViewer):
+    """highway-env's viewer with its window kept on the road across it: centred on the ego, moved
+    sideways as little as keeps the whole road in view, or, on a road wider than the view, as
+    keeps the view on the road."""
+
+    def window_position(self) -> np.ndarray:
+        """The world position [m] of the window's centering point (highway-env's coordinates)."""
+        x, y = self.env.vehicle.position
+        scene, surface = self.env.scene, self.sim_surface
+        span = surface.get_height() / surface.scaling  # [m] across the road view
+        share = surface.centering_position[1]
+        edges = (-0.5 * scene.lane_width, (scene.lanes - 0.5) * scene.lane_width)  # [m]
+        low, high = edges[1] - (1.0 - share) * span, edges[0] + share * span
+        return np.array([x, min(max(y, min(low, high)), max(low, high))])
+
+
 @dataclass
 class _ViewerScene:
     """The part of an env that highway-env's ``EnvViewer`` reads, owned by the renderer."""
@@ -86,6 +104,7 @@ class _ViewerScene:
     road: Road
     vehicle: Vehicle
     render_mode: str | None
+    scene: RoadScene
     action_type: None = None
     observation_type: None = None
 
@@ -111,9 +130,9 @@ class Renderer:
         self._window: pygame.Surface | None = None
         self.pacer = Pacer(config["render_speed"])
 
-    def _viewer_config(self) -> dict:
-        """The env's config as the road view needs it: drawn offscreen, the road view's height."""
-        road = panels.road_height(self.config["screen_height"])
+    def _viewer_config(self, lanes: int) -> dict:
+        """The env's config as the road view of ``lanes`` lanes needs it: drawn offscreen, its height."""
+        road = panels.road_height(self.config["screen_height"], lanes)
         return {**self.config, "screen_height": road, "offscreen_rendering": True}
 
     def _colour(self, scene: RoadScene, roles: dict[int, str]) -> None:
@@ -125,10 +144,7 @@ class Renderer:
     def _start(self) -> None:
         """The viewer, fonts, the frame's surface and, in human mode, the window."""
         quiet_sdl()
-        self.viewer = EnvViewer(self._scene)
-        # highway-env's viewer draws nothing under SDL_VIDEODRIVER=dummy (its headless recipe), but
-        # the road view is drawn offscreen and needs no display: draw it anyway.
-        self.viewer.enabled = True
+        self._start_viewer()
         self._fonts = panels.Fonts.load()
         size = (self.config["screen_width"], self.config["screen_height"])
         self._frame = pygame.Surface(size)
@@ -136,19 +152,33 @@ class Renderer:
             self._window = pygame.display.set_mode(size)
             pygame.display.set_caption("hmdp-lane-change-v0")
 
+    def _start_viewer(self) -> None:
+        """highway-env's viewer of the road view, as high as the scene's lanes leave it."""
+        self.viewer = RoadViewer(self._scene)
+        # highway-env's viewer draws nothing under SDL_VIDEODRIVER=dummy (its headless recipe), but
+        # the road view is drawn offscreen and needs no display: draw it anyway.
+        self.viewer.enabled = True
+        if self.render_mode == "human":
+            pygame.display.set_caption("hmdp-lane-change-v0")
+
     def draw(self, snapshot: Snapshot, scene: RoadScene) -> np.ndarray | None:
         """Render one instant on ``scene`` (synced to it here); an RGB array ``(H, W, 3)`` in
         ``rgb_array`` mode, else None."""
         scene.sync(snapshot)
         if self._scene is None or self._scene.road is not scene.road:  # a new episode's road
+            lanes_before = None if self._scene is None else self._scene.scene.lanes
             self._scene = _ViewerScene(
-                config=self._viewer_config(), road=scene.road, vehicle=scene.ego, render_mode=self.render_mode
+                config=self._viewer_config(scene.lanes),
+                road=scene.road,
+                vehicle=scene.ego,
+                render_mode=self.render_mode,
+                scene=scene,
             )
-            if self.viewer is not None:
+            if self.viewer is not None and lanes_before != scene.lanes:  # a road view of another height
+                self._start_viewer()
+            elif self.viewer is not None:
                 self.viewer.env = self._scene
-        ego_x = snapshot.ego[0]
-        found = role_indices(snapshot.x - ego_x, snapshot.lane)
-        roles = {index: role for role, index in found.items() if index is not None}
+        roles = {index: role for role, index in snapshot.roles.items() if index is not None}
         self._colour(scene, roles)
         if self.viewer is None:
             self._start()
@@ -164,9 +194,10 @@ class Renderer:
         frame, fonts, road_view = self._frame, self._fonts, self.viewer.sim_surface
         top = panels.HEADER_HEIGHT
         frame.blit(road_view, (0, top))
-        human = (self.pacer.text, "") if self.render_mode == "human" else ("", "")
+        pacing = self.pacer.text if self.render_mode == "human" else ""
+        lanes = panels.lane_change_text(snapshot.lanes_count, snapshot.origin_lane, snapshot.target_lane)
         lines = panels.header_lines(snapshot.time, snapshot.mode, snapshot.ego[3], snapshot.gaps)
-        panels.draw_header(frame, fonts, lines, snapshot.status, snapshot.ego_crashed, human)
+        panels.draw_header(frame, fonts, lines, snapshot.status, snapshot.ego_crashed, (pacing, lanes))
         anchors = {}
         for index, role in roles.items():
             vehicle = scene.others[index]
@@ -176,23 +207,17 @@ class Renderer:
         panels.draw_role_labels(frame, fonts, anchors)
         start = road_view.origin[0]  # the stretch of road the road view shows [m]
         view = (start, start + road_view.get_width() / road_view.scaling)
-        vehicles = [
-            (float(x), float(length), int(lane), roles.get(i))
-            for i, (x, length, lane) in enumerate(
-                zip(snapshot.x, snapshot.length, snapshot.lane, strict=True)
-            )
-        ]
+        rows = zip(snapshot.x.tolist(), snapshot.y.tolist(), snapshot.length.tolist(), strict=True)
+        vehicles = [(x, y, length, roles.get(i)) for i, (x, y, length) in enumerate(rows)]
         panels.draw_overview(
             frame,
             fonts,
             top + road_view.get_height(),
-            ego_x=snapshot.ego[0],
-            ego_lat=snapshot.ego[1],
-            ego_length=scene.ego.LENGTH,
+            ego=(snapshot.ego[0], snapshot.ego[1], scene.ego.LENGTH),
             vehicles=vehicles,
             ahead=float(self.config["perception_distance"]),
             view=view,
-            lane_width=snapshot.lane_width,
+            road=(snapshot.lanes_count, snapshot.lane_width),
         )
         panels.draw_legend(frame, fonts, frame.get_height() - panels.LEGEND_HEIGHT)
 

@@ -20,7 +20,7 @@ from hmdp_gym.low_level import Ego
 from hmdp_gym.metrics import EpisodeMetrics, collision_phase
 from hmdp_gym.mpc import MPCController
 from hmdp_gym.scenarios.schema import Scenario
-from hmdp_gym.snapshot import Snapshot
+from hmdp_gym.snapshot import Snapshot, role_vehicles
 from hmdp_gym.surroundings import Surroundings
 from hmdp_gym.traffic import EgoPose, Traffic
 
@@ -120,28 +120,36 @@ class World:
         return EgoPose(x, self.road_lateral(lat), speed, target)
 
     def snapshot(self) -> Snapshot:
-        """This instant as a frame shows it (a copy: later steps do not change it)."""
-        traffic, active = self.traffic, self.traffic.active
+        """This instant as a frame shows it, in road coordinates (a copy: later steps do not change it)."""
+        traffic, active, cfg = self.traffic, self.traffic.active, self.config
         crashed = traffic.crashed.copy()
         if self.crashed and self._last_hit is not None:
             crashed[self._last_hit] = True
+        x, lat, heading, speed = (float(v) for v in self.ego.state)
+        near = self.surroundings()
         return Snapshot(
             time=self.time,
             mode=self.ego.mode.label,
-            ego=tuple(float(v) for v in self.ego.state),
+            ego=(x, self.road_lateral(lat), self.direction * heading, speed),
             ego_crashed=self.crashed,
             goal_reached=self.goal_reached,
             after_goal=self.ego.follower is not None,
             names=tuple(traffic.names[i] for i in active.tolist()),
             x=traffic.x[active],
+            y=traffic.y[active],
+            heading=traffic.heading[active],
             lane=traffic.lane[active],
             speed=traffic.speed[active],
             length=traffic.length[active],
             width=traffic.width[active],
             crashed=crashed[active],
-            gaps=self.surroundings().gaps(float(self.ego.state[0])),
-            lane_width=self.config["lane_width"],
-            vehicle_width=self.config["vehicle_width"],
+            gaps=near.gaps(x),
+            roles=role_vehicles(near.table[:, 0], near.table[:, 1], 0.5 * near.width, cfg["lane_width"], x),
+            lanes_count=traffic.road.lanes,
+            origin_lane=self.origin_lane,
+            target_lane=self.origin_lane + self.direction,
+            lane_width=cfg["lane_width"],
+            vehicle_width=cfg["vehicle_width"],
         )
 
     def record(self) -> dict:

@@ -4,13 +4,15 @@ imports this module until an export is asked for).
 
 :func:`to_commonroad` writes a :class:`~hmdp_gym.recording.Recording`:
 
-* **generated scenarios**: a straight two-lane road (lanelet 1 the right lane, 2 the left one,
-  ``lane_width`` apart, long enough for every position); x along it, lateral positions as recorded;
+* **generated scenarios**: a straight road of the scenario's lanes (lanelet k + 1 is lane k, 0 the
+  rightmost, its centre at y = k ``lane_width``, long enough for every position); x along it, every
+  vehicle's lateral position y and heading as the world had them;
 * **recorded situations** (``recorded_from`` the CommonRoad file they came from): the file's own
   road, obstacle ids and time steps; the ego's and the vehicles' positions mapped back from arc
   length along the ego's lane and the lateral position, the importer's rule backwards (the
   fraction across the kept lane between its bounds, :meth:`RecordedRoad.point
-  <hmdp_gym.scenarios.commonroad.RecordedRoad.point>`).
+  <hmdp_gym.scenarios.commonroad.RecordedRoad.point>`), their headings turned by the direction of
+  the ego's lane there.
 
 The ego is a dynamic obstacle (a recorded vehicle's situation keeps that vehicle's id); the
 planning problem starts at the ego's first state and its goal is the target lane (a recorded
@@ -48,11 +50,11 @@ class _Placement:
     def __init__(self, lane_width: float, road=None) -> None:
         self.lane_width, self.road = lane_width, road
 
-    def point(self, x: float, lat: float) -> tuple[np.ndarray, float]:
+    def point(self, x: float, y: float) -> tuple[np.ndarray, float]:
         """Position ``[x, y]`` [m] and the road's direction there [rad]."""
         if self.road is None:
-            return np.array([x, lat]), 0.0
-        return self.road.point(x, lat)
+            return np.array([x, y]), 0.0
+        return self.road.point(x, y)
 
     def heading(self, x: float, heading: float) -> float:
         """A heading relative to the env's road as an orientation on this road [rad]."""
@@ -62,19 +64,23 @@ class _Placement:
         return angle + heading
 
 
-def _straight_road(recording: Recording):
-    """Two straight lanelets (1 right, 2 left) covering every recorded position."""
+def _straight_road(recording: Recording) -> list[Lanelet]:
+    """A straight lanelet per lane (lanelet k + 1 is lane k, its centre at y = k lane widths)
+    covering every recorded position."""
     xs = [e[0] for e in recording.ego] + [
         v[0] for stays in recording.vehicles.values() for v in stays.values()
     ]
     start, end = min(xs) - ROAD_MARGIN, max(xs) + ROAD_MARGIN
-    w = recording.lane_width
+    w, lanes = recording.lane_width, recording.lanes_count
     lanelets = []
-    for lanelet_id, centre_y, left, right in ((1, 0.0, 2, None), (2, w, None, 1)):
+    for lane in range(lanes):
+        centre_y = lane * w
+        left = lane + 2 if lane + 1 < lanes else None
+        right = lane if lane > 0 else None
         line = lambda y: np.array([[start, y], [end, y]])  # noqa: E731
         lanelets.append(
             Lanelet(
-                line(centre_y + w / 2), line(centre_y), line(centre_y - w / 2), lanelet_id,
+                line(centre_y + 0.5 * w), line(centre_y), line(centre_y - 0.5 * w), lane + 1,
                 adjacent_left=left, adjacent_left_same_direction=True if left else None,
                 adjacent_right=right, adjacent_right_same_direction=True if right else None,
             )
@@ -104,9 +110,10 @@ def _obstacle(obstacle_id: int, states: list, length: float, width: float):
 
 
 def _state(
-    placement: _Placement, k0: int, k: int, x: float, lat: float, heading: float, speed: float, acc: float
+    placement: _Placement, k0: int, k: int, x: float, y: float, heading: float, speed: float, acc: float
 ) -> dict:
-    position, _ = placement.point(x, lat)
+    """A CommonRoad state at step ``k0 + k`` of road coordinates ``x``, ``y`` [m], ``heading`` [rad]."""
+    position, _ = placement.point(x, y)
     return {
         "time_step": k0 + k,
         "position": position,
@@ -140,7 +147,7 @@ def to_commonroad(
     if road is None:
         scenario = Scenario(recording.dt, ScenarioID(country_id="ZAM", map_name="HMDP", map_id=1))
         scenario.add_objects(_straight_road(recording))
-        target_lanelets = [2]
+        target_lanelets = [recording.target_lane + 1]
     else:
         scenario = Scenario(recording.dt, road.scenario.scenario_id)
         scenario.add_objects(road.scenario.lanelet_network)
@@ -152,8 +159,8 @@ def to_commonroad(
     ids = {"ego": int(ident) if road is not None and not recorded_problem else EGO_ID_SYNTHETIC}
     ego_speeds = [e[3] for e in recording.ego]
     ego_states = [
-        _state(placement, k0, k, x, lat, heading, speed, acc)
-        for k, ((x, lat, heading, speed), acc) in enumerate(
+        _state(placement, k0, k, x, y, heading, speed, acc)
+        for k, ((x, y, heading, speed), acc) in enumerate(
             zip(recording.ego, _accelerations(ego_speeds, recording.dt), strict=True)
         )
     ]
@@ -162,10 +169,10 @@ def to_commonroad(
         length, width = recording.sizes[name]
         for n, run in enumerate(_segments(steps)):
             rows = [steps[k] for k in run]
-            accs = _accelerations([r[2] for r in rows], recording.dt)
+            accs = _accelerations([r[3] for r in rows], recording.dt)
             states = [
-                _state(placement, k0, k, x, lane * recording.lane_width, 0.0, speed, acc)
-                for k, (x, lane, speed), acc in zip(run, rows, accs, strict=True)
+                _state(placement, k0, k, x, y, heading, speed, acc)
+                for k, (x, y, heading, speed), acc in zip(run, rows, accs, strict=True)
             ]
             obstacle_id = int(name) if road is not None and n == 0 and name.isdigit() else None
             obstacles.append((name if n == 0 else f"{name}#{n}", obstacle_id, states, length, width))

@@ -98,7 +98,7 @@ def test_narrow_frames_keep_a_one_row_legend():
 @pytest.mark.parametrize(
     "config, message",
     [
-        ({"screen_height": 150}, r"config\.screen_height: expected an integer number of pixels >= 182"),
+        ({"screen_height": 150}, r"config\.screen_height: expected an integer number of pixels >= 195"),
         ({"screen_width": 300}, r"config\.screen_width: expected an integer number of pixels >= 480"),
         ({"render_speed": -1.0}, r"config\.render_speed: expected a finite number >= 0"),
         ({"real_time_rendering": True}, r"config\.real_time_rendering: replaced by config\.render_speed"),

@@ -57,18 +57,31 @@ def test_the_low_level_callback_runs_every_step_with_the_env():
         env.unwrapped.set_low_level_callback(3)
 
 
-def test_the_road_is_highway_envs_with_the_vehicles_as_they_are_now():
-    env = gym.make(hmdp_gym.ENV_ID, config={"scenario": "random", "low_level": "ideal"})
+@pytest.mark.parametrize("setting", ["medium-calm-stopped", "4lane-dense-cutin-slow"])
+def test_the_road_is_highway_envs_with_the_vehicles_as_they_are_now(setting):
+    """highway-env's lanes and frame: its lane 0 the leftmost, y to the right of the driving
+    direction, so a position y [m] of the road (lane k's centre at k lane widths) is at
+    (lanes - 1) lane widths - y, a heading h at -h."""
+    env = gym.make(
+        hmdp_gym.ENV_ID, config={"scenario": "random", "traffic_settings": [setting], "low_level": "ideal"}
+    )
     _, info = env.reset(seed=4)
     unwrapped = env.unwrapped
     for action in (Mode.CRUISE, Mode.QLC, Mode.QLC):
         _, _, _, _, info = env.step(int(action))
     road, width = unwrapped.road, unwrapped.config["lane_width"]
     lanes = road.network.lanes_list()
-    assert len(lanes) == 2 and all(isinstance(lane, StraightLane) for lane in lanes)
+    count = unwrapped.scenario.lanes_count
+    assert len(lanes) == count and all(isinstance(lane, StraightLane) for lane in lanes)
+    assert [lane.start[1] for lane in lanes] == pytest.approx([k * width for k in range(count)])
+    edge = (count - 1) * width
     assert road.vehicles[0] is unwrapped.vehicle
     ego = unwrapped.vehicle
-    assert ego.position == pytest.approx([info["ego"]["x"], width - info["ego"]["y"]])
+    assert ego.position == pytest.approx([info["ego"]["x"], edge - info["ego"]["y"]])
+    world = unwrapped.world
+    assert ego.heading == pytest.approx(
+        -world.direction * world.ego.state[2]
+    )  # the frame's heading on the road
     assert ego.speed == info["ego"]["speed"]
     traffic = unwrapped.world.traffic
     present = traffic.active
@@ -76,7 +89,9 @@ def test_the_road_is_highway_envs_with_the_vehicles_as_they_are_now():
     xs = np.array([v.position[0] for v in road.vehicles[1:]])
     assert np.array_equal(xs, traffic.x[present])
     ys = np.array([v.position[1] for v in road.vehicles[1:]])
-    assert np.array_equal(ys, width - traffic.lane[present] * width)
+    assert np.allclose(ys, edge - traffic.y[present], rtol=0.0, atol=1e-12)
+    headings = np.array([v.heading for v in road.vehicles[1:]])
+    assert np.array_equal(headings, -traffic.heading[present])
     env.step(int(Mode.QLC))
     assert unwrapped.vehicle.position[0] > ego.position[0] - 1e-9  # synced again when read
 

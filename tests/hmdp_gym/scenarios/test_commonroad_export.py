@@ -56,11 +56,7 @@ def test_an_episode_is_read_back_with_every_trajectory_and_drawn(tmp_path):
     for name, steps in recording.vehicles.items():
         obstacle = scenario.obstacle_by_id(ids[name])
         k = max(steps)
-        assert np.allclose(
-            obstacle.state_at_time(k).position,
-            [steps[k][0], steps[k][1] * recording.lane_width],
-            atol=PRECISION,
-        )
+        assert np.allclose(obstacle.state_at_time(k).position, steps[k][:2], atol=PRECISION)
         assert (obstacle.obstacle_shape.length, obstacle.obstacle_shape.width) == pytest.approx(
             recording.sizes[name]
         )
@@ -144,7 +140,7 @@ def test_a_recorded_situation_maps_lateral_positions_back_onto_its_road(tmp_path
     for vehicle in situation["vehicles"][:8]:
         if vehicle["name"] != "397":
             recording.vehicles[vehicle["name"]] = {
-                round(t / 0.1): (x, vehicle["lane"], v) for t, x, v, _ in vehicle["trajectory"]
+                round(t / 0.1): (x, y, 0.0, v) for t, x, v, y in vehicle["trajectory"]
             }
             recording.sizes[vehicle["name"]] = (vehicle["length"], vehicle["width"])
     ids = to_commonroad(recording, tmp_path / "situation.xml", recorded_from=source)
@@ -167,9 +163,7 @@ def test_a_vehicle_that_leaves_and_comes_back_is_one_obstacle_per_stay(tmp_path)
         dt=0.1, lane_width=3.8, ego_width=2.5, ego_length=5.0, scenario={"name": "custom", "reference": None}
     )
     recording.ego = [(k * 2.0, 0.0, 0.0, 20.0) for k in range(6)]
-    recording.vehicles = {
-        "A": {0: (30.0, 1, 20.0), 1: (32.0, 1, 20.0), 4: (38.0, 1, 20.0), 5: (40.0, 1, 20.0)}
-    }
+    recording.vehicles = {"A": {k: (30.0 + 2.0 * k, 3.8, 0.0, 20.0) for k in (0, 1, 4, 5)}}
     recording.sizes = {"A": (5.0, 2.5)}
     ids = to_commonroad(recording, tmp_path / "stays.xml")
     scenario, _ = _read(tmp_path / "stays.xml")
