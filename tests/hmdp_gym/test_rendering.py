@@ -217,3 +217,76 @@ def test_vehicles_are_drawn_with_their_size():
 
     car, truck = red_pixels(5.0), red_pixels(15.0)
     assert car > 0 and 2.0 < truck / car < 4.0  # three times as long, the same width
+
+
+def _mid_change_frame(lanes: int, origin: int, target: int, mover: tuple[int, int] | None):
+    """A frame at t = 1.2 s with the ego changing from ``origin`` to ``target`` and M, 30 m ahead,
+    halfway from lane ``mover[0]`` to lane ``mover[1]`` (a 2 s change begun at 0.2 s; None: no M),
+    with the road view's surface and the env."""
+    scenario = {
+        "lanes_count": lanes,
+        "ego": {"lane": origin, "target_lane": target, "x": 0.0, "speed": 20.0},
+        "vehicles": [] if mover is None else [
+            {"name": "M", "lane": mover[0], "x": 30.0, "speed": 20.0, "behavior": "profile",
+             "lane_changes": [[0.2, mover[1], 2.0]]},
+        ],
+        "duration": 10.0,
+    }  # fmt: skip
+    env = _env(scenario=scenario)
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(int(Mode.QLC))
+    frame = env.render()
+    return frame, env.unwrapped._renderer.viewer.sim_surface, env
+
+
+def _rows(image: np.ndarray, colour) -> np.ndarray:
+    return np.flatnonzero((image == colour).all(axis=-1).any(axis=1))
+
+
+def test_a_vehicle_mid_change_is_drawn_across_the_lane_marking_heading_for_its_new_lane():
+    """Four lanes, M from lane 3 (the leftmost, highway-env's 0, at the top) into lane 2: its body
+    straddles the striped line between them, its centre between the two lanes' centres, its
+    front lower than its back; in the overview too it straddles that lane line."""
+    frame, surface, env = _mid_change_frame(4, 0, 1, (3, 2))
+    width = env.unwrapped.config["lane_width"]
+    y = env.unwrapped.world.traffic.y[0]
+    env.close()
+    assert y == pytest.approx(2.5 * width)  # halfway
+    road = frame[panels.HEADER_HEIGHT : panels.HEADER_HEIGHT + panels.road_height(frame.shape[0], 4)]
+    body = (road == panels.OTHER_COLOR).all(axis=-1)
+    rows, columns = np.flatnonzero(body.any(axis=1)), np.flatnonzero(body.any(axis=0))
+    _, line = surface.pos2pix(30.0, 0.5 * width)  # the line between highway-env's lanes 0 and 1
+    _, top_centre = surface.pos2pix(30.0, 0.0)
+    _, next_centre = surface.pos2pix(30.0, width)
+    assert (road[line] == 255).all(axis=-1).sum() > 100, "the striped line is drawn on that row"
+    assert top_centre < rows.min() < line < rows.max() < next_centre
+    assert abs(0.5 * (rows.min() + rows.max()) - line) <= 2
+    back, front = body[:, columns[:5]], body[:, columns[-5:]]
+    assert np.flatnonzero(front.any(axis=1)).mean() > np.flatnonzero(back.any(axis=1)).mean() + 1
+    top = panels.HEADER_HEIGHT + panels.road_height(frame.shape[0], 4)
+    overview = frame[top : top + panels.overview_height(4)]
+    rows = _rows(overview, panels.OTHER_COLOR)
+    line = 6 + panels.LANE_PIXELS[4]  # the line below the top lane [px from the overview's top]
+    assert len(rows) and rows.min() < line < rows.max()
+
+
+@pytest.mark.parametrize("lanes, origin, target", [(2, 1, 0), (3, 1, 0), (5, 3, 2), (5, 1, 2)])
+def test_the_ego_and_its_target_lane_are_where_the_road_has_them(lanes, origin, target):
+    """Every lane's striped line is drawn and the ego, to the left or to the right, is drawn in the
+    lane highway-env has it in; the header names the change off the paper's road."""
+    frame, surface, env = _mid_change_frame(lanes, origin, target, None)
+    width = env.unwrapped.config["lane_width"]
+    ego_y = env.unwrapped.vehicle.position[1]
+    env.close()
+    road = frame[panels.HEADER_HEIGHT : panels.HEADER_HEIGHT + panels.road_height(frame.shape[0], lanes)]
+    for line in range(1, lanes):
+        _, row = surface.pos2pix(0.0, (line - 0.5) * width)
+        assert (road[row] == 255).all(axis=-1).sum() > 100, f"the line between lanes {line - 1} and {line}"
+    rows = _rows(road, panels.EGO_COLOR)
+    _, centre = surface.pos2pix(0.0, ego_y)
+    assert abs(0.5 * (rows.min() + rows.max()) - centre) <= 2
+    hw_origin, hw_target = lanes - 1 - origin, lanes - 1 - target
+    assert min(hw_origin, hw_target) * width < ego_y < max(hw_origin, hw_target) * width  # on its way
+    long, short = panels.lane_change_text(lanes, origin, target)
+    assert f"lane {origin} to lane {target}" in long and ("right" in long) == (target < origin)

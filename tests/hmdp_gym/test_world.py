@@ -10,6 +10,7 @@ from highway_env.road.lane import StraightLane
 import hmdp_gym
 from hmdp_gym.config import parse_scenario_config
 from hmdp_gym.hmdp import Mode
+from hmdp_gym.recording import RecordTrajectories
 from hmdp_gym.world import World
 
 
@@ -112,3 +113,91 @@ def test_agents_need_no_world_the_observation_does_not_change_when_the_road_is_r
         a = plain.step(int(action))[0]
         b = reading.step(int(action))[0]
         assert np.array_equal(a, b)
+
+
+def _changing_scenario(lanes: int, origin: int, target: int) -> dict:
+    """The ego changing from ``origin`` to ``target``; M, 60 m ahead, from ``target`` into
+    ``origin`` over 2 s; S keeping the lane beyond ``origin`` or ``target`` (there is always one
+    on three lanes or more)."""
+    vehicles = [
+        {"name": "M", "lane": target, "x": 60.0, "speed": 20.0, "behavior": "profile",
+         "lane_changes": [[0.0, origin, 2.0]]},
+    ]  # fmt: skip
+    spare = [k for k in range(lanes) if k not in (origin, target)]
+    if spare:
+        vehicles.append({"name": "S", "lane": spare[0], "x": -30.0, "speed": 20.0, "behavior": "profile"})
+    return {
+        "lanes_count": lanes,
+        "ego": {"lane": origin, "target_lane": target, "x": 0.0, "speed": 20.0},
+        "vehicles": vehicles,
+        "duration": 10.0,
+    }
+
+
+LANE_CHANGES = [(n, n - 2, n - 1) for n in range(2, 6)] + [(n, 1, 0) for n in range(2, 6)] + [(4, 2, 1)]
+
+
+@pytest.mark.parametrize("lanes, origin, target", LANE_CHANGES)
+def test_the_road_maps_every_lane_and_lateral_position_to_highway_envs(lanes, origin, target):
+    """Our lane k is highway-env's lane N - 1 - k; a vehicle mid-change lies between the two lanes'
+    centres, its heading mirrored; the ego's change, to the left or to the right, ends in
+    highway-env's lane N - 1 - target."""
+    env = _env(scenario=_changing_scenario(lanes, origin, target))
+    env.reset(seed=0)
+    unwrapped, width = env.unwrapped, env.unwrapped.config["lane_width"]
+    road = unwrapped.road
+    assert [lane.start[1] for lane in road.network.lanes_list()] == pytest.approx(
+        [k * width for k in range(lanes)]
+    )
+    assert road.network.get_closest_lane_index(unwrapped.vehicle.position)[2] == lanes - 1 - origin
+    for vehicle, lane in zip(road.vehicles[1:], unwrapped.world.traffic.lane.tolist(), strict=True):
+        assert road.network.get_closest_lane_index(vehicle.position)[2] == lanes - 1 - lane
+    for _ in range(2):  # 0.8 s: M is 40 % through its change
+        env.step(int(Mode.QLC))
+    road = unwrapped.road
+    mover = road.vehicles[1]
+    traffic = unwrapped.world.traffic
+    assert mover.position[1] == pytest.approx((lanes - 1) * width - traffic.y[0])
+    ends = sorted([(lanes - 1 - origin) * width, (lanes - 1 - target) * width])
+    assert ends[0] + 0.2 * width < mover.position[1] < ends[1] - 0.2 * width
+    direction = 1 if target > origin else -1
+    assert mover.heading == -traffic.heading[0] and np.sign(mover.heading) == direction  # M heads to origin
+    for _ in range(10):
+        env.step(int(Mode.QLC))
+    ego = unwrapped.road.vehicles[0]
+    assert ego is unwrapped.vehicle
+    assert road.network.get_closest_lane_index(ego.position)[2] == lanes - 1 - target
+    assert ego.position[1] == pytest.approx((lanes - 1 - target) * width, abs=0.05)
+
+
+@pytest.mark.parametrize("lanes, origin, target", [(4, 2, 1), (3, 0, 1)])
+def test_the_recording_holds_the_lateral_positions_and_headings_of_the_traffic(lanes, origin, target):
+    """After every decision the recording's last step is the world's now, in road coordinates:
+    each vehicle's y and heading as the traffic has them, the ego's frame turned onto the road."""
+    env = RecordTrajectories(_env(scenario=_changing_scenario(lanes, origin, target)))
+    env.reset(seed=0)
+    world, recording = env.unwrapped.world, env.recording
+    assert (recording.lanes_count, recording.origin_lane, recording.target_lane) == (lanes, origin, target)
+    changed = False
+    for _ in range(8):
+        env.step(int(Mode.QLC))
+        k = recording.steps - 1
+        assert k == round(world.time / recording.dt)
+        traffic = world.traffic
+        for i in traffic.active.tolist():
+            x, y, heading, speed = recording.vehicles[traffic.names[i]][k]
+            assert (x, y, heading, speed) == (
+                traffic.x[i],
+                traffic.y[i],
+                traffic.heading[i],
+                traffic.speed[i],
+            )
+            changed |= heading != 0.0
+        x, lat, heading, speed = world.ego.state.tolist()
+        assert recording.ego[k] == pytest.approx(
+            (x, world.road_lateral(lat), world.direction * heading, speed)
+        )
+    ys = [step[1] for step in recording.vehicles["M"].values()]
+    width = env.unwrapped.config["lane_width"]
+    assert changed and ys[0] == pytest.approx(target * width) and ys[-1] == pytest.approx(origin * width)
+    assert recording.ego[-1][1] == pytest.approx(target * width, abs=0.3)  # the ego nearly in its target lane

@@ -203,3 +203,49 @@ def test_export_into_a_file_is_refused_before_any_episode(tmp_path, capsys):
             ]
         )
     assert error.value.code == 2 and "--export-commonroad: cannot write to" in capsys.readouterr().err
+
+
+def test_an_exported_episode_imported_again_keeps_the_scripted_lane_changes(tmp_path):
+    """Four lanes, A from lane 3 into lane 2 over 4 s from 1 s, B from lane 0 into lane 1 over 3 s
+    from 1.5 s (both cross their lane line at 3 s): the importer finds both changes in the file,
+    crossing when they did, and replays each in the other's situation along its recorded lateral
+    path, every lane where it was."""
+    scenario = {
+        "lanes_count": 4,
+        "ego": {"lane": 2, "target_lane": 1, "x": 0.0, "speed": 20.0},
+        "vehicles": [
+            {"name": "Or", "lane": 2, "x": 150.0, "speed": 0.0},
+            {"name": "A", "lane": 3, "x": 15.0, "speed": 20.0, "behavior": "profile",
+             "lane_changes": [[1.0, 2, 4.0]]},
+            {"name": "B", "lane": 0, "x": -20.0, "speed": 20.0, "behavior": "profile",
+             "lane_changes": [[1.5, 1, 3.0]]},
+        ],
+        "duration": 8.0,
+    }  # fmt: skip
+    env = RecordTrajectories(gym.make(hmdp_gym.ENV_ID, config={"scenario": scenario, "low_level": "ideal"}))
+    env.reset(seed=0)
+    for _ in range(18):
+        env.step(0)  # Cruise
+    recording = env.recording
+    path = tmp_path / "changes.xml"
+    ids = to_commonroad(recording, path)
+    written, _ = _read(path)
+    assert {lanelet.lanelet_id for lanelet in written.lanelet_network.lanelets} == {1, 2, 3, 4}
+    names = {str(obstacle_id): name for name, obstacle_id in ids.items()}
+    situations = {s["name"].rpartition("/")[2]: s for s in from_commonroad(path, report=[])}
+    changes = {"A": (3, 2), "B": (0, 1)}
+    for mover, other in (("A", "B"), ("B", "A")):
+        situation = situations[str(ids[mover])]
+        reference = situation["reference"]
+        assert (situation["ego"]["lane"], situation["ego"]["target_lane"]) == changes[mover]
+        assert reference["recording_start"] + reference["crossing"] == pytest.approx(3.0, abs=0.11)
+        replayed = {names[v["name"]]: v for v in situation["vehicles"]}
+        assert replayed[other]["lane"] == changes[other][0]
+        recorded = recording.vehicles[other]
+        path_y = [
+            (y, recorded[round((t + reference["recording_start"]) / recording.dt)][1])
+            for t, _, _, y in replayed[other]["trajectory"]
+        ]
+        imported, original = np.array(path_y).T
+        assert np.ptp(original) == pytest.approx(recording.lane_width)  # its whole change is in the situation
+        np.testing.assert_allclose(imported, original, atol=PRECISION)
