@@ -40,7 +40,8 @@ ACTION_IDS = {a.label: a.paper_id for a in Action}
 
 
 def run(agent_name: str, low_level: str) -> dict:
-    """One episode of the paper scenario; decisions, low-level trace and frames at FRAME_TIMES."""
+    """One episode of the paper scenario; decisions, low-level trace, frames at FRAME_TIMES and the
+    road (its lanes, the ego's original and target lane)."""
     config = {
         "scenario": "paper",
         "after_goal": "agent",  # the agents decide for the whole 11 s, as in the paper
@@ -61,6 +62,8 @@ def run(agent_name: str, low_level: str) -> dict:
         on_reset=lambda obs, info: frame_at(info["time"]),
         on_step=lambda step: frame_at(step.info["time"]),
     )
+    scenario = env.unwrapped.scenario
+    road = {"lanes": scenario.lanes_count, "origin": scenario.ego_lane, "target": scenario.target_lane}
     env.close()
     decisions = [
         {
@@ -72,16 +75,32 @@ def run(agent_name: str, low_level: str) -> dict:
         for step in episode.steps
     ]
     trace = [record for step in episode.steps for record in step.info["low_level"]]
-    return {"decisions": decisions, "trace": trace, "frames": frames, "metrics": episode.metrics}
+    return {
+        "decisions": decisions,
+        "trace": trace,
+        "frames": frames,
+        "metrics": episode.metrics,
+        "road": road,
+    }
+
+
+def ego_lateral(trace: list[dict], start_y: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """The ego's lateral position y [m] (road coordinates) over time [s] of a low-level trace,
+    from ``start_y`` at t = 0."""
+    t = np.concatenate([[0.0], [r["time"] for r in trace]])
+    return t, np.concatenate([[start_y], [r["ego"]["y"] for r in trace]])
 
 
 def series(trace: list[dict]) -> dict[str, np.ndarray]:
+    """The paper's series of a low-level trace: time [s], the ego's lateral position y [m], the
+    gap to Ob [m], the ego's body over the lane line, Ob's speed [m/s]."""
     t = np.array([r["time"] for r in trace])
     ego_x = np.array([r["ego"]["x"] for r in trace])
     ob_x = np.array([r["vehicles"]["Ob"]["x"] for r in trace])
+    lateral_t, lateral_y = ego_lateral(trace)
     return {
-        "t": np.concatenate([[0.0], t]),
-        "y": np.concatenate([[0.0], [r["ego"]["y"] for r in trace]]),
+        "t": lateral_t,
+        "y": lateral_y,
         "gap": ego_x - ob_x - VEHICLE_LENGTH,
         "over_line": np.array([r["ego"]["y"] + 1.25 > 1.9 for r in trace]),
         "t_gap": t,
@@ -112,14 +131,34 @@ def plot_states_actions(runs: dict, out: Path) -> None:
     plt.close(fig)
 
 
+def lateral_paths(trace: list[dict], least: float = 0.1) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """The other vehicles that move sideways by more than ``least`` [m] in a low-level trace: name
+    -> (times [s], lateral positions y [m]) while present."""
+    paths: dict[str, tuple[list, list]] = {}
+    for record in trace:
+        for name, vehicle in record["vehicles"].items():
+            times, ys = paths.setdefault(name, ([], []))
+            times.append(record["time"])
+            ys.append(vehicle["y"])
+    return {
+        name: (np.array(times), np.array(ys)) for name, (times, ys) in paths.items() if np.ptp(ys) > least
+    }
+
+
 def plot_lateral(runs: dict, file: Path, lane_width: float) -> None:
-    """The ego's lateral position under both methods, the lane line and the target lane centre."""
+    """The ego's lateral position under both methods (road coordinates: lane k's centre at k lane
+    widths), the target lane's centre, the lines between lanes and the lateral paths of the
+    vehicles that change lanes."""
+    road = next(iter(runs.values())).get("road", {"lanes": 2, "origin": 0, "target": 1})
     fig, ax = plt.subplots(figsize=(7, 3))
     for name, label in reversed(AGENTS.items()):  # HMDP-MPC drawn last, on top
-        s = series(runs[name]["trace"])
-        ax.plot(s["t"], s["y"], label=label)
-    ax.axhline(lane_width, color="k", ls=":", lw=0.8)
-    ax.axhline(lane_width / 2, color="k", ls="--", lw=0.6)
+        ax.plot(*ego_lateral(runs[name]["trace"], road["origin"] * lane_width), label=label)
+    for colour, (name, label) in enumerate(reversed(AGENTS.items())):
+        for vehicle, (t, y) in lateral_paths(runs[name]["trace"]).items():
+            ax.plot(t, y, color=f"C{colour}", ls="-.", lw=0.9, label=f"{vehicle} changing lanes ({label})")
+    ax.axhline(road["target"] * lane_width, color="k", ls=":", lw=0.8)
+    for line in range(road["lanes"] - 1):
+        ax.axhline((line + 0.5) * lane_width, color="k", ls="--", lw=0.6)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("lateral position [m]")
     ax.set_title("Lateral position of the ego")

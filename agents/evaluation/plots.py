@@ -4,7 +4,8 @@
 * ``collision_rate.png``, ``success_rate.png``: the rate of each agent in each setting, a table
   of coloured cells with the rate and its interval written in each (readable with many agents);
 * ``min_ttc.png``, ``time_to_goal.png``: their distributions per agent, one panel per suite;
-* ``timeline.png``: the modes of every agent over one episode (the env's action numbers 0-4).
+* ``timeline.png``: the modes of every agent over one episode (the env's action numbers 0-4); in
+  an episode of recorded traffic the part past the recording's end is hatched.
 """
 
 from __future__ import annotations
@@ -264,6 +265,7 @@ def plot_timeline(plt, records: Sequence[dict], episode: str):
     ax.invert_yaxis()
     ax.set_xlabel("time [s]")
     ax.set_xlim(left=0.0)
+    recorded = _recorded_span(ax, records)
     ax.grid(axis="x", alpha=0.3)
     seed = records[0]["seed"] if records else "?"
     ax.set_title(f"Modes over episode {episode} (seed {seed})", fontsize=10)
@@ -275,7 +277,32 @@ def plot_timeline(plt, records: Sequence[dict], episode: str):
     handles.append(
         Line2D([], [], marker="X", color="#d62728", markeredgecolor="black", linestyle="", label="collision")
     )
+    if recorded is not None:
+        handles.append(Patch(facecolor="white", edgecolor="#555555", hatch="//", label=recorded))
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), ncol=2, fontsize=8, frameon=False,
               title="mode (env action), transition", title_fontsize=8)  # fmt: skip
     fig.tight_layout()
     return fig
+
+
+def recording_end(records: Sequence[dict]) -> float | None:
+    """Where the recording of an episode's recorded traffic ends [s] (its records' ``recording_end``),
+    or None: generated traffic, or a recording that lasts the whole episode."""
+    ends = {r["recording_end"] for r in records if r.get("recording_end") is not None}
+    if not ends:
+        return None
+    end = min(ends)
+    longest = max(r["metrics"]["duration"] for r in records)
+    return end if end < longest else None
+
+
+def _recorded_span(ax, records: Sequence[dict]) -> str | None:
+    """Hatch the part of the timeline past the recording's end (its vehicles then drive as IDM
+    drivers from their last recorded state); the legend's label, or None if nothing is hatched."""
+    end = recording_end(records)
+    if end is None:
+        return None
+    longest = max(r["metrics"]["duration"] for r in records)
+    ax.axvspan(end, longest, facecolor="none", edgecolor="#555555", hatch="//", lw=0.0, zorder=0)
+    ax.axvline(end, color="#555555", lw=1.0, ls="--", zorder=2)
+    return f"past the recording (t > {end:g} s): IDM traffic"

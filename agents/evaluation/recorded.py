@@ -4,7 +4,8 @@ each agent's time to goal (``summary.md`` and ``report.html`` show this table).
 A record of recorded traffic (the ``real`` suite, CommonRoad files) carries the situation's
 ``reference``: when the recorded lane change starts (its lateral motion begins), its centre
 crosses the lane line and it ends (within a quarter lane of the target lane's centre), in seconds
-from the situation's start, or a planning problem's goal time interval.
+from the situation's start, or a planning problem's goal time interval; and its
+``recording_end``, where the recording ends [s] (past it, the vehicles drive as IDM drivers).
 """
 
 from __future__ import annotations
@@ -19,9 +20,11 @@ REFERENCE_NOTE = (
     "begins), its centre crosses the lane line, it ends (within a quarter lane of the target lane's centre), in "
     "seconds from the situation's start (– outside the recording; a planning problem gives its goal's time "
     "interval instead). An agent's cell is its time to goal [s] (centred in the target lane in Cruise), or how "
-    "its episode ended."
+    "its episode ended. The recording ends where its column says [s]: past it, its vehicles drive as IDM drivers "
+    "from their last recorded state (the timeline plot hatches that part)."
 )
 RECORDED_HEADER = "recorded lane change [s] start / crossing / end"
+RECORDING_END_HEADER = "recording ends [s]"
 
 
 def _outcome(metrics: dict) -> str:
@@ -45,13 +48,15 @@ def reference_rows(records: Sequence[dict]) -> tuple[list[str], list[list[str]]]
     agents = sorted({r["agent"] for r in records}, key=lambda a: group_order((a,), ("agent",)))
     cells: dict[tuple[str, str], dict] = {}
     for r in records:
-        cells.setdefault((r["suite"], r["setting"]), {"reference": r["reference"]})[r["agent"]] = r["metrics"]
+        situation = {"reference": r["reference"], "recording_end": r.get("recording_end")}
+        cells.setdefault((r["suite"], r["setting"]), situation)[r["agent"]] = r["metrics"]
     rows = [
         [
             f"{suite}: {setting}",
             _recorded(row["reference"]),
+            number(row["recording_end"], 1),
             *(_outcome(row[a]) if a in row else "–" for a in agents),
         ]
         for (suite, setting), row in sorted(cells.items())
     ]
-    return ["situation", RECORDED_HEADER, *agents], rows
+    return ["situation", RECORDED_HEADER, RECORDING_END_HEADER, *agents], rows

@@ -87,7 +87,8 @@ def play(
     for key in (
         "description",
         "reference",
-    ):  # what a scenario says of itself (recorded traffic: its reference)
+        "recording_end",
+    ):  # what a scenario says of itself (recorded traffic: its reference, where its recording ends)
         if isinstance(config["scenario"], dict) and key in config["scenario"]:
             record[key] = config["scenario"][key]
     if isinstance(env, RecordTrajectories):

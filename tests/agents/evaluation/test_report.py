@@ -265,7 +265,7 @@ def test_recorded_traffic_puts_the_recorded_driver_beside_each_agent(tmp_path):
         for setting in SETTINGS
     ]
     for record in records:  # every situation recorded: when the recorded driver changed lanes
-        record.update(suite="real", reference={"start": 1.0, "crossing": 2.25, "end": 3.5})
+        record.update(suite="real", reference={"start": 1.0, "crossing": 2.25, "end": 3.5}, recording_end=4.5)
         record["metrics"].update(collision_phase="during-change" if record["metrics"]["collision"] else None,
                                  collision_time=2.0 if record["metrics"]["collision"] else None)  # fmt: skip
     rows, setting_rows = summarise(records), summarise(records, by=("agent", "suite", "setting"))
@@ -275,9 +275,39 @@ def test_recorded_traffic_puts_the_recorded_driver_beside_each_agent(tmp_path):
     }  # fmt: skip
     text = write_report(tmp_path, rows, setting_rows, records, run, [], [], {}).read_text()
     assert _Page(text).tables["recorded-traffic"] == len(SETTINGS)  # a row per situation
-    row = f"<tr><td>real: {SETTINGS[0]}</td><td>1.0 / 2.2 / 3.5</td><td>4.00</td><td>collision (during-change, 2.0 s)</td></tr>"
-    assert row in text  # the recorded driver's start / crossing / end, then each agent's time to goal or fate
+    row = f"<tr><td>real: {SETTINGS[0]}</td><td>1.0 / 2.2 / 3.5</td><td>4.5</td><td>4.00</td><td>collision (during-change, 2.0 s)</td></tr>"
+    assert (
+        row in text
+    )  # the recorded driver's start / crossing / end, the recording's end, each agent's time to goal or fate
     for record in records:
         del record["reference"]
     text = write_report(tmp_path, rows, setting_rows, records, run, [], [], {}).read_text()
     assert "recorded-traffic" not in _Page(text).tables  # without recorded traffic, no such table
+
+
+def test_the_timeline_of_recorded_traffic_hatches_what_lies_past_the_recording():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from agents.evaluation import plots
+
+    records = [_record(agent, SETTINGS[0], 0, collision=False) for agent in ("rule-based", "dqn")]
+    assert plots.recording_end(records) is None  # generated traffic: nothing hatched
+    plain = plots.plot_timeline(plt, records, "x")
+    for record in records:
+        record.update(suite="real", recording_end=3.0)  # episodes of 5 s
+    fig = plots.plot_timeline(plt, records, "x")
+    ax = fig.axes[0]
+    hatched = [p for p in ax.patches if p.get_hatch() == "//"]
+    assert len(hatched) == 1
+    span = hatched[0].get_bbox()  # in data coordinates along x
+    assert (span.x0, span.x1) == pytest.approx((3.0, 5.0))
+    legend = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert legend[-1] == "past the recording (t > 3 s): IDM traffic"
+    assert len(legend) == len(plain.axes[0].get_legend().get_texts()) + 1
+    for record in records:
+        record["recording_end"] = 5.0  # a recording that lasts the episode
+    assert plots.recording_end(records) is None
+    plt.close("all")
