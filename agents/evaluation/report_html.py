@@ -44,10 +44,12 @@ PLOT_CAPTIONS = {
     "1.5 IQR; dots: outliers), one panel per suite.",
     "time_to_goal": "Distribution of the time to goal over the successful episodes, one panel per suite.",
     "timeline": "The mode (env action 0-4) each agent held over one episode, the most critical one unless "
-    "--timeline-episode chose it; markers show each transition.",
+    "--timeline-episode chose it; markers show each transition; in recorded traffic, the part past the "
+    "recording's end (its vehicles then drive as IDM drivers) is hatched.",
 }
 ROLES_AND_MODES = {
-    "ego": "the automated vehicle that changes lanes, from the right (original) lane to the left (target) lane",
+    "ego": "the automated vehicle that changes lanes, from its original lane to the target lane next to it, to "
+    "the left or to the right (the paper's road: from the right lane to the left one)",
     "Or": "the nearest vehicle ahead in the ego's original lane: the obstacle that makes it change lanes",
     "Og": "the nearest vehicle ahead in the target lane",
     "Ob": "the nearest vehicle behind in the target lane",

@@ -201,3 +201,23 @@ def test_the_recording_holds_the_lateral_positions_and_headings_of_the_traffic(l
     width = env.unwrapped.config["lane_width"]
     assert changed and ys[0] == pytest.approx(target * width) and ys[-1] == pytest.approx(origin * width)
     assert recording.ego[-1][1] == pytest.approx(target * width, abs=0.3)  # the ego nearly in its target lane
+
+
+@pytest.mark.parametrize("setting", ["4lane-dense-mobil-slow", "3lane-medium-cutin-stopped"])
+def test_the_snapshots_roles_are_the_vehicles_its_gaps_are_measured_to(setting):
+    """The frame colours the vehicle of each role: the one whose gap ``info["gaps"]`` gives, found
+    from the lanes its body overlaps (a vehicle changing lanes plays a role in either)."""
+    env = _env(scenario="random", traffic_settings=[setting])
+    env.reset(seed=3)
+    seen = set()
+    for action in [Mode.CRUISE] * 3 + [Mode.QLC] * 8:
+        env.step(int(action))
+        snapshot = env.unwrapped.snapshot()
+        for role, index in snapshot.roles.items():
+            gap = snapshot.gaps[role]
+            assert (index is None) == (gap is None), role
+            if index is not None:
+                reach = 0.5 * (snapshot.length[index] + 5.0)  # the ego's length 5 m
+                assert abs(snapshot.x[index] - snapshot.ego[0]) - reach == pytest.approx(gap)
+                seen.add(role)
+    assert seen == {"Or", "Og", "Ob"}
