@@ -458,6 +458,7 @@ def test_the_real_suite_and_commonroad_files_put_the_recorded_driver_next_to_the
     for situation in situations:
         record = next(r for r in records if r["setting"] == situation["name"] and r["suite"] == "real")
         assert record["reference"] == situation["reference"]
+        assert record["recording_end"] == situation["recording_end"]
         reference = situation["reference"]
         recorded = (
             "goal {:.1f}–{:.1f}".format(*reference["goal_time"])
