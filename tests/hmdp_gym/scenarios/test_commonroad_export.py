@@ -56,11 +56,7 @@ def test_an_episode_is_read_back_with_every_trajectory_and_drawn(tmp_path):
     for name, steps in recording.vehicles.items():
         obstacle = scenario.obstacle_by_id(ids[name])
         k = max(steps)
-        assert np.allclose(
-            obstacle.state_at_time(k).position,
-            [steps[k][0], steps[k][1] * recording.lane_width],
-            atol=PRECISION,
-        )
+        assert np.allclose(obstacle.state_at_time(k).position, steps[k][:2], atol=PRECISION)
         assert (obstacle.obstacle_shape.length, obstacle.obstacle_shape.width) == pytest.approx(
             recording.sizes[name]
         )
@@ -144,7 +140,7 @@ def test_a_recorded_situation_maps_lateral_positions_back_onto_its_road(tmp_path
     for vehicle in situation["vehicles"][:8]:
         if vehicle["name"] != "397":
             recording.vehicles[vehicle["name"]] = {
-                round(t / 0.1): (x, vehicle["lane"], v) for t, x, v, _ in vehicle["trajectory"]
+                round(t / 0.1): (x, y, 0.0, v) for t, x, v, y in vehicle["trajectory"]
             }
             recording.sizes[vehicle["name"]] = (vehicle["length"], vehicle["width"])
     ids = to_commonroad(recording, tmp_path / "situation.xml", recorded_from=source)
@@ -167,9 +163,7 @@ def test_a_vehicle_that_leaves_and_comes_back_is_one_obstacle_per_stay(tmp_path)
         dt=0.1, lane_width=3.8, ego_width=2.5, ego_length=5.0, scenario={"name": "custom", "reference": None}
     )
     recording.ego = [(k * 2.0, 0.0, 0.0, 20.0) for k in range(6)]
-    recording.vehicles = {
-        "A": {0: (30.0, 1, 20.0), 1: (32.0, 1, 20.0), 4: (38.0, 1, 20.0), 5: (40.0, 1, 20.0)}
-    }
+    recording.vehicles = {"A": {k: (30.0 + 2.0 * k, 3.8, 0.0, 20.0) for k in (0, 1, 4, 5)}}
     recording.sizes = {"A": (5.0, 2.5)}
     ids = to_commonroad(recording, tmp_path / "stays.xml")
     scenario, _ = _read(tmp_path / "stays.xml")
@@ -209,3 +203,49 @@ def test_export_into_a_file_is_refused_before_any_episode(tmp_path, capsys):
             ]
         )
     assert error.value.code == 2 and "--export-commonroad: cannot write to" in capsys.readouterr().err
+
+
+def test_an_exported_episode_imported_again_keeps_the_scripted_lane_changes(tmp_path):
+    """Four lanes, A from lane 3 into lane 2 over 4 s from 1 s, B from lane 0 into lane 1 over 3 s
+    from 1.5 s (both cross their lane line at 3 s): the importer finds both changes in the file,
+    crossing when they did, and replays each in the other's situation along its recorded lateral
+    path, every lane where it was."""
+    scenario = {
+        "lanes_count": 4,
+        "ego": {"lane": 2, "target_lane": 1, "x": 0.0, "speed": 20.0},
+        "vehicles": [
+            {"name": "Or", "lane": 2, "x": 150.0, "speed": 0.0},
+            {"name": "A", "lane": 3, "x": 15.0, "speed": 20.0, "behavior": "profile",
+             "lane_changes": [[1.0, 2, 4.0]]},
+            {"name": "B", "lane": 0, "x": -20.0, "speed": 20.0, "behavior": "profile",
+             "lane_changes": [[1.5, 1, 3.0]]},
+        ],
+        "duration": 8.0,
+    }  # fmt: skip
+    env = RecordTrajectories(gym.make(hmdp_gym.ENV_ID, config={"scenario": scenario, "low_level": "ideal"}))
+    env.reset(seed=0)
+    for _ in range(18):
+        env.step(0)  # Cruise
+    recording = env.recording
+    path = tmp_path / "changes.xml"
+    ids = to_commonroad(recording, path)
+    written, _ = _read(path)
+    assert {lanelet.lanelet_id for lanelet in written.lanelet_network.lanelets} == {1, 2, 3, 4}
+    names = {str(obstacle_id): name for name, obstacle_id in ids.items()}
+    situations = {s["name"].rpartition("/")[2]: s for s in from_commonroad(path, report=[])}
+    changes = {"A": (3, 2), "B": (0, 1)}
+    for mover, other in (("A", "B"), ("B", "A")):
+        situation = situations[str(ids[mover])]
+        reference = situation["reference"]
+        assert (situation["ego"]["lane"], situation["ego"]["target_lane"]) == changes[mover]
+        assert reference["recording_start"] + reference["crossing"] == pytest.approx(3.0, abs=0.11)
+        replayed = {names[v["name"]]: v for v in situation["vehicles"]}
+        assert replayed[other]["lane"] == changes[other][0]
+        recorded = recording.vehicles[other]
+        path_y = [
+            (y, recorded[round((t + reference["recording_start"]) / recording.dt)][1])
+            for t, _, _, y in replayed[other]["trajectory"]
+        ]
+        imported, original = np.array(path_y).T
+        assert np.ptp(original) == pytest.approx(recording.lane_width)  # its whole change is in the situation
+        np.testing.assert_allclose(imported, original, atol=PRECISION)
