@@ -4,9 +4,10 @@ A lane change moves a vehicle's centre from where it is to the target lane's cen
 quintic path of :mod:`hmdp_gym.lateral` (the ego's own), over ``duration`` scaled by the distance
 left, as the ego's Return is. MOBIL drivers (:mod:`hmdp_gym.mobil`) consider a change every
 :data:`~hmdp_gym.mobil.DECISION_PERIOD` while they keep a lane and move, into the lane to their
-right, then the one to their left (the later accepted wins, as highway-env's
-``change_lane_policy``), and abort one when another vehicle heads for the same lane within their
-desired gap ahead. Compiled (numba, cached).
+left, then the one to their right (the later accepted wins, as in highway-env's
+``change_lane_policy``, whose side lanes come in the order of its lane numbers, 0 the leftmost),
+and abort one when another vehicle heads for the same lane within their desired gap ahead.
+Compiled (numba, cached).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from numba import njit
 
 from hmdp_gym.constants import COMPLETE_TOLERANCE
 from hmdp_gym.idm import BRAKE_LIMIT, desired_gap, idm_acceleration
-from hmdp_gym.lateral import lateral_position, manoeuvre_duration, manoeuvre_time
+from hmdp_gym.lateral import lateral_position, lateral_speed, manoeuvre_duration, manoeuvre_time
 from hmdp_gym.mobil import DECISION_PERIOD, MIN_SPEED_TO_CHANGE, mobil_accepts
 from hmdp_gym.traffic_kernels import EGO, NO_LANE, NOBODY, follower_in_lane, leader_in_lane
 
@@ -91,6 +92,18 @@ def advance_lateral(manoeuvres, t1, y) -> None:
 
 
 @njit(cache=True)
+def path_rates(manoeuvres, t, rate) -> None:
+    """The lateral speed at time t [s] of every lane change in progress, as its quintic path gives
+    it, into ``rate`` [m/s] (the other vehicles' entries are left as they are)."""
+    for i in range(rate.shape[0]):
+        if manoeuvres.target_lane[i] != NO_LANE:
+            elapsed = manoeuvre_time(t, manoeuvres.start_time[i])
+            rate[i] = lateral_speed(
+                manoeuvres.start_y[i], manoeuvres.target_y[i], elapsed, manoeuvres.duration[i]
+            )
+
+
+@njit(cache=True)
 def _predicted(j, leader, bodies, ego, drivers, gap_to_leader):
     """IDM acceleration of vehicle j (or the ego) behind ``leader`` at ``gap_to_leader`` [m/s²];
     0 without a vehicle j (MOBIL's convention)."""
@@ -130,7 +143,7 @@ def mobil_choice(k, mobil, drivers, bodies, slots, ego, road) -> int:
         old_behind, own_ahead, bodies, ego, drivers, _gap(old_behind, own_ahead, bodies, ego)
     )
     chosen = NO_LANE
-    for candidate in (own - 1, own + 1):
+    for candidate in (own + 1, own - 1):  # left, then right: a driver that gains on both goes right
         if candidate < 0 or candidate >= road.lanes:
             continue
         new_ahead, new_gap, _ = leader_in_lane(i, candidate, bodies, slots, ego, road)

@@ -166,8 +166,13 @@ class Traffic:
 
     @property
     def heading(self) -> np.ndarray:
-        """Each vehicle's heading as its path gives it [rad] (positive towards the left)."""
-        return np.array([atan2(vy, max(v, 1e-6)) for vy, v in zip(self.lateral_speed.tolist(), self.speed.tolist(), strict=True)])  # fmt: skip
+        """Each vehicle's heading as its path gives it [rad] (positive towards the left): a lane
+        change's quintic path at this instant (as the ego's heading is its reference's), a
+        recording's path over the last step, straight ahead otherwise."""
+        rate = np.zeros(self.n)
+        rate[self.replay.index] = self.lateral_speed[self.replay.index]
+        lane_changes.path_rates(self.manoeuvres, self.time, rate)
+        return np.array([atan2(vy, max(v, 1e-6)) for vy, v in zip(rate.tolist(), self.speed.tolist(), strict=True)])  # fmt: skip
 
     # ------------------------------------------------------------------ the step
     def step(self, dt: float, ego: EgoPose | None = None) -> None:
