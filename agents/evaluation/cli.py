@@ -93,7 +93,9 @@ def _what_to_run(parser: argparse.ArgumentParser) -> None:
         metavar="NAME",
         help="a subset of the settings of the chosen suites (default: all): random traffic settings "
         "<density>-<surge>-<obstacle> with density sparse|medium|dense, surge calm|moderate|sudden, obstacle "
-        f"stopped|slow (e.g. dense-sudden-stopped), adversarial kinds {', '.join(adversarial_kinds())}; "
+        "stopped|slow (e.g. dense-sudden-stopped) and on more lanes <lanes>-<density>-<traffic>-<obstacle> "
+        "(e.g. 3lane-dense-mobil-stopped, 4lane-medium-cutin-slow), adversarial kinds "
+        f"{', '.join(adversarial_kinds())}; "
         "--list describes each",
     )
     group.add_argument(

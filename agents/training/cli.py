@@ -93,7 +93,8 @@ def _env_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="NAME",
         help="random traffic settings <density>-<surge>-<obstacle>: density sparse|medium|dense, surge "
-        "calm|moderate|sudden, obstacle stopped|slow, e.g. dense-sudden-stopped (default: all 18; see --list)",
+        "calm|moderate|sudden, obstacle stopped|slow, e.g. dense-sudden-stopped, and on three and four lanes "
+        "e.g. 3lane-dense-mobil-stopped (default: all 26; hmdp-benchmark --list describes each)",
     )
     group.add_argument(
         "--low-level", choices=LOW_LEVELS, default=None, help='the env\'s low level (default "mpc")'

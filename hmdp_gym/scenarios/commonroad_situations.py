@@ -38,6 +38,7 @@ from hmdp_gym.scenarios.vehicle_schema import SchemaError
 LEAD_TIME = 2.0  # the ego starts this long before the recorded lane change begins [s]
 HORIZON = 10.0  # a situation lasts at least this long from the ego's start [s]
 END_MARGIN = 10.0  # a lane that ends this much before the ego's lane ends before the road [m]
+SAME_POSITION = 0.01  # a track this close (in x and y) to a planning problem's start is its ego [m]
 
 
 @dataclass(frozen=True)
@@ -118,8 +119,25 @@ class Recording:
         arc = project_points(self.lanes.centres[lane], position)[0][0]
         ego = {"x": float(arc), "speed": _speed(state.velocity)}
         return self._situation(
-            str(problem.planning_problem_id), who, ego, lane, near[0], start, None, reference
+            str(problem.planning_problem_id),
+            who,
+            ego,
+            lane,
+            near[0],
+            start,
+            self._own(start, position[0]),
+            reference,
         )
+
+    def _own(self, step: int, position: np.ndarray) -> Track | None:
+        """The track recorded at the planning problem's initial state (an exported episode's ego is
+        both), which is the ego, not traffic; None if no track is there."""
+        for track in self.tracks:
+            if step in track.steps:
+                k = track.steps.index(step)
+                if float(np.abs(track.positions[k] - position).max()) < SAME_POSITION:
+                    return track
+        return None
 
     def _goal_lanes(self, problem) -> list[int]:
         """The lanes that hold a goal state's position (each shape's centre) or goal lanelets."""

@@ -99,7 +99,7 @@ def test_our_rss_seconds_follow_from_crimes_headway(tmp_path):
             gap = headway.compute(ids["L"], k, verbose=False)
             x_ego, x_leader = recording.ego[k][0], recording.vehicles["L"][k][0]
             assert gap == pytest.approx(x_leader - x_ego - 5.0, abs=1e-3)
-            unsafe += gap < float(rss_safe_distance(recording.ego[k][3], recording.vehicles["L"][k][2]))
+            unsafe += gap < float(rss_safe_distance(recording.ego[k][3], recording.vehicles["L"][k][3]))
     assert 0.0 < metrics["rss_seconds"] < 4.0  # it crosses the safe distance during the episode
     assert metrics["rss_seconds"] == pytest.approx(unsafe * recording.dt, abs=1e-9)
 

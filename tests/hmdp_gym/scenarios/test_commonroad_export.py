@@ -229,7 +229,7 @@ def test_an_exported_episode_imported_again_keeps_the_scripted_lane_changes(tmp_
     recording = env.recording
     path = tmp_path / "changes.xml"
     ids = to_commonroad(recording, path)
-    written, _ = _read(path)
+    written, problems = _read(path)
     assert {lanelet.lanelet_id for lanelet in written.lanelet_network.lanelets} == {1, 2, 3, 4}
     names = {str(obstacle_id): name for name, obstacle_id in ids.items()}
     situations = {s["name"].rpartition("/")[2]: s for s in from_commonroad(path, report=[])}
@@ -249,3 +249,9 @@ def test_an_exported_episode_imported_again_keeps_the_scripted_lane_changes(tmp_
         imported, original = np.array(path_y).T
         assert np.ptp(original) == pytest.approx(recording.lane_width)  # its whole change is in the situation
         np.testing.assert_allclose(imported, original, atol=PRECISION)
+    # The planning problem is the ego's own lane change, its recorded ego not in its traffic.
+    (problem_id,) = problems.planning_problem_dict
+    own = situations[str(problem_id)]
+    assert (own["ego"]["lane"], own["ego"]["target_lane"]) == (2, 1)
+    assert str(ids["ego"]) not in {v["name"] for v in own["vehicles"]}
+    assert {names[v["name"]] for v in own["vehicles"]} >= {"A", "B", "Or"}
