@@ -230,23 +230,7 @@ def train(
     config["segments"].append(segment)
     config["status"] = "running"
     write_json(out / "config.json", config)
-    validation = ValidationCallback(
-        algo,
-        run["env_overrides"],
-        out,
-        run["eval_freq"],
-        run["eval_episodes"],
-        history,
-        on_validation,
-        bool(run.get("shield")),
-    )
-    checkpoints = CheckpointCallback(
-        run["checkpoint_freq"],
-        out / "checkpoints",
-        prefix,
-        run["keep_checkpoints"],
-        replay_buffer=algo == "dqn",
-    )
+    validation, checkpoints = _callbacks(run, out, history, on_validation)
     wall_start = time.perf_counter()
     with _unchecked_distributions():
         if run["timesteps"] > start_steps:
@@ -280,6 +264,31 @@ def train(
         f"{learn_s:.0f} s ({segment['env_steps_per_s']} env steps/s); best validation {history.get('best')}"
     )
     return config
+
+
+def _callbacks(
+    run: dict, out: Path, history: dict, on_validation: Callable[[dict], bool] | None
+) -> tuple[ValidationCallback, CheckpointCallback]:
+    """The run's validation (with its history so far) and checkpoint callbacks."""
+    algo = run["algo"]
+    validation = ValidationCallback(
+        algo,
+        run["env_overrides"],
+        out,
+        run["eval_freq"],
+        run["eval_episodes"],
+        history,
+        on_validation,
+        bool(run.get("shield")),
+    )
+    checkpoints = CheckpointCallback(
+        run["checkpoint_freq"],
+        out / "checkpoints",
+        algo.replace("-", "_"),
+        run["keep_checkpoints"],
+        replay_buffer=algo == "dqn",
+    )
+    return validation, checkpoints
 
 
 def _finish(run: dict, out: Path, model, validation: ValidationCallback, history: dict) -> None:
