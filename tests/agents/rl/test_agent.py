@@ -26,6 +26,7 @@ from agents.rl.observation import (  # noqa: E402
     mask_from_observation,
 )
 from hmdp_gym import observation  # noqa: E402
+from hmdp_gym.scenarios.multilane import multilane_settings  # noqa: E402
 
 
 def _actions(agent, env, seed: int) -> list[int]:
@@ -62,6 +63,18 @@ def test_shipped_maskable_ppo_never_emits_a_masked_action(env):
             assert info["action_mask"][action]
             obs, _, terminated, truncated, info = env.step(action)
             done = terminated or truncated
+
+
+@pytest.mark.parametrize("name", ["maskable-ppo", "maskable-ppo-shielded"])
+def test_shipped_maskable_models_keep_the_mask_on_three_and_four_lanes(name):
+    """Trained on two lanes, they read their own features of the wider observation (lateral speeds,
+    widths and the lanes around the ego are new) and still act within the HMDP's mask there."""
+    for index, setting in enumerate(multilane_settings()):
+        env = gym.make(hmdp_gym.ENV_ID, config={"scenario": "random", "traffic_settings": [setting]})
+        agent = make_agent(name, env)
+        episode = run_episode(env, agent, seed=index)
+        env.close()
+        assert episode.masked_requests == 0 and episode.invalid_requests == 0, setting
 
 
 @pytest.mark.parametrize("name", MODEL_AGENTS)
