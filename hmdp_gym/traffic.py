@@ -172,7 +172,10 @@ class Traffic:
         rate = np.zeros(self.n)
         rate[self.replay.index] = self.lateral_speed[self.replay.index]
         lane_changes.path_rates(self.manoeuvres, self.time, rate)
-        return np.array([atan2(vy, max(v, 1e-6)) for vy, v in zip(rate.tolist(), self.speed.tolist(), strict=True)])  # fmt: skip
+        heading = np.zeros(self.n)
+        for i in np.flatnonzero(rate).tolist():  # straight ahead (0) unless moving sideways
+            heading[i] = atan2(float(rate[i]), max(float(self.speed[i]), 1e-6))
+        return heading
 
     # ------------------------------------------------------------------ the step
     def step(self, dt: float, ego: EgoPose | None = None) -> None:
