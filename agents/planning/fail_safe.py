@@ -46,6 +46,7 @@ def ending_from_config(config: dict) -> Ending:
         de=float(config["de"]),
         emergency=float(config.get("emergency_deceleration", config["de"])),
         emergency_braking=bool(config.get("emergency_braking", False)),
+        low_level=str(config.get("low_level", "mpc")),
     )
 
 
@@ -77,8 +78,14 @@ class FailSafeCheck:
         self, p: ModelParameters, ending: Ending, assumptions: SafetyAssumptions, periods: int
     ) -> None:
         self.p, self.ending, self.assumptions, self.periods = p, ending, assumptions, periods
-        self.strict_margin = 2.0 * assumptions.margin  # to begin a lane change (hysteresis)
-        self.driver = low_level_model(p, ending)
+        s, mpc = assumptions, ending.low_level == "mpc"
+        # the MPC's tracking errors widen the ego: lengthwise on every margin, sideways on its body
+        self.tracking_lateral = s.tracking_lateral if mpc else 0.0
+        self.tracking_longitudinal = s.tracking_longitudinal if mpc else 0.0
+        self.margin = s.margin + self.tracking_longitudinal
+        self.strict_margin = 2.0 * s.margin + self.tracking_longitudinal  # to begin a lane change
+        self.rest_gap = max(self.margin, s.ellipse_gap) if mpc else self.margin
+        self.driver = low_level_model(p, ending, self.tracking_lateral)
         self.worst: WorstCase | None = None
         self.inputs: FailSafeInputs | None = None
 
@@ -106,9 +113,9 @@ class FailSafeCheck:
         p, s, ending = self.p, self.assumptions, self.ending
         self.worst = WorstCase(scene, p, self.grid_steps(scene), s)
         check = CheckParameters(
-            margin=float(s.margin),
+            margin=float(self.margin),
             strict_margin=float(self.strict_margin),
-            beside=p.vehicle_width + s.lateral_margin,
+            beside=p.vehicle_width + s.lateral_margin + self.tracking_lateral,
             lane_width=p.lane_width,
             vehicle_width=p.vehicle_width,
             after_goal=int(AfterGoal[ending.after_goal.upper()]),
@@ -116,6 +123,8 @@ class FailSafeCheck:
             substeps=p.substeps,
             grid_steps=self.worst.steps,
             t_qlc=p.t_qlc,
+            tracking_lateral=float(self.tracking_lateral),
+            rest_gap=float(self.rest_gap),
         )
         self.inputs = FailSafeInputs(self.worst.tables(), check, self.driver)
 

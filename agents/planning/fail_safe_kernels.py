@@ -46,6 +46,23 @@ class CheckParameters(NamedTuple):
     """The grid's length K [T_l steps]."""
     t_qlc: float
     """Duration of a full lane change [s]."""
+    tracking_lateral: float
+    """The low level's lateral tracking error bound [m]: the body enters a lane this late."""
+    rest_gap: float
+    """Bumper gap kept to a vehicle ahead of the ego at rest [m]."""
+
+
+@njit(cache=True, inline="always")
+def changing(y, check):
+    """The ego at lateral position y [m] (its reference) is between the lane centres."""
+    return min(abs(y), abs(y - check.lane_width)) > 1e-6
+
+
+@njit(cache=True, inline="always")
+def counts(j, k, moving, worst):
+    """Row j counts at grid index k: it may be in its lane by then, and the ego is ``moving``
+    sideways if it counts only then."""
+    return k >= worst.enter[j] and (moving or not worst.when_changing[j])
 
 
 @njit(cache=True, inline="always")
@@ -55,8 +72,9 @@ def clear_at(k, x, y, entry_right, entry_left, margin, worst, check):
     at which the ego entered its lane."""
     low, high, lanes, reach, rank = worst.low, worst.high, worst.lane, worst.reach, worst.rank
     right, left = abs(y) < check.beside, abs(y - check.lane_width) < check.beside
+    moving = changing(y, check)
     for j in range(len(lanes)):
-        if not (left if lanes[j] == 1 else right):
+        if not (left if lanes[j] == 1 else right) or not counts(j, k, moving, worst):
             continue
         if rank[j] >= 0:
             top = worst.reactive_high[rank[j], entry_left if lanes[j] == 1 else entry_right, k]
@@ -72,16 +90,17 @@ def still_clear(k0, x, y, entry_right, entry_left, margin, worst, check):
     """:func:`clear_at` at every grid index from k0 to the grid's end for an ego standing at (x, y)."""
     low, high, lanes, rank = worst.low, worst.high, worst.lane, worst.rank
     right, left = abs(y) < check.beside, abs(y - check.lane_width) < check.beside
+    moving = changing(y, check)
     for j in range(len(lanes)):
-        if not (left if lanes[j] == 1 else right):
+        if not (left if lanes[j] == 1 else right) or (worst.when_changing[j] and not moving):
             continue
         if rank[j] >= 0:
             top = worst.reactive_high[rank[j], entry_left if lanes[j] == 1 else entry_right]
         else:
             top = high[j]
-        distance = worst.reach[j] + margin
-        for k in range(k0, check.grid_steps + 1):
-            if max(low[j, k] - x, x - top[k]) < distance:
+        ahead, behind = worst.reach[j] + max(margin, check.rest_gap), worst.reach[j] + margin
+        for k in range(max(k0, worst.enter[j]), check.grid_steps + 1):
+            if low[j, k] - x < ahead and x - top[k] < behind:
                 return False
     return True
 
@@ -103,10 +122,10 @@ def rest_clear(x_rest, lane_rest, entry_right, entry_left, margin, worst, check)
 def _entered(y, right, left, i, check):
     """The entry indices after grid index i at lateral position y [m] (see :func:`try_fallback`)."""
     never = check.grid_steps + 1
-    half, line = 0.5 * check.vehicle_width, 0.5 * check.lane_width
-    if right == never and y - half < line:
+    half, line, e = 0.5 * check.vehicle_width, 0.5 * check.lane_width, check.tracking_lateral
+    if right == never and y + e - half < line:  # the body, lagging its reference, enters late
         right = i
-    if left == never and y + half > line:
+    if left == never and y - e + half > line:
         left = i
     return right, left
 

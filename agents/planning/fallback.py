@@ -43,13 +43,15 @@ class AfterGoal(IntEnum):
 @dataclass(frozen=True)
 class Ending:
     """The env's low level and what follows the goal: ``after_goal``, the window's length [s],
-    de and the emergency limit [m/s²], whether every mode may brake in an emergency."""
+    de and the emergency limit [m/s²], whether every mode may brake in an emergency, and the low
+    level (``"mpc"`` or ``"ideal"``)."""
 
     after_goal: str = "idm"
     window: float = 5.0
     de: float = -4.0
     emergency: float = -8.0
     emergency_braking: bool = True
+    low_level: str = "mpc"
 
 
 class LowLevelModel(NamedTuple):
@@ -74,10 +76,13 @@ class LowLevelModel(NamedTuple):
     """Longitudinal acceleration per mode [m/s²] ``(5,)``."""
     idm_max_acceleration: float
     """The post-goal window's IDM a_max [m/s²]."""
+    tracking_lateral: float
+    """The low level's lateral tracking error bound [m] (0 for the ideal low level)."""
 
 
-def low_level_model(p: ModelParameters, ending: Ending) -> LowLevelModel:
-    """The env's low level of these model parameters and this ending, as the kernels take it."""
+def low_level_model(p: ModelParameters, ending: Ending, tracking_lateral: float = 0.0) -> LowLevelModel:
+    """The env's low level of these model parameters and this ending, as the kernels take it
+    (``tracking_lateral`` [m]: its lateral tracking error bound)."""
     return LowLevelModel(
         lane_width=p.lane_width,
         vehicle_width=p.vehicle_width,
@@ -88,4 +93,5 @@ def low_level_model(p: ModelParameters, ending: Ending) -> LowLevelModel:
         emergency_braking=bool(ending.emergency_braking),
         acceleration=np.array(p.acceleration),
         idm_max_acceleration=IDM_MAX_ACCELERATION,
+        tracking_lateral=float(tracking_lateral),
     )

@@ -44,6 +44,8 @@ def _leader(k, x, right, left, worst):
     low, low_speed, lanes, reach = worst.low, worst.low_speed, worst.lane, worst.reach
     gap, speed = np.inf, 0.0
     for j in range(len(lanes)):
+        if worst.enter[j] >= 0:  # a vehicle that may enter: the low level brakes for it once there
+            continue
         looked = left if lanes[j] == 1 else right
         g = low[j, k] - x - reach[j]
         if looked and low[j, k] >= x and g < gap:
@@ -67,13 +69,32 @@ def _acceleration(h, k, in_window, v_goal, worst, driver):
         gap, speed = _leader(k, x, right, left, worst)
         acc = idm_acceleration(v, v_goal, gap, speed, driver.idm_max_acceleration, -emergency)
     if driver.emergency_braking:
-        y = lat(h, driver.lane_width)
-        half, line = 0.5 * driver.vehicle_width, 0.5 * driver.lane_width
-        in_right, in_left = y - half < line, y + half > line
-        if in_right != right or in_left != left:  # else the same leader
-            gap, speed = _leader(k, x, in_right, in_left, worst)
-        acc = emergency_acceleration(acc, v, gap, speed, driver.dt, emergency)
+        acc = _emergency(acc, h, k, right, left, gap, speed, worst, driver)
     return acc
+
+
+@njit(cache=True, inline="always")
+def _emergency(acc, h, k, right, left, gap, speed, worst, driver):
+    """The emergency rule on ``acc`` [m/s²] for the vehicle ahead in the lanes the ego's body
+    overlaps; with a lateral tracking error (the MPC low level) the body may overlap another set
+    of lanes than its reference's: the least braking of those sets (the last leader looked for:
+    ``right``, ``left``, ``gap``, ``speed``)."""
+    y0 = lat(h, driver.lane_width)
+    half, line, e = 0.5 * driver.vehicle_width, 0.5 * driver.lane_width, driver.tracking_lateral
+    result, right0, left0 = np.inf, False, False
+    for c in range(3 if e > 0.0 else 1):
+        y = y0 if c == 0 else (y0 - e if c == 1 else y0 + e)
+        in_right, in_left = y - half < line, y + half > line
+        if c > 0 and in_right == right0 and in_left == left0:
+            continue  # the set of lanes of the reference: done
+        if in_right != right or in_left != left:  # else the same leader
+            gap, speed = _leader(k, h.x, in_right, in_left, worst)
+            right, left = in_right, in_left
+        if c == 0:
+            right0, left0 = in_right, in_left
+        a = emergency_acceleration(acc, h.speed, gap, speed, driver.dt, driver.emergency_deceleration)
+        result = a if c == 0 else max(result, a)
+    return result
 
 
 @njit(cache=True, inline="always")

@@ -31,8 +31,10 @@ import numpy as np
 from numba import njit
 
 from agents.planning.abstract_model import ModelParameters
-from hmdp_gym.constants import MAX_SPEED, VEHICLE_LENGTH
+from agents.planning.lateral_entry import entering_rows
+from hmdp_gym.constants import LANE_WIDTH, MAX_SPEED, VEHICLE_LENGTH
 from hmdp_gym.observation import Scene
+from hmdp_gym.scenarios.vehicle_schema import LANE_CHANGE_DURATIONS
 from hmdp_gym.validation import finite_number
 
 
@@ -57,6 +59,12 @@ class WorstCaseTables(NamedTuple):
     never) [m], ``reactive_high[f, e, k]`` ``(F, K + 2, K + 1)``."""
     follower_rest: np.ndarray
     """Where that follower comes to rest [m] ``(F, K + 1)``."""
+    enter: np.ndarray
+    """-1 for a row whose body is in its lane now, else the first grid index at which it may be
+    (a vehicle that may change into the lane, :func:`entering_rows`) ``(n,)`` int."""
+    when_changing: np.ndarray
+    """The row counts only while the ego is changing lanes (an unseen start of a lane change,
+    see :class:`SafetyAssumptions`) ``(n,)`` bool."""
 
 
 @dataclass(frozen=True)
@@ -75,6 +83,22 @@ class SafetyAssumptions:
     :param margin: bumper gap kept to every vehicle in the worst case [m]
     :param lateral_margin: added to the ego's half width when deciding which vehicles it could touch
         [m] (its heading turns its corners outwards during a lane change)
+    :param shortest_lane_change: a vehicle's lane change lasts at least this per lane width [s]
+        (the scenario schema's shortest ``lane_change_duration``; MOBIL drivers take 3 s)
+    :param lateral_speed: fastest sideways motion of a vehicle [m/s]: the quintic path's peak
+        1.875 lane widths per ``shortest_lane_change``
+    :param sensed_lateral_speed: a vehicle sensed moving sideways faster than this towards a lane
+        has begun to change into it [m/s]
+    :param tracking_lateral: with the MPC low level, the ego's body is within this of its mode's
+        lateral reference [m] (measured: a Return begun at a QLC's peak lateral speed lags by up to
+        0.83 m at speed; the MPC's ellipses, which make it swerve, are kept clear, see
+        ``ellipse_gap``)
+    :param tracking_longitudinal: with the MPC low level, the ego's position is within this of
+        the one its commanded accelerations give, over a fallback [m] (measured: up to 1.1 m over
+        4 s, the braking build-up of a step and the speed-tracking lag)
+    :param ellipse_gap: with the MPC low level, the bumper gap kept to a vehicle ahead in the
+        ego's lane once the ego is at rest [m]: the MPC's safety ellipse (semi-axis 7 m) less the
+        two half lengths; closer, the MPC steers away from it and turns the ego's corner into it
     """
 
     surprise: float = 5.0
@@ -85,6 +109,12 @@ class SafetyAssumptions:
     surge_acceleration: float = 3.0
     margin: float = 0.5
     lateral_margin: float = 0.3
+    shortest_lane_change: float = LANE_CHANGE_DURATIONS[0]
+    lateral_speed: float = 1.875 * LANE_WIDTH / LANE_CHANGE_DURATIONS[0]
+    sensed_lateral_speed: float = 0.1
+    tracking_lateral: float = 0.85
+    tracking_longitudinal: float = 1.2
+    ellipse_gap: float = 2.0
 
     @classmethod
     def from_kwargs(cls, values: dict) -> SafetyAssumptions:
@@ -117,23 +147,28 @@ class WorstCase:
     def __init__(self, scene: Scene, p: ModelParameters, steps: int, assumptions: SafetyAssumptions) -> None:
         s = assumptions
         self.p, self.assumptions, self.steps = p, s, steps
-        scene = scene.in_lanes(p.lane_width)
-        self.n = len(scene.dx)
-        self.lane = np.ascontiguousarray(scene.lanes(p.lane_width), dtype=np.int64)
-        self.reach = np.ascontiguousarray(
-            0.5 * (VEHICLE_LENGTH + scene.others_length), dtype=np.float64
-        )  # centre distance of touching bodies [m]
-        sensed = scene.others_acceleration
+        present = scene.in_lanes(p.lane_width)
+        which, lanes, first, unseen = entering_rows(scene, p.lane_width, s, p.dt)
+        m = len(present.dx)
+        self.n = m + len(which)
+        self.lane = np.ascontiguousarray(np.concatenate([present.lanes(p.lane_width), lanes]), dtype=np.int64)
+        self.enter = np.concatenate([np.full(m, -1, dtype=np.int64), first])
+        self.when_changing = np.concatenate([np.zeros(m, dtype=np.bool_), unseen])
+        dx = np.concatenate([present.dx, scene.dx[which]])
+        speed = np.concatenate([present.others_speed, scene.others_speed[which]])
+        sensed = np.concatenate([present.others_acceleration, scene.others_acceleration[which]])
+        length = np.concatenate([present.others_length, scene.others_length[which]])
+        self.reach = np.ascontiguousarray(0.5 * (VEHICLE_LENGTH + length), dtype=np.float64)  # touching [m]
         a_low = np.clip(sensed - s.surprise, -s.max_deceleration, s.max_acceleration)
         a_high = np.clip(sensed + s.surprise, -s.max_deceleration, s.max_acceleration)
-        behind = scene.dx < 0.0
+        behind = (dx < 0.0) & (self.enter < 0)  # a vehicle that enters is not trusted to react
         surging = sensed > s.surge_acceleration
         self.followers = np.flatnonzero(behind & ~surging)  # those trusted to react
         self.rank = np.full(self.n, -1, dtype=np.int64)  # index among the followers, -1 if none
         self.rank[self.followers] = np.arange(len(self.followers))
         f8 = np.float64
         self.low, self.low_speed, self.high, self.reactive_high, self.follower_rest = _bounds(
-            np.ascontiguousarray(scene.dx, dtype=f8), np.ascontiguousarray(scene.others_speed, dtype=f8),
+            np.ascontiguousarray(dx, dtype=f8), np.ascontiguousarray(speed, dtype=f8),
             np.ascontiguousarray(a_low, dtype=f8), np.ascontiguousarray(a_high, dtype=f8),
             self.followers.astype(np.int64), p.dt, steps, s.reaction_time, s.response_deceleration, MAX_SPEED,
         )  # fmt: skip
@@ -149,6 +184,8 @@ class WorstCase:
             rank=self.rank,
             reactive_high=self.reactive_high,
             follower_rest=self.follower_rest,
+            enter=self.enter,
+            when_changing=self.when_changing,
         )
 
 

@@ -152,3 +152,22 @@ def test_the_training_env_masks_with_the_shield(env):
     plain = make_env({"scenario": "adversarial"})
     plain.reset(seed=2)
     assert np.array_equal(plain.get_wrapper_attr("action_masks")(), plain.unwrapped.action_masks())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("setting", "index"), [("dense-sudden-stopped", 0), ("medium-moderate-stopped", 40)])
+def test_the_shielded_agent_s_known_collisions_under_the_mpc_low_level_are_gone(setting, index):
+    """The committed run's two collisions of ``maskable-ppo-shielded`` (random suite, seed 0): the
+    check modelled the ideal low level while the MPC lagged its lateral reference (so its
+    emergency brake watched the car beside, not the stopped one ahead) and swerved round the
+    stopped car at its safety ellipse; it now bounds the MPC's tracking errors."""
+    pytest.importorskip("sb3_contrib")
+    from agents.evaluation.runner import play
+    from agents.evaluation.tasks import EpisodeTask, episode_seed
+
+    seed = episode_seed(0, "random", setting, index)
+    task = EpisodeTask("maskable-ppo-shielded", "random", setting, index, seed, low_level="mpc")
+    _, episode, env = play(task)
+    env.close()
+    assert seed == {"dense-sudden-stopped": 2717816228}.get(setting, seed)
+    assert not episode.metrics["collision"], episode.metrics
