@@ -25,12 +25,12 @@ from agents.planning.abstract_model import (
     ModelParameters,
     parameters_from_config,
 )
-from agents.planning.ego_kernels import ego_row
+from agents.planning.ego_kernels import ego_row, lat
 from agents.planning.fail_safe_kernels import CheckParameters
 from agents.planning.fallback import AfterGoal, Ending, LowLevelModel, low_level_model
 from agents.planning.safety import SafetyAssumptions, WorstCase, WorstCaseTables
 from hmdp_gym.constants import MAX_SPEED
-from hmdp_gym.hmdp import N_MODES
+from hmdp_gym.hmdp import N_MODES, Mode
 from hmdp_gym.observation import Scene, decode
 from hmdp_gym.settings import AFTER_GOAL
 
@@ -79,13 +79,13 @@ class FailSafeCheck:
     ) -> None:
         self.p, self.ending, self.assumptions, self.periods = p, ending, assumptions, periods
         s, mpc = assumptions, ending.low_level == "mpc"
-        # the MPC's tracking errors widen the ego: lengthwise on every margin, sideways on its body
-        self.tracking_lateral = s.tracking_lateral if mpc else 0.0
-        self.tracking_longitudinal = s.tracking_longitudinal if mpc else 0.0
-        self.margin = s.margin + self.tracking_longitudinal
-        self.strict_margin = 2.0 * s.margin + self.tracking_longitudinal  # to begin a lane change
+        self.mpc = mpc
+        # the MPC's tracking errors (SafetyAssumptions): state-dependent bounds, 0 for the ideal low level
+        self.margin = s.margin
+        self.strict_margin = 2.0 * s.margin  # to begin a lane change
         self.rest_gap = max(self.margin, s.ellipse_gap) if mpc else self.margin
-        self.driver = low_level_model(p, ending, self.tracking_lateral)
+        self.peak_rate = 1.875 * p.lane_width / p.t_qlc  # a QLC's peak lateral speed [m/s]
+        self.driver = low_level_model(p, ending, s.tracking_lateral if mpc else 0.0)
         self.worst: WorstCase | None = None
         self.inputs: FailSafeInputs | None = None
 
@@ -112,10 +112,13 @@ class FailSafeCheck:
         """Bound the vehicles of this decision's observation."""
         p, s, ending = self.p, self.assumptions, self.ending
         self.worst = WorstCase(scene, p, self.grid_steps(scene), s)
+        root_reversal = self._root_reversal(scene)
+        tracked = 1.0 if self.mpc else 0.0
+        floor = s.tracking_lateral * tracked
         check = CheckParameters(
             margin=float(self.margin),
             strict_margin=float(self.strict_margin),
-            beside=p.vehicle_width + s.lateral_margin + self.tracking_lateral,
+            beside=p.vehicle_width + s.lateral_margin,
             lane_width=p.lane_width,
             vehicle_width=p.vehicle_width,
             after_goal=int(AfterGoal[ending.after_goal.upper()]),
@@ -123,10 +126,46 @@ class FailSafeCheck:
             substeps=p.substeps,
             grid_steps=self.worst.steps,
             t_qlc=p.t_qlc,
-            tracking_lateral=float(self.tracking_lateral),
             rest_gap=float(self.rest_gap),
+            dt=p.dt,
+            root_speed=float(scene.speed),
+            root_reversal=float(root_reversal),
+            lateral_floor=float(floor),
+            reversal_gain=s.tracking_reversal_gain * tracked,
+            tracking_speed=s.tracking_speed * tracked,
+            reversal_speed=s.tracking_reversal_speed * tracked,
+            longitudinal_floor=s.tracking_longitudinal * tracked,
+            longitudinal_gain=s.tracking_longitudinal_gain * tracked,
+            lane_change_longitudinal=s.tracking_lane_change * tracked,
+            reversal_longitudinal=s.tracking_reversal_longitudinal * tracked,
+            root_lateral_start=float(self._lateral_start(scene)),
+            entrant_gap=float(s.entrant_gap),
+            entrant_jam=float(s.entrant_jam),
+            entrant_headway=float(s.entrant_headway),
+            entrant_reaction=float(s.entrant_reaction),
+        )
+        self.driver = self.driver._replace(
+            tracking_lateral=float(floor + s.tracking_reversal_gain * tracked * root_reversal)
         )
         self.inputs = FailSafeInputs(self.worst.tables(), check, self.driver)
+
+    def _lateral_start(self, scene: Scene) -> float:
+        """The grid index (<= 0) at which the ego began moving into lane 1, if it is (else 1e9)."""
+        root = ego_row(scene, self.p)[0]
+        if bool(root["manoeuvring"]) and float(root["target_lat"]) > float(root["start_lat"]):
+            return -float(root["elapsed"]) / self.p.dt
+        return 1e9
+
+    def _root_reversal(self, scene: Scene) -> float:
+        """The reference lateral speed [m/s] of a reversal whose tracking error may be there now:
+        the peak's if the ego is in a Return or its body is off its reference by more than the
+        floor (the MPC low level), else 0."""
+        if not self.mpc:
+            return 0.0
+        root = ego_row(scene, self.p)[0]
+        returning = int(scene.mode) == Mode.RETURN and bool(root["manoeuvring"])
+        off = abs(float(scene.lat) - float(lat(root, self.p.lane_width))) > self.assumptions.tracking_lateral
+        return self.peak_rate if returning or off else 0.0
 
     # ------------------------------------------------------------------ the shield's question
     def safe_modes(self, obs: np.ndarray) -> tuple[np.ndarray, list[list[int]]]:

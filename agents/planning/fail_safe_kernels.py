@@ -15,7 +15,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from agents.planning.ego_kernels import EGO_STATE, allowed, complete, lat, settle, switch
+from agents.planning.ego_kernels import EGO_STATE, allowed, complete, lat, lat_at, settle, switch
 from agents.planning.fallback import LowLevelModel
 from agents.planning.fallback_kernels import FallbackRun, begin_period, drive_period, fallback_step
 from agents.planning.safety import WorstCaseTables
@@ -46,10 +46,67 @@ class CheckParameters(NamedTuple):
     """The grid's length K [T_l steps]."""
     t_qlc: float
     """Duration of a full lane change [s]."""
-    tracking_lateral: float
-    """The low level's lateral tracking error bound [m]: the body enters a lane this late."""
     rest_gap: float
     """Bumper gap kept to a vehicle ahead of the ego at rest [m]."""
+    dt: float
+    """T_l [s]."""
+    root_speed: float
+    """The ego's speed at the decision [m/s]."""
+    root_reversal: float
+    """Reference lateral speed [m/s] of a reversal whose tracking error may still be there at the
+    decision (the peak's when the ego is in a Return or off its reference), else 0."""
+    lateral_floor: float
+    """The low level's lateral tracking error without a reversal [m] (0: the ideal low level)."""
+    reversal_gain: float
+    """... grows by this per m/s of reference lateral speed at a reversal [s]."""
+    tracking_speed: float
+    """Below this speed the low level's lateral motion is not bounded: no trajectory moving
+    sideways slower is clear [m/s]."""
+    reversal_speed: float
+    """Below this speed a reversal is not bounded [m/s]."""
+    longitudinal_floor: float
+    """The low level's lengthwise error with no lateral motion, plus ``longitudinal_gain`` per m/s
+    of speed change since the decision [m] (ahead of the model when slower, behind when faster)."""
+    longitudinal_gain: float
+    """[s]"""
+    lane_change_longitudinal: float
+    """A lane change's lengthwise error at speed v is within this / v [m²/s], either way."""
+    reversal_longitudinal: float
+    """A reversal's lengthwise error [m], either way."""
+    root_lateral_start: float
+    """Grid index (<= 0) at which the ego began moving into lane 1 if it is doing so at the
+    decision, else a large number (it begins in the trajectory)."""
+    entrant_gap: float
+    """A rational entrant does not begin a lane change that brings its body within this behind
+    the ego's [m] ..."""
+    entrant_jam: float
+    """... or ahead of it within this [m] ..."""
+    entrant_headway: float
+    """... plus this times the ego's speed [s] ..."""
+    entrant_reaction: float
+    """... from this long after the ego began entering that lane [s]."""
+
+
+@njit(cache=True, inline="always")
+def tracking(speed, dv, moved, slowest, reversal, check):
+    """The low level's tracking bounds at a step: (bounded, lateral e [m], lengthwise error ahead
+    and behind [m]) for an ego at ``speed`` [m/s], ``dv`` [m/s] faster than at the decision, that
+    has ``moved`` sideways (at ``slowest`` [m/s] at least) with a reversal at reference lateral
+    speed ``reversal`` [m/s] (0: none)."""
+    ahead = check.longitudinal_floor + check.longitudinal_gain * max(-dv, 0.0)
+    behind = check.longitudinal_floor + check.longitudinal_gain * max(dv, 0.0)
+    e = check.lateral_floor + check.reversal_gain * reversal
+    if reversal > 0.0:
+        if slowest < check.reversal_speed:
+            return False, e, ahead, behind
+        extra = check.reversal_longitudinal
+    elif moved:
+        if slowest < check.tracking_speed:
+            return False, e, ahead, behind
+        extra = check.lane_change_longitudinal / max(slowest, 1e-9)
+    else:
+        extra = 0.0
+    return True, e, ahead + extra, behind + extra
 
 
 @njit(cache=True, inline="always")
@@ -59,37 +116,71 @@ def changing(y, check):
 
 
 @njit(cache=True, inline="always")
-def counts(j, k, moving, worst):
+def counts(j, k, moving, started, worst):
     """Row j counts at grid index k: it may be in its lane by then, and the ego is ``moving``
-    sideways if it counts only then."""
-    return k >= worst.enter[j] and (moving or not worst.when_changing[j])
+    sideways if it counts only then — and, an unseen start, it may have begun its change
+    (``started``, :func:`entrant_starts`)."""
+    if not worst.when_changing[j]:
+        return k >= worst.enter[j]
+    return moving and started[j] and k >= worst.enter[j]
 
 
 @njit(cache=True, inline="always")
-def clear_at(k, x, y, entry_right, entry_left, margin, worst, check):
-    """No vehicle beside the ego's body at (x, y) [m] (widened by the lateral margin) can come
-    within ``margin`` [m] of it at grid index k; a follower at its highest given the grid indices
-    at which the ego entered its lane."""
+def entrant_starts(k, started, trace, lateral_start, worst, check):
+    """Update which unseen rows may have begun their lane change by grid index k - enter (so be in
+    their lane at k): the rational entrant does not begin a change where its body would come
+    within ``entrant_gap`` of the ego's lengthwise while the ego's body is in that lane (lane 0),
+    or from ``entrant_reaction`` after the ego began moving into it (lane 1, from grid index
+    ``lateral_start``); ahead of the ego it leaves it (its new follower) MOBIL's safe gap
+    ``entrant_jam + entrant_headway · v``. ``trace``: per grid index the ego's lowest and highest
+    x [m], whether its body overlaps lane 0 and its speed [m/s] ``(4, K + 1)``."""
+    for j in range(len(started)):
+        if started[j] or not worst.when_changing[j]:
+            continue
+        s = k - worst.enter[j]
+        if s < 0:
+            continue
+        if worst.lane[j] == 0:
+            occupied = trace[2, s] > 0.5
+        else:
+            occupied = s >= lateral_start + check.entrant_reaction / check.dt
+        ahead = worst.low[j, s] - trace[1, s] - worst.reach[j]  # its bumper gap ahead of the ego
+        behind = trace[0, s] - worst.high[j, s] - worst.reach[j]
+        apart = (
+            ahead >= check.entrant_jam + check.entrant_headway * trace[3, s] or behind >= check.entrant_gap
+        )
+        started[j] = apart or not occupied
+
+
+@njit(cache=True, inline="always")
+def clear_at(k, x, y, entry_right, entry_left, margin, bounds, started, worst, check):
+    """No vehicle beside the ego's body at (x, y) [m] (widened by the lateral margin and the
+    lateral tracking bound) can come within ``margin`` [m] of it at grid index k; a follower at
+    its highest given the grid indices at which the ego entered its lane. ``bounds``: the
+    tracking bounds (lateral, lengthwise ahead, behind) [m] (:func:`tracking`)."""
     low, high, lanes, reach, rank = worst.low, worst.high, worst.lane, worst.reach, worst.rank
-    right, left = abs(y) < check.beside, abs(y - check.lane_width) < check.beside
+    e, ahead, behind = bounds
+    right, left = abs(y) < check.beside + e, abs(y - check.lane_width) < check.beside + e
     moving = changing(y, check)
     for j in range(len(lanes)):
-        if not (left if lanes[j] == 1 else right) or not counts(j, k, moving, worst):
+        if not (left if lanes[j] == 1 else right) or not counts(j, k, moving, started, worst):
             continue
         if rank[j] >= 0:
             top = worst.reactive_high[rank[j], entry_left if lanes[j] == 1 else entry_right, k]
         else:
             top = high[j, k]
-        if max(low[j, k] - x, x - top) < reach[j] + margin:
+        if max(low[j, k] - x - ahead, x - behind - top) < reach[j] + margin:
             return False
     return True
 
 
 @njit(cache=True, inline="always")
-def still_clear(k0, x, y, entry_right, entry_left, margin, worst, check):
-    """:func:`clear_at` at every grid index from k0 to the grid's end for an ego standing at (x, y)."""
+def still_clear(k0, x, y, entry_right, entry_left, margin, bounds, worst, check):
+    """:func:`clear_at` at every grid index from k0 to the grid's end for an ego standing at (x, y);
+    ahead of it the rest gap."""
     low, high, lanes, rank = worst.low, worst.high, worst.lane, worst.rank
-    right, left = abs(y) < check.beside, abs(y - check.lane_width) < check.beside
+    e, ahead, behind = bounds
+    right, left = abs(y) < check.beside + e, abs(y - check.lane_width) < check.beside + e
     moving = changing(y, check)
     for j in range(len(lanes)):
         if not (left if lanes[j] == 1 else right) or (worst.when_changing[j] and not moving):
@@ -98,16 +189,18 @@ def still_clear(k0, x, y, entry_right, entry_left, margin, worst, check):
             top = worst.reactive_high[rank[j], entry_left if lanes[j] == 1 else entry_right]
         else:
             top = high[j]
-        ahead, behind = worst.reach[j] + max(margin, check.rest_gap), worst.reach[j] + margin
+        front = worst.reach[j] + max(margin, check.rest_gap) + ahead
+        back = worst.reach[j] + margin + behind
         for k in range(max(k0, worst.enter[j]), check.grid_steps + 1):
-            if low[j, k] - x < ahead and x - top[k] < behind:
+            if low[j, k] - x < front and x - top[k] < back:
                 return False
     return True
 
 
 @njit(cache=True, inline="always")
 def rest_clear(x_rest, lane_rest, entry_right, entry_left, margin, worst, check):
-    """The followers in the lane where the ego rests (at x_rest [m]) stop (as they react) clear of it."""
+    """The followers in the lane where the ego rests (at x_rest [m], ``margin`` including the
+    tracking bound behind) stop (as they react) clear of it."""
     lanes, rank = worst.lane, worst.rank
     for j in range(len(lanes)):
         if rank[j] < 0 or lanes[j] != lane_rest:
@@ -119,15 +212,65 @@ def rest_clear(x_rest, lane_rest, entry_right, entry_left, margin, worst, check)
 
 
 @njit(cache=True, inline="always")
-def _entered(y, right, left, i, check):
-    """The entry indices after grid index i at lateral position y [m] (see :func:`try_fallback`)."""
+def _entered(y, right, left, i, e, check):
+    """The entry indices after grid index i at lateral position y [m], the body within e [m] of
+    it (see :func:`try_fallback`)."""
     never = check.grid_steps + 1
-    half, line, e = 0.5 * check.vehicle_width, 0.5 * check.lane_width, check.tracking_lateral
+    half, line = 0.5 * check.vehicle_width, 0.5 * check.lane_width
     if right == never and y + e - half < line:  # the body, lagging its reference, enters late
         right = i
     if left == never and y - e + half > line:
         left = i
     return right, left
+
+
+@njit(cache=True, inline="always")
+def _lateral_rate(h, lane_width):
+    """The reference's lateral speed of h now [m/s]."""
+    return abs(lat_at(h, h.elapsed + 1e-3, lane_width) - lat(h, lane_width)) / 1e-3
+
+
+@njit(cache=True, inline="always")
+def _moves(y_before, y, slowest, direction, reversal, speed, check):
+    """Track the lateral motion of a trajectory: from y_before to y [m] in a step at ``speed``
+    [m/s]; returns (slowest speed while moving, direction, reversal rate) (:func:`tracking`)."""
+    d = y - y_before
+    if abs(d) > 1e-9:
+        slowest = min(slowest, speed)
+        if direction * d < 0.0 and reversal == 0.0:  # a reversal of unknown rate: the peak's
+            reversal = 1.875 * check.lane_width / check.t_qlc
+        direction = 1.0 if d > 0.0 else -1.0
+    return slowest, direction, reversal
+
+
+@njit(cache=True, inline="always")
+def _record(trace, k, x, y, speed, bounds, check):
+    """The ego at grid index k into ``trace`` (:func:`entrant_starts`)."""
+    e, ahead, behind = bounds
+    trace[3, k] = speed
+    trace[0, k], trace[1, k] = x - behind, x + ahead
+    trace[2, k] = 1.0 if y - e - 0.5 * check.vehicle_width < 0.5 * check.lane_width else 0.0
+
+
+@njit(cache=True, inline="always")
+def _visit(k, x, y, speed, motion, right, left, started, trace, margin, worst, check):
+    """Track the ego's motion to grid index k (at (x, y) [m], ``speed`` [m/s]; ``motion`` = (y
+    before, slowest, direction, reversal, lateral start), :func:`_moves`) and check it there.
+    Returns (clear, motion, entries, tracking bounds)."""
+    y_before, slowest, direction, reversal, lateral_start = motion
+    slowest, direction, reversal = _moves(y_before, y, slowest, direction, reversal, speed, check)
+    if y > y_before + 1e-9 and lateral_start > k:  # it begins moving into lane 1
+        lateral_start = k - 1.0
+    bounded, e, ahead, behind = tracking(
+        speed, speed - check.root_speed, slowest < np.inf, slowest, reversal, check
+    )
+    bounds = (e, ahead, behind)
+    right, left = _entered(y, right, left, k, e, check)
+    if trace.shape[1] > 0:  # unseen starts to follow
+        _record(trace, k, x, y, speed, bounds, check)
+        entrant_starts(k, started, trace, lateral_start, worst, check)
+    ok = bounded and clear_at(k, x, y, right, left, margin, bounds, started, worst, check)
+    return ok, (y, slowest, direction, reversal, lateral_start), right, left, bounds
 
 
 @njit(cache=True)
@@ -136,21 +279,36 @@ def try_fallback(
 ):
     """Simulate a fallback (``"complete"`` with ``complete_first``, else ``"stop"``) from ``node``
     at grid index k (its history x, lat [m] ``(k,)`` before, its lat at the decision ``lat0``) and
-    check the whole trajectory; the fallback's mode per decision period into ``modes``. ``work``
-    ``(1,)`` :data:`EGO_STATE` holds the hypothesis it drives. Returns (clear, periods).
+    check the whole trajectory, the low level's tracking bounds (:func:`tracking`) as they are at
+    each step; the fallback's mode per decision period into ``modes``. ``work`` ``(1,)``
+    :data:`EGO_STATE` holds the hypothesis it drives. Returns (clear, periods).
 
     The trajectory is checked as it is driven and the run stops at the first step that is not
     clear: at grid index i a follower's path depends on the ego's entry into its lane only if
     that entry came before i, so the entries known so far decide it exactly.
     """
-    never = check.grid_steps + 1
-    right, left = _entered(lat0, never, never, 0, check)
+    never, v0, reversal = check.grid_steps + 1, check.root_speed, check.root_reversal
+    unseen = np.any(worst.when_changing)
+    trace = np.empty((4, never if unseen else 0))  # the ego's trace, for unseen starts only
+    started = np.zeros(len(worst.lane) if unseen else 0, dtype=np.bool_)
+    motion = (lat0, v0 if reversal > 0.0 else np.inf, 0.0, reversal, check.root_lateral_start)
+    bounds = tracking(v0, 0.0, reversal > 0.0, motion[1], reversal, check)[1:]
+    right, left = _entered(lat0, never, never, 0, bounds[0], check)
+    if unseen:
+        _record(trace, 0, 0.0, lat0, v0, bounds, check)
+    x_before = 0.0
     for i in range(k):
-        right, left = _entered(history_lat[i], right, left, 1 + i, check)
-        if not clear_at(1 + i, history_x[i], history_lat[i], right, left, margin, worst, check):
+        x, y = history_x[i], history_lat[i]
+        speed = (x - x_before) / check.dt  # the mean speed over the step
+        ok, motion, right, left, bounds = _visit(1 + i, x, y, speed, motion, right, left, started, trace, margin, worst, check)  # fmt: skip
+        if not ok:
             return False, 0
+        x_before = x
     work[0] = node
     g = work[0]
+    if not complete_first and g.mode == Mode.QLC and g.manoeuvring and not complete(g):
+        rate = max(motion[3], _lateral_rate(g, driver.lane_width))  # the fallback reverses it
+        motion = (motion[0], motion[1], motion[2], rate, motion[4])
     run = FallbackRun(False, -1, 0.0)
     n, lw = check.substeps, driver.lane_width
     periods, rest = 0, False
@@ -162,10 +320,10 @@ def try_fallback(
             periods += 1
             if run.done:  # the goal, and the episode ends there: nothing after it matters
                 break
-        rest, run = fallback_step(g, k + step, run, rest, worst, driver)
+        rest, run = fallback_step(g, k + step, run, rest, bounds[0], worst, driver)
         y = lat(g, lw)
-        right, left = _entered(y, right, left, k + 1 + step, check)
-        if not clear_at(k + 1 + step, g.x, y, right, left, margin, worst, check):
+        ok, motion, right, left, bounds = _visit(k + 1 + step, g.x, y, g.speed, motion, right, left, started, trace, margin, worst, check)  # fmt: skip
+        if not ok:
             return False, periods
         if run.done:
             break
@@ -174,11 +332,11 @@ def try_fallback(
                 if later % n == 0:
                     modes[periods] = Mode.BRAKING
                     periods += 1
-            if not still_clear(k + 2 + step, g.x, y, right, left, margin, worst, check):
+            if not still_clear(k + 2 + step, g.x, y, right, left, margin, bounds, worst, check):
                 return False, periods
             break
     settle(g, lw)
-    if rest and not rest_clear(g.x, g.lane, right, left, margin, worst, check):
+    if rest and not rest_clear(g.x, g.lane, right, left, margin + bounds[2], worst, check):
         return False, periods
     return True, periods
 

@@ -54,9 +54,9 @@ def _leader(k, x, right, left, worst):
 
 
 @njit(cache=True, inline="always")
-def _acceleration(h, k, in_window, v_goal, worst, driver):
+def _acceleration(h, k, in_window, v_goal, e, worst, driver):
     """The low level's acceleration of hypothesis h at grid index k [m/s²]; ``in_window``: the
-    post-goal window's IDM towards ``v_goal`` [m/s]."""
+    post-goal window's IDM towards ``v_goal`` [m/s]; ``e``: the lateral tracking bound now [m]."""
     emergency, x, v, mode = driver.emergency_deceleration, h.x, h.speed, h.mode
     acc = driver.acceleration[mode]
     right, left, gap, speed = False, False, np.inf, 0.0  # the last leader looked for: lanes, gap, speed
@@ -69,18 +69,18 @@ def _acceleration(h, k, in_window, v_goal, worst, driver):
         gap, speed = _leader(k, x, right, left, worst)
         acc = idm_acceleration(v, v_goal, gap, speed, driver.idm_max_acceleration, -emergency)
     if driver.emergency_braking:
-        acc = _emergency(acc, h, k, right, left, gap, speed, worst, driver)
+        acc = _emergency(acc, h, k, right, left, gap, speed, e, worst, driver)
     return acc
 
 
 @njit(cache=True, inline="always")
-def _emergency(acc, h, k, right, left, gap, speed, worst, driver):
+def _emergency(acc, h, k, right, left, gap, speed, e, worst, driver):
     """The emergency rule on ``acc`` [m/s²] for the vehicle ahead in the lanes the ego's body
-    overlaps; with a lateral tracking error (the MPC low level) the body may overlap another set
-    of lanes than its reference's: the least braking of those sets (the last leader looked for:
+    overlaps; with a lateral tracking error ``e`` [m] (the MPC low level) the body may overlap another
+    set of lanes than its reference's: the least braking of those sets (the last leader looked for:
     ``right``, ``left``, ``gap``, ``speed``)."""
     y0 = lat(h, driver.lane_width)
-    half, line, e = 0.5 * driver.vehicle_width, 0.5 * driver.lane_width, driver.tracking_lateral
+    half, line = 0.5 * driver.vehicle_width, 0.5 * driver.lane_width
     result, right0, left0 = np.inf, False, False
     for c in range(3 if e > 0.0 else 1):
         y = y0 if c == 0 else (y0 - e if c == 1 else y0 + e)
@@ -98,9 +98,9 @@ def _emergency(acc, h, k, right, left, gap, speed, worst, driver):
 
 
 @njit(cache=True, inline="always")
-def _step(h, k, in_window, v_goal, worst, driver):
-    """One T_l step of hypothesis h (moving)."""
-    acc = _acceleration(h, k, in_window, v_goal, worst, driver)
+def _step(h, k, in_window, v_goal, e, worst, driver):
+    """One T_l step of hypothesis h (moving), ``e`` [m] the lateral tracking bound."""
+    acc = _acceleration(h, k, in_window, v_goal, e, worst, driver)
     h.x, h.speed, _ = longitudinal_step(h.x, h.speed, acc, driver.dt)
     if h.manoeuvring:
         h.elapsed = manoeuvre_time(h.elapsed + driver.dt, 0.0)
@@ -112,7 +112,7 @@ def drive_period(h, k0, substeps, worst, driver, xs, lats):
     and lat [m] of each step into ``xs``, ``lats`` ``(substeps,)``; h is advanced (and settled) in
     place."""
     for step in range(substeps):
-        _step(h, k0 + step, False, h.speed, worst, driver)
+        _step(h, k0 + step, False, h.speed, driver.tracking_lateral, worst, driver)
         xs[step] = h.x
         lats[step] = lat(h, driver.lane_width)
     settle(h, driver.lane_width)
@@ -152,12 +152,12 @@ def begin_period(h, complete_first, after_goal, window_steps, run, driver):
 
 
 @njit(cache=True, inline="always")
-def fallback_step(h, k, run, rest, worst, driver):
-    """One T_l step of a running fallback from grid index k (``run`` as :func:`begin_period`'s);
-    returns whether h is at rest (it stays there) and the run after the step."""
+def fallback_step(h, k, run, rest, e, worst, driver):
+    """One T_l step of a running fallback from grid index k (``run`` as :func:`begin_period`'s,
+    ``e`` [m] the lateral tracking bound now); returns whether h is at rest (it stays there) and the run after the step."""
     done, window_left = run.done, run.window_left
     if not done and not rest:
-        _step(h, k, window_left > 0, run.goal_speed, worst, driver)
+        _step(h, k, window_left > 0, run.goal_speed, e, worst, driver)
     if window_left > 0:
         window_left = window_left - 1
     done = done or window_left == 0

@@ -32,10 +32,20 @@ from numba import njit
 
 from agents.planning.abstract_model import ModelParameters
 from agents.planning.lateral_entry import entering_rows
-from hmdp_gym.constants import LANE_WIDTH, MAX_SPEED, VEHICLE_LENGTH
+from hmdp_gym.constants import IDM_MAX_ACCELERATION, LANE_WIDTH, MAX_SPEED, VEHICLE_LENGTH
+from hmdp_gym.idm import JAM_DISTANCE, TIME_HEADWAY
 from hmdp_gym.observation import Scene
-from hmdp_gym.scenarios.vehicle_schema import LANE_CHANGE_DURATIONS
+from hmdp_gym.scenarios.vehicle_schema import MOBIL_DEFAULTS
 from hmdp_gym.validation import finite_number
+
+MOBIL_FACTOR = float(np.sqrt(1.0 + MOBIL_DEFAULTS["lane_change_max_braking"] / IDM_MAX_ACCELERATION))
+"""s*/s at which the IDM brakes at MOBIL's safe limit, the free-road term aside (1.29)."""
+CAR_LATERAL_ACCELERATION = 8.0
+"""A car's lateral acceleration on a dry road [m/s²] (the ego's ``max_lateral_acceleration``)."""
+QUINTIC_PEAK_ACCELERATION = 10.0 / np.sqrt(3.0)
+"""The quintic lane change's peak lateral acceleration per lane width / duration² (5.77)."""
+SHORTEST_LANE_CHANGE = float(np.sqrt(QUINTIC_PEAK_ACCELERATION * LANE_WIDTH / CAR_LATERAL_ACCELERATION))
+"""The shortest lane change a car drives on a dry road [s] (1.66 s)."""
 
 
 class WorstCaseTables(NamedTuple):
@@ -83,19 +93,46 @@ class SafetyAssumptions:
     :param margin: bumper gap kept to every vehicle in the worst case [m]
     :param lateral_margin: added to the ego's half width when deciding which vehicles it could touch
         [m] (its heading turns its corners outwards during a lane change)
-    :param shortest_lane_change: a vehicle's lane change lasts at least this per lane width [s]
-        (the scenario schema's shortest ``lane_change_duration``; MOBIL drivers take 3 s)
+    :param shortest_lane_change: a vehicle's lane change lasts at least this per lane width [s]:
+        the quintic's peak lateral acceleration 5.77·W/T² within a car's 8 m/s² on a dry road
+        (the ego's ``max_lateral_acceleration``), T = sqrt(5.77·W/8) = 1.66 s for W = 3.8 m; a
+        faster change breaks the assumption (the scenario schema allows 1 s; MOBIL drivers take 3 s)
     :param lateral_speed: fastest sideways motion of a vehicle [m/s]: the quintic path's peak
         1.875 lane widths per ``shortest_lane_change``
     :param sensed_lateral_speed: a vehicle sensed moving sideways faster than this towards a lane
         has begun to change into it [m/s]
     :param tracking_lateral: with the MPC low level, the ego's body is within this of its mode's
-        lateral reference [m] (measured: a Return begun at a QLC's peak lateral speed lags by up to
-        0.83 m at speed; the MPC's ellipses, which make it swerve, are kept clear, see
-        ``ellipse_gap``)
-    :param tracking_longitudinal: with the MPC low level, the ego's position is within this of
-        the one its commanded accelerations give, over a fallback [m] (measured: up to 1.1 m over
-        4 s, the braking build-up of a step and the speed-tracking lag)
+        lateral reference when no reversal has happened [m] (measured by
+        ``scripts/measure_tracking.py`` on an empty road: at most 0.026 m from 5 m/s to 33 m/s)
+    :param tracking_reversal_gain: ... plus this times the reference's lateral speed at a reversal
+        (a Return begun while a QLC moves sideways; the Return's quintic starts at rest, so the
+        car overshoots) [s] (measured: at most 0.459 s from 8 m/s; 1.22 m at a QLC's peak at
+        33 m/s). A reversal the check cannot date (the ego in a Return, or off its reference by
+        more than ``tracking_lateral`` at the decision; a Return within a plan) counts at the peak
+    :param tracking_speed: below this speed the MPC does not track a lane change (measured: a
+        2.4 s lane change lags 0.33 m sideways at 4 m/s, 2 m at 0.5 m/s, and the MPC speeds up, by
+        up to 31 m lengthwise): no trajectory that moves sideways slower is verified [m/s]
+    :param tracking_reversal_speed: below this speed a reversal is not bounded as stated
+        (measured: 12 m lengthwise at 5 m/s): no trajectory that reverses slower is verified [m/s]
+    :param tracking_longitudinal: with the MPC low level and no lateral motion, the ego's position
+        is within this of the one its commanded accelerations give [m], plus
+        ``tracking_longitudinal_gain`` per m/s of speed change since the decision, ahead of it when
+        slower, behind when faster (measured: 0.41 m, stops from up to 6 m/s included)
+    :param tracking_longitudinal_gain: [s] (measured: 0.0425 s, a first-order speed tracker's lag)
+    :param tracking_lane_change: a lane change at speeds of at least v adds this / v either way
+        [m²/s] (measured: 4.97 m²/s from 5 m/s; the path's excess length (5/7)·W²/(T·v) is
+        4.3 m²/s / v, the rest the MPC's speed modulation)
+    :param tracking_reversal_longitudinal: a reversal adds this either way [m] (measured: 2.2 m
+        from 8 m/s)
+    :param entrant_gap: the rational entrant (MOBIL's safety criterion, which highway-env's
+        drivers and the ``"mobil"`` traffic obey): a vehicle not seen moving sideways does not
+        begin a lane change that brings its body within this behind the ego's [m] (bodies kept
+        apart) or, ahead of it, leaves the ego (its new follower) less than ``entrant_jam`` +
+        ``entrant_headway`` times its speed: the IDM's gap at which, at equal speeds, the ego would
+        have to brake at MOBIL's 2 m/s² (s0 = 5 m, T = 1.5 s, a = 3 m/s²: 3.87 m + 1.16 s·v) —
+        while the ego's body is in that lane, or ...
+    :param entrant_reaction: ... from this long after the ego began moving into it [s] (it sees
+        the ego's lateral motion as a follower sees its entry: ``reaction_time``)
     :param ellipse_gap: with the MPC low level, the bumper gap kept to a vehicle ahead in the
         ego's lane once the ego is at rest [m]: the MPC's safety ellipse (semi-axis 7 m) less the
         two half lengths; closer, the MPC steers away from it and turns the ego's corner into it
@@ -109,12 +146,22 @@ class SafetyAssumptions:
     surge_acceleration: float = 3.0
     margin: float = 0.5
     lateral_margin: float = 0.3
-    shortest_lane_change: float = LANE_CHANGE_DURATIONS[0]
-    lateral_speed: float = 1.875 * LANE_WIDTH / LANE_CHANGE_DURATIONS[0]
+    shortest_lane_change: float = SHORTEST_LANE_CHANGE
+    lateral_speed: float = 1.875 * LANE_WIDTH / SHORTEST_LANE_CHANGE
     sensed_lateral_speed: float = 0.1
-    tracking_lateral: float = 0.85
-    tracking_longitudinal: float = 1.2
+    tracking_lateral: float = 0.03
+    tracking_reversal_gain: float = 0.46
+    tracking_speed: float = 5.0
+    tracking_reversal_speed: float = 8.0
+    tracking_longitudinal: float = 0.42
+    tracking_longitudinal_gain: float = 0.043
+    tracking_lane_change: float = 5.0
+    tracking_reversal_longitudinal: float = 2.2
     ellipse_gap: float = 2.0
+    entrant_gap: float = 2.0
+    entrant_jam: float = JAM_DISTANCE / MOBIL_FACTOR
+    entrant_headway: float = TIME_HEADWAY / MOBIL_FACTOR
+    entrant_reaction: float = 0.2
 
     @classmethod
     def from_kwargs(cls, values: dict) -> SafetyAssumptions:

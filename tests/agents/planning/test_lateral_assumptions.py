@@ -23,6 +23,11 @@ from hmdp_gym.scenarios.vehicle_schema import LANE_CHANGE_DURATIONS
 ASSUMED = SafetyAssumptions()
 
 
+def quintic_rate_shape(s: float) -> float:
+    """d²/ds² of the quintic shape 10s³ - 15s⁴ + 6s⁵."""
+    return 60.0 * s - 180.0 * s**2 + 120.0 * s**3
+
+
 def _scene(dy: float, lateral_speed: float) -> Scene:
     return Scene(
         lat=0.0, speed=25.0, acceleration=0.0, mode=0, lc_elapsed=0.0, lc_duration=0.0, lc_start_lat=0.0,
@@ -32,13 +37,20 @@ def _scene(dy: float, lateral_speed: float) -> Scene:
     )  # fmt: skip
 
 
-def test_the_lateral_bounds_come_from_the_schema_s_shortest_lane_change():
-    """The fastest sideways motion is the quintic's peak at the shortest duration; a far-lane
-    vehicle at rest sideways cannot have its body in the target lane before that path has covered
-    the gap between its body and the lane (0.29 s at 1 s per lane), nor one of the ego's two lanes
-    change lanes unseen."""
-    assert ASSUMED.shortest_lane_change == LANE_CHANGE_DURATIONS[0]
-    assert ASSUMED.lateral_speed == pytest.approx(1.875 * LANE_WIDTH / LANE_CHANGE_DURATIONS[0])
+def test_the_lateral_bounds_come_from_a_car_s_lateral_acceleration():
+    """The shortest lane change is the quintic's whose peak lateral acceleration (5.77·W/T²) is a
+    car's 8 m/s² on a dry road (the ego's ``max_lateral_acceleration``): 1.66 s per lane; the
+    fastest sideways motion is that quintic's peak; a far-lane vehicle at rest sideways cannot
+    have its body in the target lane before that path has covered the gap between its body and
+    the lane, nor one of the ego's two lanes change lanes unseen."""
+    from hmdp_gym.settings import MPC_DEFAULTS
+
+    peak = max(quintic_rate_shape(s) for s in np.linspace(0.0, 1.0, 10001))
+    assert peak == pytest.approx(10.0 / np.sqrt(3.0), rel=1e-6)
+    a_lat = float(MPC_DEFAULTS["max_lateral_acceleration"])
+    assert ASSUMED.shortest_lane_change == pytest.approx(np.sqrt(peak * LANE_WIDTH / a_lat), rel=1e-6)
+    assert ASSUMED.shortest_lane_change > LANE_CHANGE_DURATIONS[0]  # the schema's 1 s breaks it
+    assert ASSUMED.lateral_speed == pytest.approx(1.875 * LANE_WIDTH / ASSUMED.shortest_lane_change)
     gap = 0.5 * (LANE_WIDTH - VEHICLE_WIDTH)
     t_in = ASSUMED.shortest_lane_change * quintic_inverse(gap / LANE_WIDTH)
     assert quintic(t_in / ASSUMED.shortest_lane_change) == pytest.approx(gap / LANE_WIDTH, abs=1e-9)
