@@ -104,6 +104,9 @@ def measure(speed: float, horizon: int) -> dict:
         big = dv > SMALL_CHANGE
         tau = float(np.max((e[big] - floor) / dv[big])) if np.any(big) else 0.0
         longitudinal[name] = (floor, max(tau, 0.0), float(e.max()))
+        if name == "braking":  # how far the car falls behind the model, beyond the lag of speeding up
+            behind = -samples[:, 1] - max(tau, 0.0) * np.maximum(samples[:, 0], 0.0)
+            longitudinal["behind"] = (float(behind.max()), 0.0, float(behind.max()))
     c = max((err - lateral_plain) / r for r, err in reversals if r > 0.1)
     return dict(speed=speed, lateral_plain=lateral_plain, c=c, worst_lateral=max(err for _, err in reversals),
                 longitudinal=longitudinal)  # fmt: skip
@@ -129,7 +132,9 @@ def main() -> None:
     for v in SPEEDS:
         m = measure(v, horizon)
         table.append(m)
-        groups = "; ".join(f"{f:.3f} {t:.4f} {w:.3f}" for f, t, w in m["longitudinal"].values())
+        groups = "; ".join(
+            f"{f:.3f} {t:.4f} {w:.3f}" for key, (f, t, w) in m["longitudinal"].items() if key != "behind"
+        )
         print(f"{v:5.1f}  {m['lateral_plain']:20.3f}  {m['c']:5.3f}  {m['worst_lateral']:5.3f}  | {groups}")
     tracked = [m for m in table if m["speed"] >= TRACKING_SPEED]
     reversing = [m for m in table if m["speed"] >= REVERSAL_SPEED]
@@ -141,7 +146,8 @@ def main() -> None:
     )
     print(f"  tracking_reversal_gain {max(m['c'] for m in reversing):.3f} s (v >= {REVERSAL_SPEED})")
     print(f"  tracking_longitudinal {floor:.3f} m; tracking_longitudinal_gain "
-          f"{max(_gain(m, floor) for m in table):.4f} s (no lateral motion, all speeds)")  # fmt: skip
+          f"{max(_gain(m, floor) for m in table):.4f} s (no lateral motion, all speeds); behind the model "
+          f"{max(m['longitudinal']['behind'][0] for m in table):.3f} m beyond the gain's lag when faster")  # fmt: skip
     print(f"  tracking_lane_change {max(m['longitudinal']['lane change'][2] * m['speed'] for m in tracked):.2f} m²/s "
           f"(v >= {TRACKING_SPEED}); tracking_reversal_longitudinal "
           f"{max(m['longitudinal']['reversal'][2] for m in reversing):.3f} m (v >= {REVERSAL_SPEED})")  # fmt: skip

@@ -112,9 +112,9 @@ class FailSafeCheck:
         """Bound the vehicles of this decision's observation."""
         p, s, ending = self.p, self.assumptions, self.ending
         self.worst = WorstCase(scene, p, self.grid_steps(scene), s)
-        root_reversal = self._root_reversal(scene)
+        root_reversal, offset = self._root_reversal(scene)
         tracked = 1.0 if self.mpc else 0.0
-        floor = s.tracking_lateral * tracked
+        floor = (s.tracking_lateral + offset) * tracked
         check = CheckParameters(
             margin=float(self.margin),
             strict_margin=float(self.strict_margin),
@@ -136,6 +136,7 @@ class FailSafeCheck:
             reversal_speed=s.tracking_reversal_speed * tracked,
             longitudinal_floor=s.tracking_longitudinal * tracked,
             longitudinal_gain=s.tracking_longitudinal_gain * tracked,
+            longitudinal_behind=s.tracking_longitudinal_behind * tracked,
             lane_change_longitudinal=s.tracking_lane_change * tracked,
             reversal_longitudinal=s.tracking_reversal_longitudinal * tracked,
             root_lateral_start=float(self._lateral_start(scene)),
@@ -156,16 +157,22 @@ class FailSafeCheck:
             return -float(root["elapsed"]) / self.p.dt
         return 1e9
 
-    def _root_reversal(self, scene: Scene) -> float:
-        """The reference lateral speed [m/s] of a reversal whose tracking error may be there now:
-        the peak's if the ego is in a Return or its body is off its reference by more than the
-        floor (the MPC low level), else 0."""
+    def _root_reversal(self, scene: Scene) -> tuple[float, float]:
+        """The reference lateral speed [m/s] of a reversal whose tracking error may be there now,
+        and an offset [m] the lateral floor grows by: with the MPC low level, the peak's if the ego
+        is in a Return, or its body is off its reference by more than the floor at a speed where
+        a reversal's error may still grow; slower, the offset measured now (else 0, 0)."""
         if not self.mpc:
-            return 0.0
+            return 0.0, 0.0
         root = ego_row(scene, self.p)[0]
         returning = int(scene.mode) == Mode.RETURN and bool(root["manoeuvring"])
-        off = abs(float(scene.lat) - float(lat(root, self.p.lane_width))) > self.assumptions.tracking_lateral
-        return self.peak_rate if returning or off else 0.0
+        off = abs(float(scene.lat) - float(lat(root, self.p.lane_width)))
+        if returning or (
+            off > self.assumptions.tracking_lateral
+            and scene.speed >= self.assumptions.tracking_reversal_speed
+        ):
+            return self.peak_rate, 0.0
+        return 0.0, off if off > self.assumptions.tracking_lateral else 0.0
 
     # ------------------------------------------------------------------ the shield's question
     def safe_modes(self, obs: np.ndarray) -> tuple[np.ndarray, list[list[int]]]:

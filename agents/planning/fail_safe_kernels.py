@@ -65,10 +65,13 @@ class CheckParameters(NamedTuple):
     reversal_speed: float
     """Below this speed a reversal is not bounded [m/s]."""
     longitudinal_floor: float
-    """The low level's lengthwise error with no lateral motion, plus ``longitudinal_gain`` per m/s
-    of speed change since the decision [m] (ahead of the model when slower, behind when faster)."""
+    """The low level's lengthwise error ahead of the model with no lateral motion, plus
+    ``longitudinal_gain`` per m/s the car is slower than at the decision [m]."""
     longitudinal_gain: float
     """[s]"""
+    longitudinal_behind: float
+    """The floor behind the model (the car falls behind it by at most this plus the gain's lag
+    when faster) [m]."""
     lane_change_longitudinal: float
     """A lane change's lengthwise error at speed v is within this / v [m²/s], either way."""
     reversal_longitudinal: float
@@ -94,7 +97,7 @@ def tracking(speed, dv, moved, slowest, reversal, check):
     has ``moved`` sideways (at ``slowest`` [m/s] at least) with a reversal at reference lateral
     speed ``reversal`` [m/s] (0: none)."""
     ahead = check.longitudinal_floor + check.longitudinal_gain * max(-dv, 0.0)
-    behind = check.longitudinal_floor + check.longitudinal_gain * max(dv, 0.0)
+    behind = check.longitudinal_behind + check.longitudinal_gain * max(dv, 0.0)
     e = check.lateral_floor + check.reversal_gain * reversal
     if reversal > 0.0:
         if slowest < check.reversal_speed:
@@ -177,7 +180,8 @@ def clear_at(k, x, y, entry_right, entry_left, margin, bounds, started, worst, c
 @njit(cache=True, inline="always")
 def still_clear(k0, x, y, entry_right, entry_left, margin, bounds, worst, check):
     """:func:`clear_at` at every grid index from k0 to the grid's end for an ego standing at (x, y);
-    ahead of it the rest gap."""
+    ahead of it at least the rest gap (Braking's stop rule brakes on the car's real gap, so the rest
+    gap needs no lengthwise tracking term)."""
     low, high, lanes, rank = worst.low, worst.high, worst.lane, worst.rank
     e, ahead, behind = bounds
     right, left = abs(y) < check.beside + e, abs(y - check.lane_width) < check.beside + e
@@ -189,7 +193,7 @@ def still_clear(k0, x, y, entry_right, entry_left, margin, bounds, worst, check)
             top = worst.reactive_high[rank[j], entry_left if lanes[j] == 1 else entry_right]
         else:
             top = high[j]
-        front = worst.reach[j] + max(margin, check.rest_gap) + ahead
+        front = worst.reach[j] + max(margin + ahead, check.rest_gap)  # the stop rule acts on the real gap
         back = worst.reach[j] + margin + behind
         for k in range(max(k0, worst.enter[j]), check.grid_steps + 1):
             if low[j, k] - x < front and x - top[k] < back:

@@ -115,10 +115,13 @@ class SafetyAssumptions:
     :param tracking_reversal_speed: below this speed a reversal is not bounded as stated
         (measured: 12 m lengthwise at 5 m/s): no trajectory that reverses slower is verified [m/s]
     :param tracking_longitudinal: with the MPC low level and no lateral motion, the ego's position
-        is within this of the one its commanded accelerations give [m], plus
-        ``tracking_longitudinal_gain`` per m/s of speed change since the decision, ahead of it when
-        slower, behind when faster (measured: 0.41 m, stops from up to 6 m/s included)
+        is at most this ahead of the one its commanded accelerations give [m], plus
+        ``tracking_longitudinal_gain`` per m/s it is slower than at the decision (measured: 0.41 m,
+        the stop's overshoot included)
     :param tracking_longitudinal_gain: [s] (measured: 0.0425 s, a first-order speed tracker's lag)
+    :param tracking_longitudinal_behind: ... and behind it by at most this plus the gain times the
+        speed gained [m] (measured: 0.243 m; ``tracking_longitudinal`` is the floor ahead, which
+        holds the stop's overshoot)
     :param tracking_lane_change: a lane change at speeds of at least v adds this / v either way
         [m²/s] (measured: 4.97 m²/s from 5 m/s; the path's excess length (5/7)·W²/(T·v) is
         4.3 m²/s / v, the rest the MPC's speed modulation)
@@ -155,6 +158,7 @@ class SafetyAssumptions:
     tracking_reversal_speed: float = 8.0
     tracking_longitudinal: float = 0.42
     tracking_longitudinal_gain: float = 0.043
+    tracking_longitudinal_behind: float = 0.25
     tracking_lane_change: float = 5.0
     tracking_reversal_longitudinal: float = 2.2
     ellipse_gap: float = 2.0

@@ -89,4 +89,8 @@ def test_the_shield_refuses_a_request_that_is_not_a_mode(request_, env, first):
     shield.decide(*first[:1], first[1]["action_mask"])
     with pytest.raises(ValueError, match=rf"^action: expected an integer mode in 0\.\.4, got {request_!r}$"):
         shield.apply(request_)
-    assert shield.apply(None) in np.flatnonzero(shield.decision.mask)  # no request: a mode the shield allows
+    # no request: a mode the shield allows, or its fallback where it allows none (at this first
+    # observation the sensed accelerations of the target lane are about -9 m/s², and under the
+    # MPC's measured tracking bounds no mode is verified)
+    allowed = np.flatnonzero(shield.decision.mask)
+    assert shield.apply(None) in (allowed if len(allowed) else [shield.decision.fallback])
