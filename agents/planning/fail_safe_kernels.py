@@ -292,9 +292,11 @@ def try_fallback(
     that entry came before i, so the entries known so far decide it exactly.
     """
     never, v0, reversal = check.grid_steps + 1, check.root_speed, check.root_reversal
-    unseen = np.any(worst.when_changing)
+    unseen = np.any(worst.when_changing) and check.entrant_reaction < np.inf  # the rule applies
     trace = np.empty((4, never if unseen else 0))  # the ego's trace, for unseen starts only
-    started = np.zeros(len(worst.lane) if unseen else 0, dtype=np.bool_)
+    started = (
+        np.zeros(len(worst.lane), dtype=np.bool_) if unseen else np.ones(len(worst.lane), dtype=np.bool_)
+    )
     motion = (lat0, v0 if reversal > 0.0 else np.inf, 0.0, reversal, check.root_lateral_start)
     bounds = tracking(v0, 0.0, reversal > 0.0, motion[1], reversal, check)[1:]
     right, left = _entered(lat0, never, never, 0, bounds[0], check)

@@ -12,10 +12,11 @@ A vehicle next to lane L (frame lane 0, the ego's, or 1, the target) but not in 
   path of at least ``shortest_lane_change`` per lane width (the shortest a car drives within its
   lateral acceleration), so its body is not in L before that path has covered d — a row in L
   from then, counted only while the ego changes lanes (when the ego keeps its lane, a vehicle
-  that changes into it is the one that cuts in; it is seen moving at the next decision). It is
-  a rational entrant: it does not begin where it would come too close to the ego lengthwise
-  while the ego's body is in L or, after the entrant's reaction time, moving into it — the
-  check follows which rows may have begun (:func:`agents.planning.fail_safe_kernels.entrant_starts`).
+  that changes into it is the one that cuts in; it is seen moving at the next decision). With a
+  finite ``entrant_reaction`` (off by default) it is a rational entrant: it does not begin where
+  it would come too close to the ego lengthwise while the ego's body is in L or, after the
+  entrant's reaction time, moving into it — the check follows which rows may have begun
+  (:func:`agents.planning.fail_safe_kernels.entrant_starts`).
 
 Rows that enter are not trusted to react to the ego (they are never followers), and the ego's
 low level does not brake for them before they are there (they are left out of its leaders).

@@ -24,6 +24,7 @@ Positions are relative to the ego's position at the decision (x = 0), as in
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 from typing import NamedTuple
 
@@ -134,8 +135,12 @@ class SafetyAssumptions:
         ``entrant_headway`` times its speed: the IDM's gap at which, at equal speeds, the ego would
         have to brake at MOBIL's 2 m/s² (s0 = 5 m, T = 1.5 s, a = 3 m/s²: 3.87 m + 1.16 s·v) —
         while the ego's body is in that lane, or ...
-    :param entrant_reaction: ... from this long after the ego began moving into it [s] (it sees
-        the ego's lateral motion as a follower sees its entry: ``reaction_time``)
+    :param entrant_reaction: ... from this long after the ego began moving into it [s]; inf (the
+        default) turns the rational-entrant rule off: any unseen start counts. With the followers'
+        0.2 s it gained hmdp-mpc-safe nothing on the three- and four-lane settings (20% either
+        way, 5 episodes each) and the shielded learner, which commits where the rule allows it,
+        was hit at fault by the scripted cutters that break it (random ``3lane-medium-cutin`` #2,
+        ``merge-conflict`` #0 and #1)
     :param ellipse_gap: with the MPC low level, the bumper gap kept to a vehicle ahead in the
         ego's lane once the ego is at rest [m]: the MPC's safety ellipse (semi-axis 7 m) less the
         two half lengths; closer, the MPC steers away from it and turns the ego's corner into it
@@ -165,7 +170,7 @@ class SafetyAssumptions:
     entrant_gap: float = 2.0
     entrant_jam: float = JAM_DISTANCE / MOBIL_FACTOR
     entrant_headway: float = TIME_HEADWAY / MOBIL_FACTOR
-    entrant_reaction: float = 0.2
+    entrant_reaction: float = math.inf
 
     @classmethod
     def from_kwargs(cls, values: dict) -> SafetyAssumptions:

@@ -99,10 +99,8 @@ def _shielded(env):
 def test_no_at_fault_collision_with_lane_changing_vehicles_under_the_mpc(
     agent, ego_speed, cutter_x, cutter_dv, t_change, duration, lead_gap, mobil_x
 ):
-    """A scripted far-lane cutter no faster than the shortest lane change, and a MOBIL driver.
-    The cutter begins whenever its script says: before the ego moves (or within the entrant's
-    reaction time) it lies inside the rational-entrant assumption; after that, beside the ego, it
-    breaks it, and the test checks that the agent still gets away once it sees it moving."""
+    """A scripted far-lane cutter no faster than the shortest lane change (an unseen start at any
+    time lies inside the assumptions), and a MOBIL driver."""
     if abs(mobil_x - cutter_x) < 10.0:
         mobil_x = cutter_x + 20.0  # the two far-lane vehicles do not start on top of each other
     scenario = _three_lanes(
