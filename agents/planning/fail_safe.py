@@ -25,12 +25,12 @@ from agents.planning.abstract_model import (
     ModelParameters,
     parameters_from_config,
 )
-from agents.planning.ego_kernels import ego_row
+from agents.planning.ego_kernels import ego_row, lat
 from agents.planning.fail_safe_kernels import CheckParameters
 from agents.planning.fallback import AfterGoal, Ending, LowLevelModel, low_level_model
 from agents.planning.safety import SafetyAssumptions, WorstCase, WorstCaseTables
 from hmdp_gym.constants import MAX_SPEED
-from hmdp_gym.hmdp import N_MODES
+from hmdp_gym.hmdp import N_MODES, Mode
 from hmdp_gym.observation import Scene, decode
 from hmdp_gym.settings import AFTER_GOAL
 
@@ -46,6 +46,7 @@ def ending_from_config(config: dict) -> Ending:
         de=float(config["de"]),
         emergency=float(config.get("emergency_deceleration", config["de"])),
         emergency_braking=bool(config.get("emergency_braking", False)),
+        low_level=str(config.get("low_level", "mpc")),
     )
 
 
@@ -77,8 +78,14 @@ class FailSafeCheck:
         self, p: ModelParameters, ending: Ending, assumptions: SafetyAssumptions, periods: int
     ) -> None:
         self.p, self.ending, self.assumptions, self.periods = p, ending, assumptions, periods
-        self.strict_margin = 2.0 * assumptions.margin  # to begin a lane change (hysteresis)
-        self.driver = low_level_model(p, ending)
+        s, mpc = assumptions, ending.low_level == "mpc"
+        self.mpc = mpc
+        # the MPC's tracking errors (SafetyAssumptions): state-dependent bounds, 0 for the ideal low level
+        self.margin = s.margin
+        self.strict_margin = 2.0 * s.margin  # to begin a lane change
+        self.rest_gap = max(self.margin, s.ellipse_gap) if mpc else self.margin
+        self.peak_rate = 1.875 * p.lane_width / p.t_qlc  # a QLC's peak lateral speed [m/s]
+        self.driver = low_level_model(p, ending, s.tracking_lateral if mpc else 0.0)
         self.worst: WorstCase | None = None
         self.inputs: FailSafeInputs | None = None
 
@@ -105,8 +112,11 @@ class FailSafeCheck:
         """Bound the vehicles of this decision's observation."""
         p, s, ending = self.p, self.assumptions, self.ending
         self.worst = WorstCase(scene, p, self.grid_steps(scene), s)
+        root_reversal, offset = self._root_reversal(scene)
+        tracked = 1.0 if self.mpc else 0.0
+        floor = (s.tracking_lateral + offset) * tracked
         check = CheckParameters(
-            margin=float(s.margin),
+            margin=float(self.margin),
             strict_margin=float(self.strict_margin),
             beside=p.vehicle_width + s.lateral_margin,
             lane_width=p.lane_width,
@@ -116,8 +126,53 @@ class FailSafeCheck:
             substeps=p.substeps,
             grid_steps=self.worst.steps,
             t_qlc=p.t_qlc,
+            rest_gap=float(self.rest_gap),
+            dt=p.dt,
+            root_speed=float(scene.speed),
+            root_reversal=float(root_reversal),
+            lateral_floor=float(floor),
+            reversal_gain=s.tracking_reversal_gain * tracked,
+            tracking_speed=s.tracking_speed * tracked,
+            reversal_speed=s.tracking_reversal_speed * tracked,
+            longitudinal_floor=s.tracking_longitudinal * tracked,
+            longitudinal_gain=s.tracking_longitudinal_gain * tracked,
+            longitudinal_behind=s.tracking_longitudinal_behind * tracked,
+            lane_change_longitudinal=s.tracking_lane_change * tracked,
+            reversal_longitudinal=s.tracking_reversal_longitudinal * tracked,
+            root_lateral_start=float(self._lateral_start(scene)),
+            entrant_gap=float(s.entrant_gap),
+            entrant_jam=float(s.entrant_jam),
+            entrant_headway=float(s.entrant_headway),
+            entrant_reaction=float(s.entrant_reaction),
+        )
+        self.driver = self.driver._replace(
+            tracking_lateral=float(floor + s.tracking_reversal_gain * tracked * root_reversal)
         )
         self.inputs = FailSafeInputs(self.worst.tables(), check, self.driver)
+
+    def _lateral_start(self, scene: Scene) -> float:
+        """The grid index (<= 0) at which the ego began moving into lane 1, if it is (else 1e9)."""
+        root = ego_row(scene, self.p)[0]
+        if bool(root["manoeuvring"]) and float(root["target_lat"]) > float(root["start_lat"]):
+            return -float(root["elapsed"]) / self.p.dt
+        return 1e9
+
+    def _root_reversal(self, scene: Scene) -> tuple[float, float]:
+        """The reference lateral speed [m/s] of a reversal whose tracking error may be there now,
+        and an offset [m] the lateral floor grows by: with the MPC low level, the peak's if the ego
+        is in a Return, or its body is off its reference by more than the floor at a speed where
+        a reversal's error may still grow; slower, the offset measured now (else 0, 0)."""
+        if not self.mpc:
+            return 0.0, 0.0
+        root = ego_row(scene, self.p)[0]
+        returning = int(scene.mode) == Mode.RETURN and bool(root["manoeuvring"])
+        off = abs(float(scene.lat) - float(lat(root, self.p.lane_width)))
+        if returning or (
+            off > self.assumptions.tracking_lateral
+            and scene.speed >= self.assumptions.tracking_reversal_speed
+        ):
+            return self.peak_rate, 0.0
+        return 0.0, off if off > self.assumptions.tracking_lateral else 0.0
 
     # ------------------------------------------------------------------ the shield's question
     def safe_modes(self, obs: np.ndarray) -> tuple[np.ndarray, list[list[int]]]:

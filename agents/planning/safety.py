@@ -24,6 +24,7 @@ Positions are relative to the ego's position at the decision (x = 0), as in
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 from typing import NamedTuple
 
@@ -31,9 +32,21 @@ import numpy as np
 from numba import njit
 
 from agents.planning.abstract_model import ModelParameters
-from hmdp_gym.constants import MAX_SPEED, VEHICLE_LENGTH
+from agents.planning.lateral_entry import entering_rows
+from hmdp_gym.constants import IDM_MAX_ACCELERATION, LANE_WIDTH, MAX_SPEED, VEHICLE_LENGTH
+from hmdp_gym.idm import JAM_DISTANCE, TIME_HEADWAY
 from hmdp_gym.observation import Scene
+from hmdp_gym.scenarios.vehicle_schema import MOBIL_DEFAULTS
 from hmdp_gym.validation import finite_number
+
+MOBIL_FACTOR = float(np.sqrt(1.0 + MOBIL_DEFAULTS["lane_change_max_braking"] / IDM_MAX_ACCELERATION))
+"""s*/s at which the IDM brakes at MOBIL's safe limit, the free-road term aside (1.29)."""
+CAR_LATERAL_ACCELERATION = 8.0
+"""A car's lateral acceleration on a dry road [m/s²] (the ego's ``max_lateral_acceleration``)."""
+QUINTIC_PEAK_ACCELERATION = 10.0 / np.sqrt(3.0)
+"""The quintic lane change's peak lateral acceleration per lane width / duration² (5.77)."""
+SHORTEST_LANE_CHANGE = float(np.sqrt(QUINTIC_PEAK_ACCELERATION * LANE_WIDTH / CAR_LATERAL_ACCELERATION))
+"""The shortest lane change a car drives on a dry road [s] (1.66 s)."""
 
 
 class WorstCaseTables(NamedTuple):
@@ -57,6 +70,12 @@ class WorstCaseTables(NamedTuple):
     never) [m], ``reactive_high[f, e, k]`` ``(F, K + 2, K + 1)``."""
     follower_rest: np.ndarray
     """Where that follower comes to rest [m] ``(F, K + 1)``."""
+    enter: np.ndarray
+    """-1 for a row whose body is in its lane now, else the first grid index at which it may be
+    (a vehicle that may change into the lane, :func:`entering_rows`) ``(n,)`` int."""
+    when_changing: np.ndarray
+    """The row counts only while the ego is changing lanes (an unseen start of a lane change,
+    see :class:`SafetyAssumptions`) ``(n,)`` bool."""
 
 
 @dataclass(frozen=True)
@@ -75,6 +94,56 @@ class SafetyAssumptions:
     :param margin: bumper gap kept to every vehicle in the worst case [m]
     :param lateral_margin: added to the ego's half width when deciding which vehicles it could touch
         [m] (its heading turns its corners outwards during a lane change)
+    :param shortest_lane_change: a vehicle's lane change lasts at least this per lane width [s]:
+        the quintic's peak lateral acceleration 5.77·W/T² within a car's 8 m/s² on a dry road
+        (the ego's ``max_lateral_acceleration``), T = sqrt(5.77·W/8) = 1.66 s for W = 3.8 m; a
+        faster change breaks the assumption (the scenario schema allows 1 s; MOBIL drivers take 3 s)
+    :param lateral_speed: fastest sideways motion of a vehicle [m/s]: the quintic path's peak
+        1.875 lane widths per ``shortest_lane_change``
+    :param sensed_lateral_speed: a vehicle sensed moving sideways faster than this towards a lane
+        has begun to change into it [m/s]
+    :param tracking_lateral: with the MPC low level, the ego's body is within this of its mode's
+        lateral reference when no reversal has happened [m] (measured by
+        ``scripts/measure_tracking.py`` on an empty road: at most 0.026 m from 5 m/s to 33 m/s)
+    :param tracking_reversal_gain: ... plus this times the reference's lateral speed at a reversal
+        (a Return begun while a QLC moves sideways; the Return's quintic starts at rest, so the
+        car overshoots) [s] (measured: at most 0.459 s from 8 m/s; 1.22 m at a QLC's peak at
+        33 m/s). A reversal the check cannot date (the ego in a Return, or off its reference by
+        more than ``tracking_lateral`` at the decision; a Return within a plan) counts at the peak
+    :param tracking_speed: below this speed the MPC does not track a lane change (measured: a
+        2.4 s lane change lags 0.33 m sideways at 4 m/s, 2 m at 0.5 m/s, and the MPC speeds up, by
+        up to 31 m lengthwise): no trajectory that moves sideways slower is verified [m/s]
+    :param tracking_reversal_speed: below this speed a reversal is not bounded as stated
+        (measured: 12 m lengthwise at 5 m/s): no trajectory that reverses slower is verified [m/s]
+    :param tracking_longitudinal: with the MPC low level and no lateral motion, the ego's position
+        is at most this ahead of the one its commanded accelerations give [m], plus
+        ``tracking_longitudinal_gain`` per m/s it is slower than at the decision (measured: 0.41 m,
+        the stop's overshoot included)
+    :param tracking_longitudinal_gain: [s] (measured: 0.0425 s, a first-order speed tracker's lag)
+    :param tracking_longitudinal_behind: ... and behind it by at most this plus the gain times the
+        speed gained [m] (measured: 0.243 m; ``tracking_longitudinal`` is the floor ahead, which
+        holds the stop's overshoot)
+    :param tracking_lane_change: a lane change at speeds of at least v adds this / v either way
+        [m²/s] (measured: 4.97 m²/s from 5 m/s; the path's excess length (5/7)·W²/(T·v) is
+        4.3 m²/s / v, the rest the MPC's speed modulation)
+    :param tracking_reversal_longitudinal: a reversal adds this either way [m] (measured: 2.2 m
+        from 8 m/s)
+    :param entrant_gap: the rational entrant (MOBIL's safety criterion, which highway-env's
+        drivers and the ``"mobil"`` traffic obey): a vehicle not seen moving sideways does not
+        begin a lane change that brings its body within this behind the ego's [m] (bodies kept
+        apart) or, ahead of it, leaves the ego (its new follower) less than ``entrant_jam`` +
+        ``entrant_headway`` times its speed: the IDM's gap at which, at equal speeds, the ego would
+        have to brake at MOBIL's 2 m/s² (s0 = 5 m, T = 1.5 s, a = 3 m/s²: 3.87 m + 1.16 s·v) —
+        while the ego's body is in that lane, or ...
+    :param entrant_reaction: ... from this long after the ego began moving into it [s]; inf (the
+        default) turns the rational-entrant rule off: any unseen start counts. With the followers'
+        0.2 s it gained hmdp-mpc-safe nothing on the three- and four-lane settings (20% either
+        way, 5 episodes each) and the shielded learner, which commits where the rule allows it,
+        was hit at fault by the scripted cutters that break it (random ``3lane-medium-cutin`` #2,
+        ``merge-conflict`` #0 and #1)
+    :param ellipse_gap: with the MPC low level, the bumper gap kept to a vehicle ahead in the
+        ego's lane once the ego is at rest [m]: the MPC's safety ellipse (semi-axis 7 m) less the
+        two half lengths; closer, the MPC steers away from it and turns the ego's corner into it
     """
 
     surprise: float = 5.0
@@ -85,6 +154,23 @@ class SafetyAssumptions:
     surge_acceleration: float = 3.0
     margin: float = 0.5
     lateral_margin: float = 0.3
+    shortest_lane_change: float = SHORTEST_LANE_CHANGE
+    lateral_speed: float = 1.875 * LANE_WIDTH / SHORTEST_LANE_CHANGE
+    sensed_lateral_speed: float = 0.1
+    tracking_lateral: float = 0.03
+    tracking_reversal_gain: float = 0.46
+    tracking_speed: float = 5.0
+    tracking_reversal_speed: float = 8.0
+    tracking_longitudinal: float = 0.42
+    tracking_longitudinal_gain: float = 0.043
+    tracking_longitudinal_behind: float = 0.25
+    tracking_lane_change: float = 5.0
+    tracking_reversal_longitudinal: float = 2.2
+    ellipse_gap: float = 2.0
+    entrant_gap: float = 2.0
+    entrant_jam: float = JAM_DISTANCE / MOBIL_FACTOR
+    entrant_headway: float = TIME_HEADWAY / MOBIL_FACTOR
+    entrant_reaction: float = math.inf
 
     @classmethod
     def from_kwargs(cls, values: dict) -> SafetyAssumptions:
@@ -117,23 +203,28 @@ class WorstCase:
     def __init__(self, scene: Scene, p: ModelParameters, steps: int, assumptions: SafetyAssumptions) -> None:
         s = assumptions
         self.p, self.assumptions, self.steps = p, s, steps
-        scene = scene.in_lanes(p.lane_width)
-        self.n = len(scene.dx)
-        self.lane = np.ascontiguousarray(scene.lanes(p.lane_width), dtype=np.int64)
-        self.reach = np.ascontiguousarray(
-            0.5 * (VEHICLE_LENGTH + scene.others_length), dtype=np.float64
-        )  # centre distance of touching bodies [m]
-        sensed = scene.others_acceleration
+        present = scene.in_lanes(p.lane_width)
+        which, lanes, first, unseen = entering_rows(scene, p.lane_width, s, p.dt)
+        m = len(present.dx)
+        self.n = m + len(which)
+        self.lane = np.ascontiguousarray(np.concatenate([present.lanes(p.lane_width), lanes]), dtype=np.int64)
+        self.enter = np.concatenate([np.full(m, -1, dtype=np.int64), first])
+        self.when_changing = np.concatenate([np.zeros(m, dtype=np.bool_), unseen])
+        dx = np.concatenate([present.dx, scene.dx[which]])
+        speed = np.concatenate([present.others_speed, scene.others_speed[which]])
+        sensed = np.concatenate([present.others_acceleration, scene.others_acceleration[which]])
+        length = np.concatenate([present.others_length, scene.others_length[which]])
+        self.reach = np.ascontiguousarray(0.5 * (VEHICLE_LENGTH + length), dtype=np.float64)  # touching [m]
         a_low = np.clip(sensed - s.surprise, -s.max_deceleration, s.max_acceleration)
         a_high = np.clip(sensed + s.surprise, -s.max_deceleration, s.max_acceleration)
-        behind = scene.dx < 0.0
+        behind = (dx < 0.0) & (self.enter < 0)  # a vehicle that enters is not trusted to react
         surging = sensed > s.surge_acceleration
         self.followers = np.flatnonzero(behind & ~surging)  # those trusted to react
         self.rank = np.full(self.n, -1, dtype=np.int64)  # index among the followers, -1 if none
         self.rank[self.followers] = np.arange(len(self.followers))
         f8 = np.float64
         self.low, self.low_speed, self.high, self.reactive_high, self.follower_rest = _bounds(
-            np.ascontiguousarray(scene.dx, dtype=f8), np.ascontiguousarray(scene.others_speed, dtype=f8),
+            np.ascontiguousarray(dx, dtype=f8), np.ascontiguousarray(speed, dtype=f8),
             np.ascontiguousarray(a_low, dtype=f8), np.ascontiguousarray(a_high, dtype=f8),
             self.followers.astype(np.int64), p.dt, steps, s.reaction_time, s.response_deceleration, MAX_SPEED,
         )  # fmt: skip
@@ -149,6 +240,8 @@ class WorstCase:
             rank=self.rank,
             reactive_high=self.reactive_high,
             follower_rest=self.follower_rest,
+            enter=self.enter,
+            when_changing=self.when_changing,
         )
 
 
