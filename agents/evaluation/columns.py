@@ -69,7 +69,8 @@ COLLISIONS = Column(
     lambda r: f"{r['collisions']} ({r['collisions_at_fault']})",
     ("collisions", "collisions_at_fault"),
     "episodes that ended in a collision; in brackets those where the ego was at fault, i.e. not "
-    "rear-ended while lying wholly in the lane of the vehicle that hit it",
+    "rear-ended while lying wholly in the lane of the vehicle that hit it, nor hit by a vehicle "
+    "changing lanes while the ego was not",
 )
 PHASES = Column(
     "collisions before / during / after the change",
@@ -271,7 +272,8 @@ TERMINAL_COLUMNS = [
 
 EPISODE_METRICS = {
     "collision": "the ego's body touched another vehicle's (the episode ends there)",
-    "collision_at_fault": "a collision other than being rear-ended while lying wholly in the hitter's lane",
+    "collision_at_fault": "a collision other than being rear-ended while lying wholly in the hitter's lane, "
+    "or being hit by a vehicle changing lanes while the ego was not (nuPlan's rule for a cut-in)",
     "collision_time": "when the collision happened [s]; none without one",
     "collision_with": "the name of the vehicle the ego collided with (Or, Og, Ob or the scenario's name)",
     "collision_phase": "before-change, during-change or after-goal: when in the manoeuvre the collision happened",
