@@ -135,3 +135,22 @@ def check_all(settings: tuple[Setting, ...], values: dict, path: str, floats: bo
         )
         for name, setting in known.items()
     }
+
+
+def name_list(
+    value: object,
+    path: str,
+    every: Callable[[], list[str]],
+    check: Callable[[object, str], object],
+    expected: str,
+) -> list[str]:
+    """None (``every()``), one name or a non-empty list of names -> list of names; ``check(name,
+    path)`` raises for a bad one, its path naming the entry (``path[i]`` in a list)."""
+    if value is None:
+        return every()
+    names = [value] if isinstance(value, str) else value
+    if not isinstance(names, (list, tuple)) or len(names) == 0:
+        raise ValueError(f"{path}: expected {expected}, got {value!r}")
+    for i, name in enumerate(names):
+        check(name, path if isinstance(value, str) else f"{path}[{i}]")
+    return list(names)

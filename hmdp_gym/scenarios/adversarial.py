@@ -50,6 +50,7 @@ import numpy as np
 from hmdp_gym.constants import D_SAFE, LANE_WIDTH, MAX_SPEED, T_QLC, VEHICLE_LENGTH, VEHICLE_WIDTH
 from hmdp_gym.lateral import quintic
 from hmdp_gym.scenarios.vehicle_schema import SpeedProfile
+from hmdp_gym.validation import name_list
 
 DURATION = 15.0  # episode length [s]
 MAX_ACCELERATION = 10.0  # highest |acceleration| of a scripted vehicle [m/s²]
@@ -343,18 +344,12 @@ def describe_kind(kind: str) -> str:
 
 def validate_kinds(value: object, path: str = "adversarial_kinds") -> list[str]:
     """None (all), one kind or a list of kinds -> list of kinds; errors name the bad entry."""
-    if value is None:
-        return adversarial_kinds()
-    names = [value] if isinstance(value, str) else value
-    if not isinstance(names, (list, tuple)) or len(names) == 0:
-        raise ValueError(f"{path}: expected a kind or a non-empty list of kinds, got {value!r}")
-    for i, name in enumerate(names):
-        if name not in GENERATORS:
-            where = path if isinstance(value, str) else f"{path}[{i}]"
-            raise ValueError(
-                f"{where}: unknown adversarial kind {name!r}; expected one of {adversarial_kinds()}"
-            )
-    return list(names)
+    return name_list(value, path, adversarial_kinds, _check_kind, "a kind or a non-empty list of kinds")
+
+
+def _check_kind(name: object, path: str) -> None:
+    if name not in GENERATORS:
+        raise ValueError(f"{path}: unknown adversarial kind {name!r}; expected one of {adversarial_kinds()}")
 
 
 def adversarial_scenario(kind: str, rng: np.random.Generator | int) -> dict:

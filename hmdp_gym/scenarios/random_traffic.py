@@ -16,6 +16,7 @@ from hmdp_gym.scenarios.multilane import (
     multilane_scenario,
     multilane_settings,
 )
+from hmdp_gym.validation import name_list
 
 
 def traffic_settings() -> list[str]:
@@ -37,14 +38,7 @@ def describe_setting(name: str) -> str:
 
 def validate_settings(value: object, path: str = "traffic_settings") -> list[str]:
     """None (all), one name or a list of names -> list of names; errors name the bad entry."""
-    if value is None:
-        return traffic_settings()
-    names = [value] if isinstance(value, str) else value
-    if not isinstance(names, (list, tuple)) or len(names) == 0:
-        raise ValueError(f"{path}: expected a setting name or a non-empty list, got {value!r}")
-    for i, name in enumerate(names):
-        _check(name, path if isinstance(value, str) else f"{path}[{i}]")
-    return list(names)
+    return name_list(value, path, traffic_settings, _check, "a setting name or a non-empty list")
 
 
 def random_scenario(rng: np.random.Generator, setting: str) -> dict:
