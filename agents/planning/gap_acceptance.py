@@ -7,7 +7,8 @@ uses the same :class:`~agents.planning.safety.SafetyAssumptions`, in closed form
 nominal prediction of the vehicles at the instant of the rollout (the planner will look again
 then): the lane change, driven at constant speed, must keep the margin to the worst case of the
 target-lane vehicle ahead (braking harder than it does now by the surprise bound) and of the one
-behind (accelerating harder until it reacts, then braking), and to their nominal paths.
+behind (accelerating harder by the acceleration surprise until it reacts, then braking), and to
+their nominal paths.
 
 :func:`gap_mode` is the policy on one hypothesis (compiled, like
 :func:`agents.planning.rule_based.rule_mode`); :class:`GapAcceptance` derives its constants, and
@@ -37,6 +38,8 @@ class GapAcceptancePolicy(NamedTuple):
 
     surprise: float
     """:class:`~agents.planning.safety.SafetyAssumptions`' surprise [m/s²]."""
+    acceleration_surprise: float
+    """... acceleration_surprise [m/s²]."""
     max_deceleration: float
     """... max_deceleration [m/s²]."""
     max_acceleration: float
@@ -92,6 +95,7 @@ class GapAcceptance:
         s, ending = self.s, self.ending
         return GapAcceptancePolicy(
             surprise=float(s.surprise),
+            acceleration_surprise=float(s.acceleration_surprise),
             max_deceleration=float(s.max_deceleration),
             max_acceleration=float(s.max_acceleration),
             reaction=float(self.reaction),
@@ -173,7 +177,7 @@ def front_clear(gap, v, v_j, a_j, model, policy):
 def rear_clear(gap, v, v_j, a_j, policy):
     """Clear of the follower accelerating until it reacts, then braking."""
     tau, top = policy.tau, policy.max_speed
-    a_high = bounded(a_j + policy.surprise, policy)
+    a_high = bounded(min(a_j + policy.surprise, max(a_j, 0.0) + policy.acceleration_surprise), policy)
     for i in range(len(tau)):
         first = min(tau[i], policy.reaction)
         d1, v1 = travel(v_j, a_high, first, top)

@@ -11,8 +11,9 @@ The assumptions (the manual's Agents page, HMDP-MPC-safe, states and discusses t
 
 * others keep their lanes; their speeds stay in [0, 45] m/s and their accelerations in
   [-``max_deceleration``, ``max_acceleration``];
-* bounded surprise: a vehicle's acceleration stays within ``surprise`` of the acceleration the
-  ego senses now (measured over the last T_l);
+* bounded surprise: a vehicle's acceleration drops at most ``surprise`` below the acceleration
+  the ego senses now (measured over the last T_l) and rises at most ``acceleration_surprise`` above
+  it, or above 0 if it brakes (:func:`rise_bound`), never more than ``surprise``;
 * a follower reacts: a vehicle behind the ego in a lane the ego's body overlaps brakes for it at
   ``response_deceleration`` at the latest ``reaction_time`` after the ego's body entered its lane
   — unless it is seen surging (accelerating harder than ``surge_acceleration``): then it may
@@ -82,8 +83,14 @@ class WorstCaseTables(NamedTuple):
 class SafetyAssumptions:
     """What ``hmdp-mpc-safe`` assumes of the others; it is collision-free while they hold.
 
-    :param surprise: largest change of a vehicle's acceleration from the sensed one [m/s²]
+    :param surprise: largest drop of a vehicle's acceleration below the sensed one [m/s²]
         (highway-env's IDM drivers brake comfortably at 5 m/s²; a harder change is an emergency)
+    :param acceleration_surprise: largest rise of a vehicle's acceleration above the sensed one,
+        or above 0 when it brakes [m/s²] (:func:`rise_bound`): an IDM driver accelerates at most at
+        its a_max (highway-env's 3 m/s², the ``surge_acceleration``); a harder rise is a surge (the
+        random ``sudden`` settings' 8 m/s² breaks it, the ``moderate`` ones' 3 m/s² does not). Cars
+        brake far harder than they accelerate: a rise of 5 m/s², as for braking, made every
+        follower a sudden surger and asked for a 33 m gap at 20 m/s (``scripts/merge_gaps.py``)
     :param max_acceleration: hardest acceleration of any vehicle [m/s²]
     :param max_deceleration: hardest braking of any vehicle [m/s²] (the scenario schema's bound)
     :param reaction_time: a follower brakes for the ego this long after the ego's body entered
@@ -147,6 +154,7 @@ class SafetyAssumptions:
     """
 
     surprise: float = 5.0
+    acceleration_surprise: float = 3.0
     max_acceleration: float = 10.0
     max_deceleration: float = 10.0
     reaction_time: float = 0.2
@@ -183,6 +191,13 @@ class SafetyAssumptions:
         return cls(**{k: float(v) for k, v in values.items()})
 
 
+def rise_bound(sensed, surprise: float, acceleration_surprise: float):
+    """The highest acceleration [m/s²] of a vehicle sensed at ``sensed`` [m/s²] (a number or an
+    array): ``acceleration_surprise`` above the sensed one, or above 0 if it brakes, and at most
+    ``surprise`` above it."""
+    return np.minimum(sensed + surprise, np.maximum(sensed, 0.0) + acceleration_surprise)
+
+
 class WorstCase:
     """Position bounds of the observed vehicles on the grid k = 0..steps (k·T_l after the decision),
     one row per vehicle and lane of the ego's two it occupies (:meth:`Scene.in_lanes`).
@@ -216,7 +231,9 @@ class WorstCase:
         length = np.concatenate([present.others_length, scene.others_length[which]])
         self.reach = np.ascontiguousarray(0.5 * (VEHICLE_LENGTH + length), dtype=np.float64)  # touching [m]
         a_low = np.clip(sensed - s.surprise, -s.max_deceleration, s.max_acceleration)
-        a_high = np.clip(sensed + s.surprise, -s.max_deceleration, s.max_acceleration)
+        a_high = np.clip(
+            rise_bound(sensed, s.surprise, s.acceleration_surprise), -s.max_deceleration, s.max_acceleration
+        )
         behind = (dx < 0.0) & (self.enter < 0)  # a vehicle that enters is not trusted to react
         surging = sensed > s.surge_acceleration
         self.followers = np.flatnonzero(behind & ~surging)  # those trusted to react

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -12,7 +14,7 @@ import hmdp_gym
 from agents import make_agent
 from agents.evaluation.rollout import run_episode
 from agents.planning.fail_safe import FailSafeCheck
-from agents.planning.safety import SafetyAssumptions
+from agents.planning.safety import SafetyAssumptions, rise_bound
 from hmdp_gym.scenarios import adversarial_kinds, adversarial_scenario
 
 ASSUMED = SafetyAssumptions()
@@ -29,9 +31,14 @@ def _profile(v0: float, accelerations: list[float]) -> list[list[float]]:
 
 
 def _inside(accelerations: list[float]) -> bool:
-    """All accelerations of a scripted vehicle lie in a band no wider than the surprise bound, so
-    whatever was sensed, the acceleration that follows stays within it."""
-    return max(accelerations) - min(accelerations) <= ASSUMED.surprise
+    """Whatever a scripted vehicle's acceleration was when sensed, every later one lies within the
+    bounds: at most ``surprise`` below it and at most :func:`rise_bound` above it."""
+    return all(
+        later >= sensed - ASSUMED.surprise
+        and later <= rise_bound(sensed, ASSUMED.surprise, ASSUMED.acceleration_surprise)
+        for i, sensed in enumerate(accelerations)
+        for later in accelerations[i:]
+    )
 
 
 @settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -39,7 +46,7 @@ def _inside(accelerations: list[float]) -> bool:
     ego_speed=st.floats(18.0, 28.0),
     lead_gap=st.floats(8.0, 60.0),
     lead_dv=st.floats(-4.0, 4.0),
-    lead_accelerations=st.lists(st.floats(-3.0, 2.0), min_size=6, max_size=6),
+    lead_accelerations=st.lists(st.floats(-3.0, 2.0), min_size=6, max_size=6).filter(_inside),
     rear_gap=st.floats(8.0, 60.0),
     rear_dv=st.floats(-4.0, 4.0),
     obstacle=st.floats(30.0, 80.0),
@@ -121,3 +128,30 @@ def test_surprise_bounds_of_the_worst_case():
     t = 1.0
     assert worst.low[0, 10] == pytest.approx(30.0 + 25.0 * t - 0.5 * ASSUMED.max_deceleration * t * t)
     assert worst.high[0, 10] == pytest.approx(30.0 + 25.0 * t - 0.5 * (9.0 - ASSUMED.surprise) * t * t)
+    # a vehicle sensed cruising may accelerate by the acceleration surprise only, not by the surprise
+    worst = WorstCase(replace(scene, others_acceleration=np.array([0.0])), p, 20, ASSUMED)
+    assert worst.high[0, 10] == pytest.approx(30.0 + 25.0 * t + 0.5 * ASSUMED.acceleration_surprise * t * t)
+    assert ASSUMED.acceleration_surprise < ASSUMED.surprise
+
+
+def test_the_rise_bound_holds_for_every_idm_driver_of_the_traffic():
+    """The acceleration surprise is an IDM driver's a_max: whatever its state, the traffic's IDM
+    accelerates at most at a_max (3 m/s² by default), so from any sensed acceleration that is
+    not an emergency brake (>= a_max - surprise) the next one lies within :func:`rise_bound`; a
+    braking vehicle may come back to 0 and then rise as much, never more than the surprise."""
+    from hmdp_gym.constants import IDM_MAX_ACCELERATION
+    from hmdp_gym.idm import idm_acceleration
+
+    assert IDM_MAX_ACCELERATION == ASSUMED.acceleration_surprise == ASSUMED.surge_acceleration
+    rng = np.random.default_rng(0)
+    states = rng.uniform((0, 0, 0.5, 0), (40, 45, 150, 45), size=(4000, 4))
+    accelerations = [idm_acceleration(v, v0, s, lead, IDM_MAX_ACCELERATION, 9.0) for v, v0, s, lead in states]
+    assert max(accelerations) <= IDM_MAX_ACCELERATION + 1e-12
+    sensed = [a for a in accelerations if a >= IDM_MAX_ACCELERATION - ASSUMED.surprise]
+    assert len(sensed) > 1000 and min(sensed) < 0.0  # braking ones among them
+    highest = rise_bound(np.array(sensed), ASSUMED.surprise, ASSUMED.acceleration_surprise)
+    assert np.all(max(accelerations) <= highest + 1e-12)
+    assert rise_bound(-4.0, 5.0, 3.0) == pytest.approx(1.0)  # never more than the surprise above
+    assert rise_bound(0.0, 5.0, 3.0) == pytest.approx(3.0)
+    assert rise_bound(-1.0, 5.0, 3.0) == pytest.approx(3.0)  # braking: back to 0, then a_max
+    assert rise_bound(2.0, 5.0, 3.0) == pytest.approx(5.0)
