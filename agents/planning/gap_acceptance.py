@@ -27,7 +27,7 @@ from agents.planning.ego_kernels import at_target, complete, lat, settle
 from agents.planning.fallback import Ending
 from agents.planning.prediction import nearest, within
 from agents.planning.rule_based import QUINTIC_FRACTION, QUINTIC_PROGRESS
-from agents.planning.safety import SafetyAssumptions
+from agents.planning.safety import SafetyAssumptions, rise_bound
 from hmdp_gym.constants import MAX_SPEED
 from hmdp_gym.hmdp import Mode
 from hmdp_gym.models import STOP_MARGIN
@@ -177,7 +177,7 @@ def front_clear(gap, v, v_j, a_j, model, policy):
 def rear_clear(gap, v, v_j, a_j, policy):
     """Clear of the follower accelerating until it reacts, then braking."""
     tau, top = policy.tau, policy.max_speed
-    a_high = bounded(min(a_j + policy.surprise, max(a_j, 0.0) + policy.acceleration_surprise), policy)
+    a_high = bounded(rise_bound(a_j, policy.surprise, policy.acceleration_surprise), policy)
     for i in range(len(tau)):
         first = min(tau[i], policy.reaction)
         d1, v1 = travel(v_j, a_high, first, top)

@@ -191,10 +191,11 @@ class SafetyAssumptions:
         return cls(**{k: float(v) for k, v in values.items()})
 
 
-def rise_bound(sensed, surprise: float, acceleration_surprise: float):
+@njit(cache=True)
+def rise_bound(sensed, surprise, acceleration_surprise):
     """The highest acceleration [m/s²] of a vehicle sensed at ``sensed`` [m/s²] (a number or an
     array): ``acceleration_surprise`` above the sensed one, or above 0 if it brakes, and at most
-    ``surprise`` above it."""
+    ``surprise`` above it (compiled: the gap acceptance calls it too)."""
     return np.minimum(sensed + surprise, np.maximum(sensed, 0.0) + acceleration_surprise)
 
 
