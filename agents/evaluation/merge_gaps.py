@@ -31,8 +31,9 @@ import gymnasium as gym
 import hmdp_gym
 from agents.planning.hmdp_mpc_safe import HMDPMPCSafeAgent
 from agents.planning.safety import SafetyAssumptions
-from hmdp_gym.constants import VEHICLE_LENGTH
+from hmdp_gym.constants import MAX_SPEED, VEHICLE_LENGTH
 from hmdp_gym.hmdp import Mode
+from hmdp_gym.settings import LOW_LEVELS
 from hmdp_gym.validation import finite_number
 
 KINDS = ("front", "rear", "both")
@@ -132,15 +133,13 @@ def check_inputs(speeds: Sequence[float], decider: str, assumptions: dict | None
     if not speeds:
         raise ValueError("speeds: expected at least one speed")
     for i, v in enumerate(speeds):
-        finite_number(f"speeds[{i}]", v, at_least=1.0)
-        if v > 45.0:
-            raise ValueError(f"speeds[{i}]: expected a speed in [1, 45] m/s, got {v!r}")
+        finite_number(f"speeds[{i}]", v, at_least=1.0, at_most=MAX_SPEED)
     if decider not in DECIDERS:
         raise ValueError(f"decider: expected one of {list(DECIDERS)}, got {decider!r}")
     SafetyAssumptions.from_kwargs(assumptions or {})
     finite_number("tolerance", tolerance, at_least=0.01)
-    if low_level not in ("mpc", "ideal"):
-        raise ValueError(f"low_level: expected 'mpc' or 'ideal', got {low_level!r}")
+    if low_level not in LOW_LEVELS:
+        raise ValueError(f"low_level: expected one of {list(LOW_LEVELS)}, got {low_level!r}")
 
 
 def markdown(rows: list[dict]) -> str:
@@ -165,7 +164,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--assumptions", type=json.loads, default=None, help="SafetyAssumptions overrides (JSON)"
     )
     parser.add_argument("--tolerance", type=float, default=0.5, help="bisection tolerance [m]")
-    parser.add_argument("--low-level", choices=("mpc", "ideal"), default="mpc")
+    parser.add_argument("--low-level", choices=LOW_LEVELS, default="mpc")
     args = parser.parse_args(argv)
     try:
         rows = envelope(args.speeds, args.decider, args.assumptions, args.tolerance, args.low_level)
