@@ -120,11 +120,12 @@ def changing(y, check):
 
 @njit(cache=True, inline="always")
 def counts(j, k, moving, started, worst):
-    """Row j counts at grid index k: it may be in its lane by then, and the ego is ``moving``
-    sideways if it counts only then — and, an unseen start, it may have begun its change
-    (``started``, :func:`entrant_starts`)."""
-    if not worst.when_changing[j]:
-        return k >= worst.enter[j]
+    """Row j counts at grid index k: a vehicle in its lane always; one that may enter it only
+    while the ego is ``moving`` sideways (into a lane the ego keeps, the entrant is the one
+    cutting in), from when it may be there — and, an unseen start, once it may have begun its
+    change (``started``, :func:`entrant_starts`)."""
+    if worst.enter[j] < 0:
+        return True
     return moving and started[j] and k >= worst.enter[j]
 
 
@@ -138,7 +139,7 @@ def entrant_starts(k, started, trace, lateral_start, worst, check):
     ``entrant_jam + entrant_headway · v``. ``trace``: per grid index the ego's lowest and highest
     x [m], whether its body overlaps lane 0 and its speed [m/s] ``(4, K + 1)``."""
     for j in range(len(started)):
-        if started[j] or not worst.when_changing[j]:
+        if started[j] or not worst.unseen[j]:
             continue
         s = k - worst.enter[j]
         if s < 0:
@@ -187,7 +188,7 @@ def still_clear(k0, x, y, entry_right, entry_left, margin, bounds, worst, check)
     right, left = abs(y) < check.beside + e, abs(y - check.lane_width) < check.beside + e
     moving = changing(y, check)
     for j in range(len(lanes)):
-        if not (left if lanes[j] == 1 else right) or (worst.when_changing[j] and not moving):
+        if not (left if lanes[j] == 1 else right) or (worst.enter[j] >= 0 and not moving):
             continue
         if rank[j] >= 0:
             top = worst.reactive_high[rank[j], entry_left if lanes[j] == 1 else entry_right]
@@ -292,11 +293,9 @@ def try_fallback(
     that entry came before i, so the entries known so far decide it exactly.
     """
     never, v0, reversal = check.grid_steps + 1, check.root_speed, check.root_reversal
-    unseen = np.any(worst.when_changing) and check.entrant_reaction < np.inf  # the rule applies
+    unseen = np.any(worst.unseen) and check.entrant_reaction < np.inf  # the rule applies
     trace = np.empty((4, never if unseen else 0))  # the ego's trace, for unseen starts only
-    started = (
-        np.zeros(len(worst.lane), dtype=np.bool_) if unseen else np.ones(len(worst.lane), dtype=np.bool_)
-    )
+    started = ~worst.unseen if unseen else np.ones(len(worst.lane), dtype=np.bool_)
     motion = (lat0, v0 if reversal > 0.0 else np.inf, 0.0, reversal, check.root_lateral_start)
     bounds = tracking(v0, 0.0, reversal > 0.0, motion[1], reversal, check)[1:]
     right, left = _entered(lat0, never, never, 0, bounds[0], check)

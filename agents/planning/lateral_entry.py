@@ -6,20 +6,22 @@ A vehicle next to lane L (frame lane 0, the ego's, or 1, the target) but not in 
 
 * **seen moving**: its sensed lateral speed towards L exceeds ``sensed_lateral_speed``: from now
   on it moves sideways at most at ``lateral_speed``, so its body is not in L before
-  ``d / lateral_speed`` (d: the lateral distance of its body to L) — a row in L from then, always;
+  ``d / lateral_speed`` (d: the lateral distance of its body to L) — a row in L from then;
 * **not seen moving**, in a lane beside the ego's two (frame lane -1 or 2; a vehicle of lanes 0
   and 1 changes lanes only seen moving): it may begin a lane change into L, along the quintic
   path of at least ``shortest_lane_change`` per lane width (the shortest a car drives within its
   lateral acceleration), so its body is not in L before that path has covered d — a row in L
-  from then, counted only while the ego changes lanes (when the ego keeps its lane, a vehicle
-  that changes into it is the one that cuts in; it is seen moving at the next decision). With a
-  finite ``entrant_reaction`` (off by default) it is a rational entrant: it does not begin where
-  it would come too close to the ego lengthwise while the ego's body is in L or, after the
-  entrant's reaction time, moving into it — the check follows which rows may have begun
-  (:func:`agents.planning.fail_safe_kernels.entrant_starts`).
+  from then. With a finite ``entrant_reaction`` (off by default) it is a rational entrant: it
+  does not begin where it would come too close to the ego lengthwise while the ego's body is in
+  L or, after the entrant's reaction time, moving into it — the check follows which rows may
+  have begun (:func:`agents.planning.fail_safe_kernels.entrant_starts`).
 
-Rows that enter are not trusted to react to the ego (they are never followers), and the ego's
-low level does not brake for them before they are there (they are left out of its leaders).
+Either counts only while the ego changes lanes: a vehicle that changes into a lane the ego keeps
+is the one cutting in, responsible for the gap it takes while it changes (the env's fault rule,
+nuPlan's); once its body is in the lane it is a vehicle of that lane, which the next decision
+checks as any other. Rows that enter are not trusted to react to the ego (they are never
+followers), and the ego's low level does not brake for them before they are there (they are
+left out of its leaders).
 """
 
 from __future__ import annotations
@@ -47,7 +49,7 @@ def entering_rows(scene: Scene, lane_width: float, assumptions, dt: float) -> tu
     """The rows of the vehicles of ``scene`` that may enter lanes 0 and 1 (see the module).
 
     :return: the vehicle's index in ``scene``, the lane entered, the first grid index at which it
-        may be there and whether the row counts only while the ego changes lanes, each ``(m,)``
+        may be there and whether it is an unseen start, each ``(m,)``
     """
     s = assumptions
     n = len(scene.dx)

@@ -73,10 +73,10 @@ class WorstCaseTables(NamedTuple):
     """Where that follower comes to rest [m] ``(F, K + 1)``."""
     enter: np.ndarray
     """-1 for a row whose body is in its lane now, else the first grid index at which it may be
-    (a vehicle that may change into the lane, :func:`entering_rows`) ``(n,)`` int."""
-    when_changing: np.ndarray
-    """The row counts only while the ego is changing lanes (an unseen start of a lane change,
-    see :class:`SafetyAssumptions`) ``(n,)`` bool."""
+    (a vehicle that may change into the lane, :func:`entering_rows`; it counts only while the ego
+    changes lanes) ``(n,)`` int."""
+    unseen: np.ndarray
+    """The row is an unseen start of a lane change (see :class:`SafetyAssumptions`) ``(n,)`` bool."""
 
 
 @dataclass(frozen=True)
@@ -116,7 +116,8 @@ class SafetyAssumptions:
         (a Return begun while a QLC moves sideways; the Return's quintic starts at rest, so the
         car overshoots) [s] (measured: at most 0.459 s from 8 m/s; 1.22 m at a QLC's peak at
         33 m/s). A reversal the check cannot date (the ego in a Return, or off its reference by
-        more than ``tracking_lateral`` at the decision; a Return within a plan) counts at the peak
+        more than ``tracking_lateral`` at the decision; a Return later in a plan) counts at the
+        peak; one begun at the decision is not counted yet (a known defect, the manual's Results)
     :param tracking_speed: below this speed the MPC does not track a lane change (measured: a
         2.4 s lane change lags 0.33 m sideways at 4 m/s, 2 m at 0.5 m/s, and the MPC speeds up, by
         up to 31 m lengthwise): no trajectory that moves sideways slower is verified [m/s]
@@ -225,7 +226,7 @@ class WorstCase:
         self.n = m + len(which)
         self.lane = np.ascontiguousarray(np.concatenate([present.lanes(p.lane_width), lanes]), dtype=np.int64)
         self.enter = np.concatenate([np.full(m, -1, dtype=np.int64), first])
-        self.when_changing = np.concatenate([np.zeros(m, dtype=np.bool_), unseen])
+        self.unseen = np.concatenate([np.zeros(m, dtype=np.bool_), unseen])
         dx = np.concatenate([present.dx, scene.dx[which]])
         speed = np.concatenate([present.others_speed, scene.others_speed[which]])
         sensed = np.concatenate([present.others_acceleration, scene.others_acceleration[which]])
@@ -259,7 +260,7 @@ class WorstCase:
             reactive_high=self.reactive_high,
             follower_rest=self.follower_rest,
             enter=self.enter,
-            when_changing=self.when_changing,
+            unseen=self.unseen,
         )
 
 

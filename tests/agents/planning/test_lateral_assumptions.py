@@ -13,11 +13,13 @@ from hypothesis import strategies as st
 import hmdp_gym
 from agents import make_agent
 from agents.evaluation.rollout import run_episode
+from agents.planning.fail_safe import FailSafeCheck
 from agents.planning.lateral_entry import entering_rows, quintic_inverse
 from agents.planning.safety import SafetyAssumptions
 from hmdp_gym.constants import LANE_WIDTH, VEHICLE_WIDTH
+from hmdp_gym.hmdp import Mode
 from hmdp_gym.lateral import quintic
-from hmdp_gym.observation import Scene
+from hmdp_gym.observation import Scene, encode
 from hmdp_gym.scenarios.vehicle_schema import LANE_CHANGE_DURATIONS
 
 ASSUMED = SafetyAssumptions()
@@ -111,3 +113,24 @@ def test_no_at_fault_collision_with_lane_changing_vehicles_under_the_mpc(
     episode = run_episode(env, chosen, seed=0)
     env.close()
     assert not episode.metrics["collision_at_fault"], (agent, episode.metrics)
+
+
+def _cutting_in(dx: float) -> np.ndarray:
+    """The ego cruising at 25 m/s on the middle of three lanes, a vehicle of the lane on its other
+    side ``dx`` [m] ahead of it (centres) moving sideways into the ego's lane at 1 m/s."""
+    others = np.array([[dx, -LANE_WIDTH, 25.0, 0.0]])
+    return encode(
+        np.array([0.0, 0.0, 0.0, 25.0]), Mode.CRUISE, (0.0, 0.0, 0.0), 0, 0.0, others, np.array([5.0]),
+        vehicles_count=4, perception_distance=150.0, lateral_speeds=np.array([1.0]), lanes_around=(0, 1),
+    )  # fmt: skip
+
+
+def test_a_vehicle_cutting_into_the_lane_the_ego_keeps_counts_only_while_the_ego_changes_lanes():
+    """A vehicle moving sideways into the ego's lane beside it is the one cutting in while the ego
+    keeps its lane (the env's fault rule): keeping the lane stays verified; beginning a lane change
+    does not, for while the ego's body is still in its lane the entrant may be there beside it.
+    Far enough ahead, the lane change is verified again."""
+    check = FailSafeCheck.from_config(gym.make(hmdp_gym.ENV_ID).unwrapped.config)
+    safe, _ = check.safe_modes(_cutting_in(0.0))
+    assert safe[0] and safe[1] and not safe[2]  # Cruise and Braking kept, QLC rejected
+    assert check.safe_modes(_cutting_in(60.0))[0][2]
