@@ -113,6 +113,7 @@ class FailSafeCheck:
         p, s, ending = self.p, self.assumptions, self.ending
         self.worst = WorstCase(scene, p, self.grid_steps(scene), s)
         root_reversal, offset = self._root_reversal(scene)
+        root, start = ego_row(scene, p)[0], self._lateral_start(scene)
         tracked = 1.0 if self.mpc else 0.0
         floor = (s.tracking_lateral + offset) * tracked
         check = CheckParameters(
@@ -139,7 +140,8 @@ class FailSafeCheck:
             longitudinal_behind=s.tracking_longitudinal_behind * tracked,
             lane_change_longitudinal=s.tracking_lane_change * tracked,
             reversal_longitudinal=s.tracking_reversal_longitudinal * tracked,
-            root_lateral_start=float(self._lateral_start(scene)),
+            root_lateral_start=float(start),
+            root_lateral_rate=float(kernels.lateral_rate(root, p.lane_width)) if start <= 0.0 else 0.0,
             entrant_gap=float(s.entrant_gap),
             entrant_jam=float(s.entrant_jam),
             entrant_headway=float(s.entrant_headway),

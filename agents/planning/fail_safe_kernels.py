@@ -79,6 +79,9 @@ class CheckParameters(NamedTuple):
     root_lateral_start: float
     """Grid index (<= 0) at which the ego began moving into lane 1 if it is doing so at the
     decision, else a large number (it begins in the trajectory)."""
+    root_lateral_rate: float
+    """The reference's lateral speed into lane 1 at the decision [m/s] (0 if it is not moving
+    into it): the rate of the reversal a Return begun there makes."""
     entrant_gap: float
     """A rational entrant does not begin a lane change that brings its body within this behind
     the ego's [m] ..."""
@@ -230,7 +233,7 @@ def _entered(y, right, left, i, e, check):
 
 
 @njit(cache=True, inline="always")
-def _lateral_rate(h, lane_width):
+def lateral_rate(h, lane_width):
     """The reference's lateral speed of h now [m/s]."""
     return abs(lat_at(h, h.elapsed + 1e-3, lane_width) - lat(h, lane_width)) / 1e-3
 
@@ -296,8 +299,10 @@ def try_fallback(
     unseen = np.any(worst.unseen) and check.entrant_reaction < np.inf  # the rule applies
     trace = np.empty((4, never if unseen else 0))  # the ego's trace, for unseen starts only
     started = ~worst.unseen if unseen else np.ones(len(worst.lane), dtype=np.bool_)
+    bounds = tracking(v0, 0.0, reversal > 0.0, np.inf if reversal == 0.0 else v0, reversal, check)[1:]
+    if k > 0 and check.root_lateral_rate > 0.0 and history_lat[0] < lat0 - 1e-9:
+        reversal = max(reversal, check.root_lateral_rate)  # a Return begun at the decision
     motion = (lat0, v0 if reversal > 0.0 else np.inf, 0.0, reversal, check.root_lateral_start)
-    bounds = tracking(v0, 0.0, reversal > 0.0, motion[1], reversal, check)[1:]
     right, left = _entered(lat0, never, never, 0, bounds[0], check)
     if unseen:
         _record(trace, 0, 0.0, lat0, v0, bounds, check)
@@ -312,7 +317,7 @@ def try_fallback(
     work[0] = node
     g = work[0]
     if not complete_first and g.mode == Mode.QLC and g.manoeuvring and not complete(g):
-        rate = max(motion[3], _lateral_rate(g, driver.lane_width))  # the fallback reverses it
+        rate = max(motion[3], lateral_rate(g, driver.lane_width))  # the fallback reverses it
         motion = (motion[0], motion[1], motion[2], rate, motion[4])
     run = FallbackRun(False, -1, 0.0)
     n, lw = check.substeps, driver.lane_width

@@ -11,7 +11,7 @@ others. What changes is what makes a plan admissible:
   stays within the :class:`agents.planning.safety.SafetyAssumptions` (bounded surprise, bounded
   accelerations, followers that react). Its first period is so too, so the plan executed next is
   safe whatever the others do within those bounds, and at the next decision the verified fallback
-  is still there if nothing better is;
+  is still there while they stay within them;
 * **emergency braking** in the fallback: Braking decelerates at de, or up to the vehicle's limit
   when the worst-case vehicle ahead needs it (:func:`hmdp_gym.braking.braking_acceleration`);
 * the paper's fixed d_safe = 15 m is replaced, in the nominal constraints that rank the plans,
@@ -20,8 +20,12 @@ others. What changes is what makes a plan admissible:
 * **hysteresis**: a lane change is begun only if its fallback keeps twice the margin that
   continuing one needs, so a decision does not flicker at the edge of feasibility.
 
-If no plan is admissible, the agent follows the fallback verified at the previous decision; if
-there is none (the assumptions were broken), the paper planner's last resort (largest clearance).
+If no plan is admissible — the others broke the assumptions, so what was verified under them no
+longer holds — the agent takes the paper planner's last resort: the first mode whose nominal
+prediction keeps the largest clearance. Following instead the fallback verified at the previous
+decision (under the assumptions just broken) drove the ego, finishing its lane change, into the
+surging followers of the adversarial families. ``diagnostics["fallback_modes"]`` is the verified
+fallback of the plan taken.
 """
 
 from __future__ import annotations
@@ -31,16 +35,15 @@ from dataclasses import replace
 import gymnasium as gym
 import numpy as np
 
-from agents.planning import ego_kernels
 from agents.planning import safe_search_kernels as safe_kernels
 from agents.planning import search_kernels as kernels
-from agents.planning.abstract_model import ALLOWED, RECOVER_GUARDED
-from agents.planning.ego_kernels import ego_row, from_scene
+from agents.planning.ego_kernels import ego_row
 from agents.planning.fail_safe import FailSafeCheck, ending_from_config
 from agents.planning.gap_acceptance import GapAcceptance
 from agents.planning.hmdp_mpc import HMDPMPCAgent, Plan, _fallback_plan
 from agents.planning.prediction import OthersPrediction
 from agents.planning.safety import SafetyAssumptions
+from hmdp_gym.hmdp import Mode
 from hmdp_gym.models import STOP_MARGIN
 from hmdp_gym.observation import Scene
 
@@ -74,21 +77,17 @@ class HMDPMPCSafeAgent(HMDPMPCAgent):
         self.assumptions = SafetyAssumptions.from_kwargs(assumptions or {})
         self.ending = ending_from_config(self.config)
         self.check = FailSafeCheck(self.params, self.ending, self.assumptions, horizon)
-        self._verified, self._source = False, None
+        self._verified, self._source, self._fallback_modes = False, None, []
         self._gaps = GapAcceptance(self.params, self.assumptions, self.ending)
         # π̄ of the rollouts: begin a lane change only into a gap that survives the worst case
         self._policy = tuple(self._gaps.kernel_policy(hold=self.horizon * self.params.period))
         self._rollouts = kernels.gap_rollouts_entry
-        self._stored: list[int] = []  # the verified fallback's modes for the coming periods
-
-    def reset(self, seed: int | None = None) -> None:
-        super().reset(seed)
-        self._stored = []
 
     def act(self, obs: np.ndarray, info: dict | None = None) -> int:
         mode = super().act(obs, info)
         self.diagnostics["fail_safe"] = self._verified
         self.diagnostics["fallback_source"] = self._source
+        self.diagnostics["fallback_modes"] = self._fallback_modes
         return mode
 
     # ------------------------------------------------------------------ the plan
@@ -110,18 +109,10 @@ class HMDPMPCSafeAgent(HMDPMPCAgent):
             plan = self._choose(leaves, sequences, running, goal_step, viable, easy, vehicles)
         if plan is not None:
             first = next(i for i, s in enumerate(sequences.tolist()) if s == plan.modes)
-            self._stored = fallbacks[first, : counts[first]].tolist()
+            self._fallback_modes = [Mode(m).label for m in fallbacks[first, : counts[first]]]
             self._verified, self._source = True, None
             return plan
-        self._verified = False
-        if self._stored:
-            mode = self._stored.pop(0)
-            mask = np.zeros(5, dtype=bool)
-            ego_kernels.allowed(from_scene(scene, p), ALLOWED, RECOVER_GUARDED, p.lane_width, mask)
-            if mask[mode]:
-                self._source = "stored"
-                return _fallback_plan(np.array([mode]), leaves=0)
-        self._stored, self._source = [], "last-resort"
+        self._verified, self._source, self._fallback_modes = False, "last-resort", []
         return self._fallback(root, vehicles)
 
     def _choose(self, leaves, sequences, running, goal_step, viable, easy, vehicles) -> Plan:

@@ -115,9 +115,9 @@ class SafetyAssumptions:
     :param tracking_reversal_gain: ... plus this times the reference's lateral speed at a reversal
         (a Return begun while a QLC moves sideways; the Return's quintic starts at rest, so the
         car overshoots) [s] (measured: at most 0.459 s from 8 m/s; 1.22 m at a QLC's peak at
-        33 m/s). A reversal the check cannot date (the ego in a Return, or off its reference by
-        more than ``tracking_lateral`` at the decision; a Return later in a plan) counts at the
-        peak; one begun at the decision is not counted yet (a known defect, the manual's Results)
+        33 m/s). A Return begun at the decision counts at the reference's lateral speed then;
+        one the check cannot date (the ego in a Return, or off its reference by more than
+        ``tracking_lateral`` at the decision; a Return later in a plan) at the peak
     :param tracking_speed: below this speed the MPC does not track a lane change (measured: a
         2.4 s lane change lags 0.33 m sideways at 4 m/s, 2 m at 0.5 m/s, and the MPC speeds up, by
         up to 31 m lengthwise): no trajectory that moves sideways slower is verified [m/s]

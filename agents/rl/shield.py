@@ -7,9 +7,9 @@ assumptions. The shield's mask is the env's action mask AND those modes (*preemp
 a learner only ever chooses among them); a request outside it is replaced (*post-posed*
 shielding), so no rejected mode reaches the env whatever asks for it.
 
-When the shield leaves no mode, the ego follows the fallback verified at the previous decision
-for the mode it took (``fallbacks[mode]``: one mode per coming period); if there is none, the
-mode ``hmdp-mpc-safe`` itself chooses from the observation.
+When the shield leaves no mode (the others broke the assumptions), ``hmdp-mpc-safe`` itself
+chooses from the observation (its last resort: the largest predicted clearance).
+``fallbacks[mode]`` tells the verified fallback of each mode the shield allows.
 
 Two ways in: :class:`Shield` for an agent (``decide`` then ``apply``), and :class:`ShieldedEnv`,
 a Gymnasium wrapper whose ``action_masks()`` is the shield's mask (sb3-contrib's convention, for
@@ -57,8 +57,7 @@ class ShieldDecision:
     :param mask: modes that may be taken (the env's mask AND the safe modes), ``(5,)`` bool
     :param fallbacks: per mode, its verified fallback's modes for the coming periods
     :param fallback: the mode taken when ``mask`` is empty, else None
-    :param source: where that mode came from: ``"stored"`` (the previous decision's fallback) or
-        ``"hmdp-mpc-safe"`` (the planner's choice), else None
+    :param source: where that mode came from: ``"hmdp-mpc-safe"`` (the planner's choice), else None
     """
 
     mask: np.ndarray
@@ -94,7 +93,7 @@ class ShieldDecision:
 
 
 class Shield:
-    """The shield of one env's ego, decision by decision (it keeps the last verified fallback).
+    """The shield of one env's ego, decision by decision.
 
     :param env: the env (its static config and spaces)
     :param check: the safety check (default ``FailSafeCheck.from_config`` of the env's config)
@@ -104,12 +103,11 @@ class Shield:
         self.env = env
         self.check = check or FailSafeCheck.from_config(static_config(env))
         self._planner = None
-        self._stored: list[int] = []
         self.decision: ShieldDecision | None = None
 
     def reset(self) -> None:
-        """A new episode: no fallback is stored."""
-        self._stored, self.decision = [], None
+        """A new episode."""
+        self.decision = None
 
     def decide(self, obs: np.ndarray, env_mask: np.ndarray) -> ShieldDecision:
         """The shield's mask for the decision on ``obs`` and, if it is empty, the fallback mode.
@@ -122,10 +120,7 @@ class Shield:
         mask, fallbacks = shielded_mask(self.check, obs, env_mask)
         decision = ShieldDecision(mask, fallbacks)
         if decision.empty:
-            if self._stored and env_mask[self._stored[0]]:
-                decision.fallback, decision.source = self._stored[0], "stored"
-            else:
-                decision.fallback, decision.source = self._planner_mode(obs), "hmdp-mpc-safe"
+            decision.fallback, decision.source = self._planner_mode(obs), "hmdp-mpc-safe"
         self.decision = decision
         return decision
 
@@ -143,11 +138,9 @@ class Shield:
             requested = int(as_mode(requested))
         if decision.empty:
             mode = decision.fallback
-            self._stored = self._stored[1:] if decision.source == "stored" else []
         else:
             allowed = requested is not None and decision.mask[requested]
             mode = requested if allowed else int(np.flatnonzero(decision.mask)[0])
-            self._stored = list(decision.fallbacks[mode])
         decision.requested, decision.mode = requested, int(mode)
         return int(mode)
 

@@ -77,20 +77,21 @@ def test_no_collision_while_the_others_stay_within_the_assumptions(
 
 @pytest.mark.slow
 @pytest.mark.parametrize("kind", adversarial_kinds())
-def test_every_accepted_step_keeps_a_verified_fallback_on_the_adversarial_families(kind):
-    """Each decision either takes a plan whose fallback was verified, or follows the fallback
-    verified at the decision before: never the last resort; and nothing collides."""
+def test_nothing_collides_on_the_adversarial_families_and_every_plan_taken_is_verified(kind):
+    """Each decision takes a plan whose fallback was verified (and says which), or — the scripted
+    vehicles having broken the assumptions — the last resort; and nothing collides."""
     for seed in range(3):
         env = gym.make(hmdp_gym.ENV_ID, config={"scenario": adversarial_scenario(kind, seed)})
         episode = run_episode(env, make_agent("hmdp-mpc-safe", env), seed)
         env.close()
-        sources = [step.diagnostics["fallback_source"] for step in episode.steps]
-        verified = [step.diagnostics["fail_safe"] for step in episode.steps]
-        assert all(ok or source == "stored" for ok, source in zip(verified, sources, strict=True)), (
-            kind,
-            seed,
-        )
-        assert "last-resort" not in sources and not episode.metrics["collision"], (kind, seed)
+        for step in episode.steps:
+            d = step.diagnostics
+            assert (d["fail_safe"], d["fallback_source"]) in ((True, None), (False, "last-resort")), (
+                kind,
+                seed,
+            )
+            assert bool(d["fallback_modes"]) == d["fail_safe"], (kind, seed)
+        assert not episode.metrics["collision"], (kind, seed)
 
 
 def test_the_safety_check_rejects_going_on_into_a_car_alongside():
@@ -109,6 +110,26 @@ def test_the_safety_check_rejects_going_on_into_a_car_alongside():
     mask, fallbacks = FailSafeCheck.from_config(env.unwrapped.config).safe_modes(obs)
     assert not mask[2] and mask[4]  # QLC (Maintain) rejected, Return (Abandon) kept
     assert fallbacks[4] and not fallbacks[2]
+
+
+def test_a_return_begun_at_the_decision_counts_the_mpc_s_overshoot():
+    """Under the MPC, 0.8 s into a lane change with a car 10 m ahead in the target lane: the Return
+    begun now overshoots towards that lane by 0.46 s x the lateral speed (about 1.1 m), which
+    the check counts from the first step, so the Return is not verified; without the overshoot
+    (gain 0) it would be."""
+    scenario = {
+        "ego": {"lane": "right", "x": 0.0, "speed": 25.0},
+        "vehicles": [{"name": "Side", "lane": "left", "x": 10.0, "speed": 25.0, "behavior": "profile"}],
+        "duration": 5.0,
+    }
+    env = gym.make(hmdp_gym.ENV_ID, config={"scenario": scenario, "low_level": "mpc"})
+    env.reset(seed=0)
+    for _ in range(2):
+        obs, _, _, _, info = env.step(2)  # QLC
+    assert info["mode"] == "QLC"
+    config = env.unwrapped.config
+    assert not FailSafeCheck.from_config(config).safe_modes(obs)[0][4]
+    assert FailSafeCheck.from_config(config, {"tracking_reversal_gain": 0.0}).safe_modes(obs)[0][4]
 
 
 def test_surprise_bounds_of_the_worst_case():

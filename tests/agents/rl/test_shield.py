@@ -73,12 +73,11 @@ class _ScriptedCheck:
         return mask, fallbacks
 
 
-def test_with_no_safe_mode_the_stored_fallback_then_the_safe_planner_decide(env):
+def test_a_rejected_request_is_replaced_and_with_no_safe_mode_the_safe_planner_decides(env):
     obs, _ = env.reset(seed=4)
     every = np.ones(5, dtype=bool)
     fallbacks = [[], [1, 1], [4, 0], [], []]  # after a QLC: Return, then Cruise
-    none = ([], [[]] * 5)
-    shield = Shield(env, _ScriptedCheck([([0, 1, 2], fallbacks)] * 2 + [none] * 3))
+    shield = Shield(env, _ScriptedCheck([([0, 1, 2], fallbacks), ([], [[]] * 5)]))
     shield.decide(obs, every)
     assert shield.apply(3) == 0  # rejected: replaced by the lowest-numbered safe mode
     assert shield.decision.to_dict() == {
@@ -89,26 +88,11 @@ def test_with_no_safe_mode_the_stored_fallback_then_the_safe_planner_decide(env)
         "fallback": False,
         "fallback_source": None,
     }
-    shield.decide(obs, every)
-    assert shield.apply(2) == 2  # allowed; its fallback [Return, Cruise] is stored
-    for expected in (4, 0):
-        decision = shield.decide(obs, every)
-        assert (decision.fallback, decision.source) == (expected, "stored")
-        assert np.flatnonzero(decision.choices).tolist() == [expected]
-        assert shield.apply(None) == expected
-    decision = shield.decide(obs, every)  # the stored fallback is used up: the safe planner decides
+    decision = shield.decide(obs, every)  # no safe mode: the planner's last resort, planned afresh
     planner = make_agent("hmdp-mpc-safe", env)
     assert (decision.fallback, decision.source) == (planner.act(obs), "hmdp-mpc-safe")
+    assert np.flatnonzero(decision.choices).tolist() == [decision.fallback]
     assert shield.apply(3) == decision.fallback and shield.decision.to_dict()["fallback"]
-
-
-def test_a_stored_fallback_the_env_does_not_allow_is_not_taken(env):
-    obs, _ = env.reset(seed=4)
-    shield = Shield(env, _ScriptedCheck([([2], [[], [], [4], [], []]), ([], [[]] * 5)]))
-    shield.decide(obs, np.ones(5, dtype=bool))
-    shield.apply(2)
-    no_return = np.array([True, True, True, True, False])
-    assert shield.decide(obs, no_return).source == "hmdp-mpc-safe"
 
 
 class _RejectedModeModel:
