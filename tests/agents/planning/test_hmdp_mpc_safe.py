@@ -94,19 +94,26 @@ def test_nothing_collides_on_the_adversarial_families_and_every_plan_taken_is_ve
         assert not episode.metrics["collision"], (kind, seed)
 
 
-def test_the_safety_check_rejects_going_on_into_a_car_alongside():
-    """Half a second into a lane change beside a car in the target lane: going on is rejected,
-    abandoning it is not, and the fallback of abandoning is returned."""
+def _two_periods_into_a_lane_change(x: float, low_level: str):
+    """The env and its observation 0.8 s into a lane change at 25 m/s, a car ``x`` [m] ahead
+    (centres) in the target lane at the same speed."""
     scenario = {
         "ego": {"lane": "right", "x": 0.0, "speed": 25.0},
-        "vehicles": [{"name": "Side", "lane": "left", "x": 3.0, "speed": 25.0, "behavior": "profile"}],
+        "vehicles": [{"name": "Side", "lane": "left", "x": x, "speed": 25.0, "behavior": "profile"}],
         "duration": 5.0,
     }
-    env = gym.make(hmdp_gym.ENV_ID, config={"scenario": scenario, "low_level": "ideal"})
+    env = gym.make(hmdp_gym.ENV_ID, config={"scenario": scenario, "low_level": low_level})
     env.reset(seed=0)
     for _ in range(2):
         obs, _, _, _, info = env.step(2)  # QLC
     assert info["mode"] == "QLC" and not info["crashed"]
+    return env, obs
+
+
+def test_the_safety_check_rejects_going_on_into_a_car_alongside():
+    """Half a second into a lane change beside a car in the target lane: going on is rejected,
+    abandoning it is not, and the fallback of abandoning is returned."""
+    env, obs = _two_periods_into_a_lane_change(3.0, "ideal")
     mask, fallbacks = FailSafeCheck.from_config(env.unwrapped.config).safe_modes(obs)
     assert not mask[2] and mask[4]  # QLC (Maintain) rejected, Return (Abandon) kept
     assert fallbacks[4] and not fallbacks[2]
@@ -117,16 +124,7 @@ def test_a_return_begun_at_the_decision_counts_the_mpc_s_overshoot():
     begun now overshoots towards that lane by 0.46 s x the lateral speed (about 1.1 m), which
     the check counts from the first step, so the Return is not verified; without the overshoot
     (gain 0) it would be."""
-    scenario = {
-        "ego": {"lane": "right", "x": 0.0, "speed": 25.0},
-        "vehicles": [{"name": "Side", "lane": "left", "x": 10.0, "speed": 25.0, "behavior": "profile"}],
-        "duration": 5.0,
-    }
-    env = gym.make(hmdp_gym.ENV_ID, config={"scenario": scenario, "low_level": "mpc"})
-    env.reset(seed=0)
-    for _ in range(2):
-        obs, _, _, _, info = env.step(2)  # QLC
-    assert info["mode"] == "QLC"
+    env, obs = _two_periods_into_a_lane_change(10.0, "mpc")
     config = env.unwrapped.config
     assert not FailSafeCheck.from_config(config).safe_modes(obs)[0][4]
     assert FailSafeCheck.from_config(config, {"tracking_reversal_gain": 0.0}).safe_modes(obs)[0][4]
