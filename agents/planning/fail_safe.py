@@ -112,8 +112,9 @@ class FailSafeCheck:
         """Bound the vehicles of this decision's observation."""
         p, s, ending = self.p, self.assumptions, self.ending
         self.worst = WorstCase(scene, p, self.grid_steps(scene), s)
-        root_reversal, offset = self._root_reversal(scene)
-        root, start = ego_row(scene, p)[0], self._lateral_start(scene)
+        root = ego_row(scene, p)[0]
+        root_reversal, offset = self._root_reversal(scene, root)
+        start, rate = self._moving_into_lane_1(root)
         tracked = 1.0 if self.mpc else 0.0
         floor = (s.tracking_lateral + offset) * tracked
         check = CheckParameters(
@@ -141,7 +142,7 @@ class FailSafeCheck:
             lane_change_longitudinal=s.tracking_lane_change * tracked,
             reversal_longitudinal=s.tracking_reversal_longitudinal * tracked,
             root_lateral_start=float(start),
-            root_lateral_rate=float(kernels.lateral_rate(root, p.lane_width)) if start <= 0.0 else 0.0,
+            root_lateral_rate=float(rate),
             entrant_gap=float(s.entrant_gap),
             entrant_jam=float(s.entrant_jam),
             entrant_headway=float(s.entrant_headway),
@@ -152,21 +153,20 @@ class FailSafeCheck:
         )
         self.inputs = FailSafeInputs(self.worst.tables(), check, self.driver)
 
-    def _lateral_start(self, scene: Scene) -> float:
-        """The grid index (<= 0) at which the ego began moving into lane 1, if it is (else 1e9)."""
-        root = ego_row(scene, self.p)[0]
+    def _moving_into_lane_1(self, root: np.void) -> tuple[float, float]:
+        """The grid index (<= 0) at which the ego (its hypothesis ``root``) began moving into
+        lane 1 and its reference's lateral speed [m/s], if it is (else 1e9 and 0)."""
         if bool(root["manoeuvring"]) and float(root["target_lat"]) > float(root["start_lat"]):
-            return -float(root["elapsed"]) / self.p.dt
-        return 1e9
+            return -float(root["elapsed"]) / self.p.dt, float(kernels.lateral_rate(root, self.p.lane_width))
+        return 1e9, 0.0
 
-    def _root_reversal(self, scene: Scene) -> tuple[float, float]:
+    def _root_reversal(self, scene: Scene, root: np.void) -> tuple[float, float]:
         """The reference lateral speed [m/s] of a reversal whose tracking error may be there now,
         and an offset [m] the lateral floor grows by: with the MPC low level, the peak's if the ego
         is in a Return, or its body is off its reference by more than the floor at a speed where
         a reversal's error may still grow; slower, the offset measured now (else 0, 0)."""
         if not self.mpc:
             return 0.0, 0.0
-        root = ego_row(scene, self.p)[0]
         returning = int(scene.mode) == Mode.RETURN and bool(root["manoeuvring"])
         off = abs(float(scene.lat) - float(lat(root, self.p.lane_width)))
         if returning or (
